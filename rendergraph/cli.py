@@ -1,0 +1,213 @@
+"""The ``rendergraph`` command line.
+
+Every user error is a :class:`~rendergraph.errors.RenderGraphError`: it is printed as one
+paragraph without a traceback and the command exits with status 2 (``--debug`` shows the
+traceback).  An unexpected exception exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import RenderGraphError
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="validate and run a graph",
+                       description="Validate, prune, schedule and run a graph file.")
+    p.add_argument("graph", help="graph JSON file")
+    p.add_argument("-o", "--out", metavar="FILE", help="write the first requested output (PNG: sRGB 8-bit; EXR: linear)")
+    p.add_argument("--output", action="append", default=[], metavar="NODE.PORT",
+                   help="request this output instead of the graph's own (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", dest="overrides",
+                   help="override a parameter; VALUE is parsed as JSON when it can be (repeatable)")
+    p.add_argument("--scene", metavar="FILE", help="render this scene instead of the graph's (file or builtin:NAME)")
+    p.add_argument("--dump", metavar="DIR", help="write each executed node's outputs as DIR/<node>.exr")
+    p.add_argument("--dump-nodes", metavar="A,B", help="with --dump: only these nodes")
+    p.add_argument("--cache", metavar="DIR", help="on-disk cache that survives across runs")
+    p.add_argument("--report", metavar="FILE.json", help="write the JSON run report (with per-node peak memory)")
+    p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for -o PNG of a linear colour")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rendergraph", description="A CPU render graph with typed, pluggable passes.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_run(sub)
+    p = sub.add_parser("passes", help="list the registered passes, or describe one")
+    p.add_argument("name", nargs="?", help="a pass name")
+    p = sub.add_parser("validate", help="check a graph without running it")
+    p.add_argument("graph")
+    p.add_argument("--output", action="append", default=[], metavar="NODE.PORT")
+    p = sub.add_parser("show", help="draw a graph as Graphviz DOT (SVG/PNG when `dot` is installed)")
+    p.add_argument("graph")
+    p.add_argument("-o", "--out", metavar="FILE", help=".dot, .svg or .png (default: print DOT)")
+    p.add_argument("--output", action="append", default=[], metavar="NODE.PORT")
+    p = sub.add_parser("inspect", help="print an EXR file's channels and statistics")
+    p.add_argument("file")
+    p.add_argument("--png", metavar="OUT.png", help="write a preview of one channel")
+    p.add_argument("--channel", help="the channel for --png (default: the first)")
+    p = sub.add_parser("schema", help="print or write the JSON Schema of graph files")
+    p.add_argument("-o", "--out", metavar="FILE")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _dispatch(args)
+    except RenderGraphError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"rendergraph: error: {exc}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"rendergraph: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rendergraph: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - last-resort report for bugs
+        if args.debug:
+            traceback.print_exc()
+        print(f"rendergraph: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback; "
+              "please report it)", file=sys.stderr)
+        return 1
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "run":
+        return _cmd_run(args)
+    if args.command == "passes":
+        return _cmd_passes(args)
+    if args.command == "validate":
+        return _cmd_validate(args)
+    if args.command == "show":
+        return _cmd_show(args)
+    if args.command == "inspect":
+        return _cmd_inspect(args)
+    if args.command == "schema":
+        return _cmd_schema(args)
+    raise AssertionError(args.command)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .executor import Executor, terminal_progress, write_report
+    from .graph import Graph
+    from .output import save_output
+
+    graph = Graph.load(args.graph)
+    ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
+    dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
+    if dump_nodes is not None and args.dump is None:
+        raise RenderGraphError("--dump-nodes needs --dump DIR", hint="add --dump DIR")
+    result = ex.run(graph, outputs=args.output or None, overrides=args.overrides, scene=args.scene,
+                    dump_dir=args.dump, dump_nodes=dump_nodes,
+                    progress=None if args.quiet else terminal_progress())
+    if args.out:
+        ref = result.plan.requested[0]
+        node = result.plan.node(ref.node)
+        save_output(result.outputs[str(ref)], node.output_specs[ref.port], args.out, exposure=args.exposure,
+                    where=f"output '{ref}'")
+    if args.report:
+        write_report(result, args.report)
+    if not args.quiet:
+        counts = {}
+        for n in result.nodes:
+            counts[n.status] = counts.get(n.status, 0) + 1
+        summary = ", ".join(f"{v} {k}" for k, v in counts.items())
+        print(f"{graph.source}: {summary} in {result.seconds * 1e3:.1f} ms", file=sys.stderr)
+        for msg in result.cache_events:
+            print(f"rendergraph: warning: {msg}", file=sys.stderr)
+        if args.out:
+            print(f"wrote {args.out}", file=sys.stderr)
+        if result.dumped:
+            print(f"dumped {len(result.dumped)} node(s) to {args.dump}", file=sys.stderr)
+    return 0
+
+
+def _cmd_passes(args: argparse.Namespace) -> int:
+    from .describe import pass_detail, pass_summary
+    from .registry import all_passes, get_pass
+
+    if args.name:
+        print(pass_detail(get_pass(args.name)))
+        return 0
+    for cls in all_passes().values():
+        print(pass_summary(cls))
+        print()
+    return 0
+
+
+def _load_plan(args: argparse.Namespace):  # noqa: ANN202 - internal
+    from .compile import compile_graph
+    from .graph import Graph
+
+    return compile_graph(Graph.load(args.graph), outputs=args.output or None)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    plan = _load_plan(args)
+    print(f"{args.graph}: ok; {len(plan.order)} node(s) to run in order {' -> '.join(n.id for n in plan.order)}"
+          + (f"; pruned: {', '.join(plan.pruned)}" if plan.pruned else ""))
+    return 0
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from .dot import plan_to_dot, write_picture
+
+    text = plan_to_dot(_load_plan(args))
+    if not args.out:
+        sys.stdout.write(text)
+        return 0
+    for p in write_picture(text, args.out):
+        print(f"wrote {p}", file=sys.stderr)
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from .exr import read_exr
+    from .imageio import preview_channel, write_png
+    from .inspect_exr import channel_stats, format_stats
+
+    image = read_exr(args.file)
+    print(format_stats(channel_stats(image), args.file, image.header))
+    if args.png:
+        names = list(image.channels)
+        name = args.channel or names[0]
+        if name not in image.channels:
+            import difflib
+
+            close = difflib.get_close_matches(name, names, n=1)
+            raise RenderGraphError(f"{args.file} has no channel '{name}'", file=None,
+                                   hint=f"did you mean '{close[0]}'?" if close else f"channels: {', '.join(names)}")
+        write_png(args.png, preview_channel(image.channels[name]))
+        print(f"wrote {args.png} ({name})", file=sys.stderr)
+    return 0
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from .schema import graph_schema
+
+    text = json.dumps(graph_schema(), indent=2) + "\n"
+    if args.out:
+        from .atomic import atomic_write
+
+        with atomic_write(Path(args.out), "w") as fh:
+            fh.write(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""Human-readable descriptions of passes (``rendergraph passes``)."""
+
+from __future__ import annotations
+
+import inspect
+
+from .passdef import Pass
+
+
+def _first_line(text: str | None) -> str:
+    return (inspect.cleandoc(text or "").splitlines() or [""])[0]
+
+
+def pass_summary(cls: type[Pass]) -> str:
+    """A few lines: name, one-line doc, typed ports and parameters."""
+    lines = [f"{cls.name}: {_first_line(cls.__doc__)}"]
+    for name, inp in cls.inputs.items():
+        opt = f" (optional, default: {inp.default or 'none'})" if inp.optional else ""
+        lines.append(f"    in   {name}: {inp.spec.describe()}{opt}")
+    for name, out in cls.outputs.items():
+        lines.append(f"    out  {name}: {out.spec.describe()}")
+    if getattr(cls, "dynamic_outputs", False):
+        lines.append("    out  (determined by the file it reads)")
+    for name, info in cls.param_info.items():
+        rng = info.describe_range()
+        lines.append(f"    par  {name}: {info.type_name} = {info.default!r}{' ' + rng if rng else ''}")
+    return "\n".join(lines)
+
+
+def pass_detail(cls: type[Pass]) -> str:
+    """Everything about one pass: docstring, ports with docs, parameters with ranges and docs."""
+    out = [f"{cls.name}  ({cls.__module__}.{cls.__qualname__}, version {cls.code_version()})", ""]
+    doc = inspect.cleandoc(cls.__doc__ or "")
+    if doc:
+        out += [doc, ""]
+    out.append("inputs:")
+    if not cls.inputs:
+        out.append("    (none)")
+    for name, inp in cls.inputs.items():
+        req = f"optional; when unconnected: {inp.default or 'none'}" if inp.optional else "required"
+        out.append(f"    {name}: {inp.spec.describe()}  [{req}]")
+        if inp.doc:
+            out.append(f"        {inp.doc}")
+    out.append("outputs:")
+    if getattr(cls, "dynamic_outputs", False):
+        out.append("    determined by the file it reads")
+    for name, o in cls.outputs.items():
+        out.append(f"    {name}: {o.spec.describe()}")
+        if o.doc:
+            out.append(f"        {o.doc}")
+    out.append("parameters:")
+    if not cls.param_info:
+        out.append("    (none)")
+    for name, info in cls.param_info.items():
+        rng = info.describe_range()
+        out.append(f"    {name}: {info.type_name} = {info.default!r}{'  ' + rng if rng else ''}")
+        if info.doc:
+            out.append(f"        {info.doc}")
+    return "\n".join(out)

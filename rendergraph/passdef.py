@@ -1,0 +1,398 @@
+"""How a pass declares itself: typed inputs, outputs and parameters, checked at class creation.
+
+A pass is a small class whose math lives in a pure function beside it::
+
+    @register_pass("invert")
+    class InvertPass(Pass):
+        '''1 - x for any scalar buffer.'''
+
+        src = Input(BufferSpec("float32", 1, "any", "any"))
+        out = Output(BufferSpec("float32", 1, "scalar"))
+
+        @dataclass(frozen=True)
+        class Params:
+            gain: float = param(1.0, range=(0.0, 10.0), doc="multiplier")
+
+        def run(self, src):
+            return {"out": (1.0 - src) * self.params.gain}
+
+Declarations are checked when the class is defined (:class:`PassDefinitionError`), so a broken
+pass fails at import, not mid-render: ``run`` must take exactly the declared inputs, parameter
+defaults must have their declared types and lie in range, and outputs must be concrete.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import inspect
+import sys
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from .buffers import BufferSpec, ResourceSpec, TypeSpec
+from .errors import PassDefinitionError
+
+
+class Input:
+    """An input port.
+
+    Args:
+        spec: what the port accepts.
+        optional: whether it may be left unconnected; ``run`` then receives ``None``.
+        default: for optional inputs, what the pass assumes when unconnected (documentation
+            shown by ``rendergraph passes``, e.g. ``"1 (unoccluded)"``).
+        doc: one line for ``rendergraph passes``.
+    """
+
+    def __init__(self, spec: TypeSpec, *, optional: bool = False, default: str = "", doc: str = "") -> None:
+        self.spec = spec
+        self.optional = optional
+        self.default = default
+        self.doc = doc
+        self.name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __repr__(self) -> str:
+        return f"Input({self.name}: {self.spec.describe()}{', optional' if self.optional else ''})"
+
+
+class Output:
+    """An output port; ``spec`` must be concrete (no ``"any"``)."""
+
+    def __init__(self, spec: TypeSpec, *, doc: str = "") -> None:
+        self.spec = spec
+        self.doc = doc
+        self.name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __repr__(self) -> str:
+        return f"Output({self.name}: {self.spec.describe()})"
+
+
+def param(
+    default: Any,
+    *,
+    range: tuple[float | None, float | None] | None = None,  # noqa: A002 - reads best at call sites
+    choices: Sequence[Any] | None = None,
+    doc: str = "",
+    open_range: bool = False,
+) -> Any:
+    """A parameter field for a pass's ``Params`` dataclass.
+
+    Args:
+        default: default value (must itself be valid).
+        range: inclusive ``(lo, hi)`` bounds for numbers; either may be ``None``.
+        choices: allowed values for strings (or any hashable).
+        doc: one line, with units.
+        open_range: treat the bounds as exclusive.
+    """
+    meta = {"range": range, "choices": tuple(choices) if choices is not None else None, "doc": doc,
+            "open_range": open_range}
+    if isinstance(default, (list, dict, set)):
+        raise TypeError("mutable parameter defaults are not allowed; use a tuple")
+    return dataclasses.field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """A parameter as the validator and the docs see it."""
+
+    name: str
+    type: Any  # int | float | bool | str | tuple[float, ...] | Optional of those
+    default: Any
+    range: tuple[float | None, float | None] | None
+    choices: tuple[Any, ...] | None
+    doc: str
+    open_range: bool
+
+    @property
+    def type_name(self) -> str:
+        return _type_name(self.type)
+
+    def check(self, value: Any) -> tuple[Any, str | None]:
+        """Coerce ``value`` to the declared type; return ``(value, None)`` or ``(None, why)``."""
+        value, why = _coerce(self.type, value)
+        if why:
+            return None, why
+        if value is None:
+            return value, None
+        if self.choices is not None and value not in self.choices:
+            return None, f"must be one of {', '.join(map(repr, self.choices))}, got {value!r}"
+        if self.range is not None:
+            lo, hi = self.range
+            items = value if isinstance(value, tuple) else (value,)
+            for v in items:
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    continue
+                if v != v:  # NaN compares false with everything
+                    return None, "must not be NaN"
+                if lo is not None and (v < lo or (self.open_range and v == lo)):
+                    return None, f"must be {'>' if self.open_range else '>='} {lo}, got {value!r}"
+                if hi is not None and (v > hi or (self.open_range and v == hi)):
+                    return None, f"must be {'<' if self.open_range else '<='} {hi}, got {value!r}"
+        return value, None
+
+    def describe_range(self) -> str:
+        if self.choices is not None:
+            return "{" + ", ".join(map(str, self.choices)) + "}"
+        if self.range is not None:
+            lo, hi = self.range
+            lb, rb = ("(", ")") if self.open_range else ("[", "]")
+            return f"{lb}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{rb}"
+        return ""
+
+
+def _type_name(t: Any) -> str:
+    origin = typing.get_origin(t)
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join(_type_name(a) for a in typing.get_args(t))
+    if origin is tuple:
+        args = typing.get_args(t)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"tuple[{_type_name(args[0])}, ...]"
+        return "tuple[" + ", ".join(_type_name(a) for a in args) + "]"
+    if t is type(None):
+        return "None"
+    return getattr(t, "__name__", str(t))
+
+
+def _coerce(t: Any, value: Any) -> tuple[Any, str | None]:
+    """Check ``value`` against type ``t`` (ints widen to float, lists to tuples)."""
+    origin = typing.get_origin(t)
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for arg in typing.get_args(t):
+            v, why = _coerce(arg, value)
+            if why is None:
+                return v, None
+            errors.append(why)
+        return None, f"expected {_type_name(t)}, got {type(value).__name__} {value!r}"
+    if t is type(None):
+        return (None, None) if value is None else (None, f"expected None, got {value!r}")
+    if origin is tuple:
+        args = typing.get_args(t)
+        if not isinstance(value, (list, tuple)):
+            return None, f"expected {_type_name(t)}, got {type(value).__name__} {value!r}"
+        if len(args) == 2 and args[1] is Ellipsis:
+            args = (args[0],) * len(value)
+        if len(args) != len(value):
+            return None, f"expected {len(args)} values ({_type_name(t)}), got {len(value)}"
+        out = []
+        for a, v in zip(args, value):
+            cv, why = _coerce(a, v)
+            if why:
+                return None, f"expected {_type_name(t)}, got {value!r} ({why})"
+            out.append(cv)
+        return tuple(out), None
+    if t is bool:
+        return (value, None) if isinstance(value, bool) else (None, f"expected bool, got {type(value).__name__} {value!r}")
+    if t is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value), None
+            return None, f"expected int, got {type(value).__name__} {value!r}"
+        return value, None
+    if t is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return None, f"expected float, got {type(value).__name__} {value!r}"
+        return float(value), None
+    if t is str:
+        return (value, None) if isinstance(value, str) else (None, f"expected str, got {type(value).__name__} {value!r}")
+    return None, f"unsupported parameter type {_type_name(t)}"
+
+
+_ALLOWED_SCALARS = (int, float, bool, str)
+
+
+def _check_param_type(t: Any) -> bool:
+    origin = typing.get_origin(t)
+    if origin in (typing.Union, types.UnionType):
+        return all(_check_param_type(a) for a in typing.get_args(t))
+    if origin is tuple:
+        return all(a is Ellipsis or _check_param_type(a) for a in typing.get_args(t))
+    return t in _ALLOWED_SCALARS or t is type(None)
+
+
+@dataclass(frozen=True)
+class _NoParams:
+    """This pass has no parameters."""
+
+
+class Pass:
+    """Base class of every pass.
+
+    Class attributes set by subclasses:
+        inputs / outputs: declared with :class:`Input` / :class:`Output` attributes.
+        Params: a frozen dataclass of parameters built with :func:`param`.
+        version: the code version used in cache keys; by default a hash of the source of the
+            module that defines the pass plus the modules in ``source_modules``, so an edited
+            pass never reuses stale cache entries.
+        source_modules: extra modules whose source is part of the default version (the pure
+            functions the pass calls when they live elsewhere).
+
+    Instance attributes available in :meth:`run`:
+        params: the validated ``Params`` instance.
+        demanded: the output names the graph needs; a multi-output pass should compute only
+            these (it may return more; extras are dropped).
+        node_id: this node's id in the graph.
+        context: the :class:`~rendergraph.executor.RunContext` (graph file, scene override).
+    """
+
+    name: ClassVar[str] = ""  # set by register_pass
+    Params: ClassVar[type] = _NoParams
+    version: ClassVar[str | None] = None
+    source_modules: ClassVar[tuple[str, ...]] = ()
+    inputs: ClassVar[dict[str, Input]] = {}
+    outputs: ClassVar[dict[str, Output]] = {}
+    param_info: ClassVar[dict[str, ParamInfo]] = {}
+    #: Set True for passes that read files: they must implement :meth:`cache_token`.
+    is_source: ClassVar[bool] = False
+    #: Set True when outputs depend on parameters (see :meth:`resolve_outputs`).
+    dynamic_outputs: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        _finalize_pass_class(cls)
+
+    def __init__(self, params: Any = None, *, node_id: str = "", demanded: frozenset[str] | None = None,
+                 context: Any = None) -> None:
+        self.params = params if params is not None else self.Params()
+        self.node_id = node_id or self.name
+        self.demanded = frozenset(self.outputs) if demanded is None else demanded
+        self.context = context
+
+    # -- hooks -------------------------------------------------------------------------------
+
+    def run(self, **inputs: Any) -> Mapping[str, Any]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def cache_token(self) -> str | None:
+        """Extra cache-key material: source passes return a hash of the content they read."""
+        return None
+
+    @classmethod
+    def resolve_outputs(cls, params: Any, context: Any) -> dict[str, Output]:
+        """Output ports for these parameters; override when they depend on a file (EXR source)."""
+        return cls.outputs
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    @classmethod
+    def code_version(cls) -> str:
+        """The version string that enters cache keys (see class docstring)."""
+        if cls.version is not None:
+            return str(cls.version)
+        cached = cls.__dict__.get("_code_version")
+        if cached:
+            return cached
+        h = hashlib.sha256()
+        for modname in (cls.__module__, *cls.source_modules):
+            mod = sys.modules.get(modname)
+            try:
+                src = inspect.getsource(mod) if mod is not None else modname
+            except (OSError, TypeError):
+                # No source available (e.g. defined in a REPL): fall back to the class body.
+                try:
+                    src = inspect.getsource(cls)
+                except (OSError, TypeError):
+                    src = cls.__qualname__
+            h.update(src.encode())
+        version = h.hexdigest()[:16]
+        cls._code_version = version  # type: ignore[attr-defined]
+        return version
+
+    @classmethod
+    def params_from_mapping(cls, values: Mapping[str, Any]) -> Any:
+        """Build ``Params`` from already-validated values."""
+        return cls.Params(**values)
+
+
+def _fail(cls: type, message: str) -> None:
+    raise PassDefinitionError(f"pass class {cls.__module__}.{cls.__qualname__}: {message}")
+
+
+def _finalize_pass_class(cls: type[Pass]) -> None:
+    inputs: dict[str, Input] = {}
+    outputs: dict[str, Output] = {}
+    for klass in reversed(cls.__mro__):
+        for key, value in vars(klass).items():
+            if isinstance(value, Input):
+                inputs[key] = value
+                outputs.pop(key, None)
+            elif isinstance(value, Output):
+                outputs[key] = value
+                inputs.pop(key, None)
+    cls.inputs = inputs
+    cls.outputs = outputs
+
+    if inspect.isabstract(cls) or cls.__dict__.get("abstract", False):
+        return
+
+    if not outputs and not getattr(cls, "dynamic_outputs", False):
+        _fail(cls, "declares no outputs; add at least one `name = Output(spec)`")
+    for name, port in {**inputs, **outputs}.items():
+        if not isinstance(port.spec, (BufferSpec, ResourceSpec)):
+            _fail(cls, f"port '{name}' needs a BufferSpec or ResourceSpec, got {port.spec!r}")
+        if name.startswith("_") or not name.isidentifier():
+            _fail(cls, f"port name {name!r} must be a public identifier")
+    for name, port in outputs.items():
+        if not port.spec.is_concrete:
+            _fail(cls, f"output '{name}' has an open spec {port.spec.describe()}; outputs must be concrete")
+
+    # Params: a frozen dataclass of supported types whose defaults are valid.
+    params_cls = cls.Params
+    if not (dataclasses.is_dataclass(params_cls) and isinstance(params_cls, type)):
+        _fail(cls, "Params must be a dataclass (decorate it with @dataclass(frozen=True))")
+    if not params_cls.__dataclass_params__.frozen:  # type: ignore[attr-defined]
+        _fail(cls, "Params must be frozen (@dataclass(frozen=True)) so cache keys cannot drift")
+    try:
+        hints = typing.get_type_hints(params_cls)
+    except Exception as exc:  # noqa: BLE001 - report any failure to resolve annotations
+        _fail(cls, f"cannot resolve Params annotations: {exc}")
+    infos: dict[str, ParamInfo] = {}
+    for f in dataclasses.fields(params_cls):
+        t = hints.get(f.name)
+        if t is None or not _check_param_type(t):
+            _fail(cls, f"parameter '{f.name}' has unsupported type {t!r}; use int, float, bool, str, "
+                       "fixed tuples of those, or Optional of those")
+        if f.default is dataclasses.MISSING:
+            _fail(cls, f"parameter '{f.name}' needs a default")
+        meta = f.metadata or {}
+        info = ParamInfo(
+            name=f.name, type=t, default=f.default, range=meta.get("range"), choices=meta.get("choices"),
+            doc=meta.get("doc", ""), open_range=bool(meta.get("open_range", False)),
+        )
+        _, why = info.check(f.default)
+        if why:
+            _fail(cls, f"default of parameter '{f.name}' is invalid: {why}")
+        if f.name in inputs or f.name in outputs:
+            _fail(cls, f"parameter '{f.name}' has the same name as a port")
+        infos[f.name] = info
+    cls.param_info = infos
+
+    # run() must take exactly the declared inputs, by name.
+    run = cls.__dict__.get("run") or getattr(cls, "run")
+    if run is Pass.run:
+        _fail(cls, "does not implement run()")
+    sig = inspect.signature(run)
+    params = [p for p in sig.parameters.values() if p.name != "self"]
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return
+    names = {p.name for p in params}
+    missing = set(inputs) - names
+    extra = {p.name for p in params if p.default is p.empty} - set(inputs)
+    if missing or extra:
+        parts = []
+        if missing:
+            parts.append(f"run() lacks argument(s) for input(s) {', '.join(sorted(missing))}")
+        if extra:
+            parts.append(f"run() has argument(s) {', '.join(sorted(extra))} that are not declared inputs")
+        _fail(cls, "; ".join(parts))

@@ -1,0 +1,59 @@
+"""``exr``: feed a recorded EXR dump into a graph, so any node can run on recorded inputs."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from ..context import RunContext
+from ..dump import read_dump
+from ..errors import ExrError
+from ..passdef import Output, Pass, param
+from ..registry import register_pass
+
+
+def _resources() -> dict[str, Any]:
+    from ..resources import known_resources
+
+    return known_resources()
+
+
+@register_pass("exr")
+class ExrSourcePass(Pass):
+    """Load a dumped node (``--dump DIR`` writes ``DIR/<node>.exr``) and output its buffers.
+
+    The outputs are the ports recorded in the file, with their exact types, so a graph wires
+    ``"depth": "rec.depth"`` just as it would wire the original node.  Files from other tools
+    are read generically (see :func:`rendergraph.dump.read_dump`).
+    """
+
+    dynamic_outputs: ClassVar[bool] = True
+    is_source: ClassVar[bool] = True
+
+    @dataclass(frozen=True)
+    class Params:
+        path: str = param("", doc="the EXR file; relative paths are relative to the graph file")
+
+    @classmethod
+    def _path(cls, params: Any, context: RunContext | None) -> Any:
+        if not params.path:
+            raise ExrError("parameter 'path' is empty", param="path", hint='set "params": {"path": "dump/gb.exr"}')
+        return (context or RunContext()).resolve_path(params.path)
+
+    @classmethod
+    def resolve_outputs(cls, params: Any, context: Any) -> dict[str, Output]:
+        specs, _, _ = read_dump(cls._path(params, context), _resources())
+        outs = {}
+        for port, spec in specs.items():
+            o = Output(spec, doc="recorded")
+            o.name = port
+            outs[port] = o
+        return outs
+
+    def cache_token(self) -> str:
+        return hashlib.sha256(self._path(self.params, self.context).read_bytes()).hexdigest()
+
+    def run(self) -> dict[str, Any]:
+        _, values, _ = read_dump(self._path(self.params, self.context), _resources())
+        return {port: v for port, v in values.items() if port in self.demanded}
