@@ -157,6 +157,10 @@ class BufferSpec:
         if value.dtype != np.dtype(self.dtype):
             return f"expected dtype {self.dtype}, got {value.dtype}"
         if value.dtype.kind == "f":
+            # Fast path: a finite sum proves every value finite (NaN and Inf propagate); only
+            # when it is not (or overflowed) do we pay for the exact element-wise count.
+            if not self.allow_inf and np.isfinite(np.sum(value)):
+                return None
             if self.allow_inf:
                 bad = int(np.count_nonzero(np.isnan(value) | np.isneginf(value)))
                 what = "NaN or -inf"

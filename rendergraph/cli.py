@@ -55,6 +55,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--channel", help="the channel for --png (default: the first)")
     p = sub.add_parser("schema", help="print or write the JSON Schema of graph files")
     p.add_argument("-o", "--out", metavar="FILE")
+    p.add_argument("--builtin", action="store_true", help="only the built-in passes (as in docs/graph.schema.json)")
     return parser
 
 
@@ -196,9 +197,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from .schema import graph_schema
+    from .schema import builtin_passes, graph_schema
 
-    text = json.dumps(graph_schema(), indent=2) + "\n"
+    text = json.dumps(graph_schema(builtin_passes() if args.builtin else None), indent=2) + "\n"
     if args.out:
         from .atomic import atomic_write
 

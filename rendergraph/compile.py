@@ -179,7 +179,7 @@ def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = Non
                 close = difflib.get_close_matches(ref.node, list(graph.nodes), n=1)
                 raise ConnectionError_(
                     f"input '{port}' is wired to '{ref}', but there is no node '{ref.node}'", **where,
-                    hint=f"did you mean '{close[0]}.{ref.port}'?" if close else f"nodes: {', '.join(graph.nodes)}",
+                    hint=f"did you mean '{close[0]}.{ref.port}'?" if close else f"the nodes are: {', '.join(graph.nodes)}",
                 )
             producer = planned[ref.node]
             if ref.port not in producer.output_specs:
@@ -208,10 +208,9 @@ def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = Non
                                        file=file, node=spec.id, port=port, pass_name=cls.name, hint=hint)
 
     dag = graph.to_networkx()
-    try:
+    cycle = None
+    if not nx.is_directed_acyclic_graph(dag):  # cheap check first; find_cycle only on failure
         cycle = nx.find_cycle(dag)
-    except nx.NetworkXNoCycle:
-        cycle = None
     if cycle:
         path = [u for u, _ in cycle] + [cycle[0][0]]
         raise CycleError(f"the graph has a cycle: {' -> '.join(path)}", file=file, node=path[0],
@@ -225,7 +224,7 @@ def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = Non
         if ref.node not in planned:
             close = difflib.get_close_matches(ref.node, list(planned), n=1)
             raise GraphError(f"requested output '{ref}' names no node '{ref.node}'", file=file,
-                             hint=f"did you mean '{close[0]}.{ref.port}'?" if close else f"nodes: {', '.join(planned)}")
+                             hint=f"did you mean '{close[0]}.{ref.port}'?" if close else f"the nodes are: {', '.join(planned)}")
         if ref.port not in planned[ref.node].output_specs:
             close = difflib.get_close_matches(ref.port, list(planned[ref.node].output_specs), n=1)
             raise GraphError(f"requested output '{ref}': node '{ref.node}' has no output '{ref.port}'", file=file,
@@ -235,16 +234,19 @@ def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = Non
 
     # Pruning: keep what the requested outputs depend on.
     needed: set[str] = set()
-    for ref in requested:
-        needed.add(ref.node)
-        needed |= nx.ancestors(dag, ref.node)
+    stack = [ref.node for ref in requested]
+    while stack:  # one reverse walk from every requested node
+        n = stack.pop()
+        if n not in needed:
+            needed.add(n)
+            stack.extend(dag.predecessors(n))
     want = ", ".join(str(r) for r in requested)
     pruned = {n: f"not needed for the requested outputs ({want})" for n in graph.nodes if n not in needed}
     for n in dag.nodes:
         dag.nodes[n]["pruned"] = n in pruned
 
     # Deterministic order: topological, ties broken by declaration order.
-    sub = dag.subgraph(needed)
+    sub = nx.DiGraph(dag.subgraph(needed))  # a copy: sorting a subgraph *view* is several times slower
     index = {n: i for i, n in enumerate(graph.nodes)}
     order_ids = list(nx.lexicographical_topological_sort(sub, key=lambda n: index[n]))
 

@@ -133,6 +133,7 @@ class Executor:
         self.memory = MemoryCache(memory_cache_bytes)
         self.disk = DiskCache(cache_dir) if cache_dir is not None else None
         self.measure_memory = measure_memory
+        self._plan_cache: tuple[str, Plan] | None = None
 
     def run(
         self,
@@ -159,13 +160,13 @@ class Executor:
         if overrides:
             graph = apply_overrides(graph, overrides)
         context = RunContext(graph_file=graph.source, scene=scene if scene is not None else graph.scene)
-        plan = compile_graph(graph, outputs=outputs, context=context)
+        plan = self._compile(graph, outputs, context)
         if dump_nodes is not None:
             dump_nodes = list(dump_nodes)
             unknown = [n for n in dump_nodes if n not in graph.nodes]
             if unknown:
                 raise RenderGraphError(f"--dump-nodes names unknown node(s) {', '.join(unknown)}",
-                                       file=graph.source, hint=f"nodes: {', '.join(graph.nodes)}")
+                                       file=graph.source, hint=f"the nodes are: {', '.join(graph.nodes)}")
         to_dump = set()
         if dump_dir is not None:
             to_dump = {n.id for n in plan.order} if dump_nodes is None else set(dump_nodes) & {n.id for n in plan.order}
@@ -266,6 +267,21 @@ class Executor:
                          cache_events=list(self.disk.events) if self.disk else [], dumped=dumped)
 
     # -- pieces ------------------------------------------------------------------------------
+
+    def _compile(self, graph: Graph, outputs: Sequence[PortRef | str] | None, context: RunContext) -> Plan:
+        """Compile, reusing the last plan when graph, outputs and context are unchanged.
+
+        Plans of graphs with dynamic-output passes (whose ports depend on a file) are not
+        reused, since the file may have changed.
+        """
+        fingerprint = json.dumps([graph.to_json(), graph.source, [str(o) for o in outputs or ()],
+                                  context.graph_file, context.scene], sort_keys=True, default=str)
+        if self._plan_cache is not None and self._plan_cache[0] == fingerprint:
+            return self._plan_cache[1]
+        plan = compile_graph(graph, outputs=outputs, context=context)
+        if not any(n.pass_cls.dynamic_outputs for n in plan.order):
+            self._plan_cache = (fingerprint, plan)
+        return plan
 
     @staticmethod
     def _token(n: PlannedNode, inst: Any) -> str | None:

@@ -196,7 +196,7 @@ class Graph:
         if node_id not in self.nodes:
             close = difflib.get_close_matches(node_id, list(self.nodes), n=1)
             raise GraphError(f"no node '{node_id}' to set parameter '{name}' on", file=self.source,
-                             hint=f"did you mean '{close[0]}'?" if close else f"nodes: {', '.join(self.nodes)}")
+                             hint=f"did you mean '{close[0]}'?" if close else f"the nodes are: {', '.join(self.nodes)}")
         self.nodes[node_id].params[name] = value
 
     def request(self, *refs: PortRef | str) -> None:

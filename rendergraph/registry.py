@@ -32,10 +32,6 @@ ENTRY_POINT_GROUP = "rendergraph.passes"
 BUILTIN_PASSES: dict[str, str] = {
     "constant": "rendergraph.passes.constant",
     "exr": "rendergraph.passes.exr_source",
-    "gbuffer": "rendergraph.passes.gbuffer",
-    "phong": "rendergraph.passes.phong",
-    "scene": "rendergraph.passes.scene",
-    "tonemap": "rendergraph.passes.tonemap",
 }
 
 _registry: dict[str, type[Pass]] = {}

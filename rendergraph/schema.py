@@ -73,8 +73,16 @@ def _node_schema(cls: type[Pass]) -> dict[str, Any]:
     return node
 
 
+def builtin_passes() -> dict[str, type[Pass]]:
+    """The built-in passes only (what docs/graph.schema.json describes)."""
+    from .registry import BUILTIN_PASSES, get_pass
+
+    return {name: get_pass(name) for name in sorted(BUILTIN_PASSES)}
+
+
 def graph_schema(passes: dict[str, type[Pass]] | None = None) -> dict[str, Any]:
-    """The JSON Schema (draft 2020-12) for graph files naming ``passes`` (default: all registered)."""
+    """The JSON Schema (draft 2020-12) for graph files naming ``passes`` (default: all registered,
+    plugins included)."""
     passes = passes if passes is not None else all_passes()
     defs = {f"pass_{name}": _node_schema(cls) for name, cls in passes.items()}
     return {

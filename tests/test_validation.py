@@ -1,0 +1,132 @@
+"""Bad graphs: each fixture is one mistake; the message must name the place and the fix."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rendergraph import Graph, compile_graph
+from rendergraph.errors import (
+    BufferTypeError,
+    ConnectionError_,
+    CycleError,
+    GraphError,
+    GraphSyntaxError,
+    ParameterError,
+    RenderGraphError,
+    UnknownPassError,
+)
+
+BAD = Path(__file__).parent / "data" / "bad_graphs"
+
+CASES = [
+    ("malformed_json", GraphSyntaxError, ["line 4, column 3", "invalid JSON"]),
+    ("unknown_pass", UnknownPassError, ["node 'a'", "unknown pass 'toy_sourse'", "did you mean 'toy_source'"]),
+    ("unknown_param", ParameterError, ["node 'a' (toy_source)", "unknown parameter 'widht'", "did you mean 'width'"]),
+    ("illtyped_param", ParameterError, ["parameter 'width'", "expected int, got str 'wide'", "default is 8"]),
+    ("out_of_range_param", ParameterError, ["parameter 'width'", "must be >= 1, got 0"]),
+    ("missing_input", ConnectionError_, ["node 'b' (toy_add)", "required input 'a'", "is not connected",
+                                         "\"a\": \"a.out\""]),
+    ("missing_node", ConnectionError_, ["input 'a' is wired to 'scr.out'", "no node 'scr'", "did you mean 'src.out'"]),
+    ("missing_port", ConnectionError_, ["node 'src' (toy_source) has no output 'outt'", "did you mean 'src.out'"]),
+    ("unknown_input_port", ConnectionError_, ["has no input 'c'", "its inputs are: a, b"]),
+    ("type_mismatch", BufferTypeError, ["node 'w' (toy_needs_world)", "input 'normal' expects float32x3 normal/world",
+                                        "got float32x3 normal/view from 'n.normal'"]),
+    ("duplicate_id", GraphError, ["duplicate node id 'a'", "nodes[0] and nodes[1]"]),
+    ("cycle", CycleError, ["cycle: x -> y -> z -> x"]),
+    ("no_outputs", GraphError, ["no outputs requested", "--output"]),
+    ("bad_output_ref", GraphError, ["requested output 'b.out'", "the nodes are: a"]),
+    ("bad_wiring_syntax", GraphError, ["'src'", "not of the form \"node.port\""]),
+    ("unknown_top_key", GraphError, ["unknown key 'nodez'", "did you mean 'nodes'"]),
+    ("unknown_node_key", GraphError, ["unknown key 'param' in nodes[0]", "did you mean 'params'"]),
+    ("wrong_version", GraphError, ["version 7 is not supported"]),
+    ("not_an_object", GraphError, ["must hold a JSON object"]),
+    ("duplicate_key", GraphSyntaxError, ["key 'width' appears twice"]),
+    ("code_as_pass", UnknownPassError, ["unknown pass 'os:system'"]),
+]
+
+
+@pytest.mark.parametrize("name, exc_type, fragments", CASES, ids=[c[0] for c in CASES])
+def test_bad_graph_message(name, exc_type, fragments):
+    path = BAD / f"{name}.json"
+    with pytest.raises(exc_type) as info:
+        compile_graph(Graph.load(path))
+    message = str(info.value)
+    # Every message starts with the file it is about, is one paragraph, and says what to do.
+    assert message.startswith(str(path)), message
+    assert "\n" not in message
+    for fragment in fragments:
+        assert fragment in message, f"{fragment!r} not in {message!r}"
+
+
+def test_every_fixture_is_covered():
+    assert {p.stem for p in BAD.glob("*.json")} == {c[0] for c in CASES}
+
+
+def test_errors_subclass_the_builtin_a_caller_would_catch():
+    assert issubclass(ParameterError, ValueError)
+    assert issubclass(BufferTypeError, TypeError)
+    with pytest.raises(FileNotFoundError):
+        Graph.load(BAD / "does_not_exist.json")
+
+
+def test_errors_carry_their_location():
+    with pytest.raises(BufferTypeError) as info:
+        compile_graph(Graph.load(BAD / "type_mismatch.json"))
+    err = info.value
+    assert (err.node, err.port) == ("w", "normal")
+    assert err.extra["expected"].space == "world" and err.extra["got"].space == "view"
+
+
+def test_a_graph_file_never_imports_code(tmp_path):
+    # A pass name that looks like an import path is just an unknown name: nothing is imported.
+    marker = tmp_path / "pwned"
+    g = Graph.loads('{"version": 1, "nodes": [{"id": "a", "pass": "builtins:exec"}], "outputs": ["a.out"]}')
+    with pytest.raises(UnknownPassError):
+        compile_graph(g)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("name", ["cycle", "type_mismatch", "malformed_json", "missing_input"])
+def test_cli_prints_message_without_traceback_and_exits_2(name, capsys):
+    from rendergraph.cli import main
+
+    path = str(BAD / f"{name}.json")
+    assert main(["validate", path]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rendergraph: error: {path}") and "Traceback" not in err
+    assert main(["--debug", "validate", path]) == 2
+    assert "Traceback" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["malformed_json", "unknown_pass"])
+def test_cli_subprocess_exit_status(name):
+    proc = subprocess.run([sys.executable, "-m", "rendergraph", "run", str(BAD / f"{name}.json")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "rendergraph: error:" in proc.stderr
+
+
+def test_ok_graph_compiles():
+    from toypasses import chain_graph
+
+    plan = compile_graph(chain_graph(2))
+    assert [n.id for n in plan.order] == ["src", "add1", "add2"]
+    assert isinstance(plan, object)
+    assert not plan.pruned
+
+
+def test_set_override_validated():
+    from rendergraph.compile import apply_overrides
+    from toypasses import chain_graph
+
+    g = apply_overrides(chain_graph(1), ["add1.k=200"])
+    with pytest.raises(ParameterError, match="must be <= 100"):
+        compile_graph(g)
+    with pytest.raises(GraphError, match="did you mean 'add1'"):
+        apply_overrides(chain_graph(1), ["addd1.k=2"])
+    with pytest.raises(RenderGraphError, match="NODE.PARAM=VALUE"):
+        apply_overrides(chain_graph(1), ["k=2"])
