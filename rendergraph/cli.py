@@ -42,6 +42,7 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     p = sub.add_parser("passes", help="list the registered passes, or describe one")
     p.add_argument("name", nargs="?", help="a pass name")
+    p.add_argument("--markdown", action="store_true", help="the built-in passes as Markdown (docs/passes.md)")
     p = sub.add_parser("validate", help="check a graph without running it")
     p.add_argument("graph")
     p.add_argument("--output", action="append", default=[], metavar="NODE.PORT")
@@ -137,9 +138,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_passes(args: argparse.Namespace) -> int:
-    from .describe import pass_detail, pass_summary
+    from .describe import pass_detail, pass_summary, passes_markdown
     from .registry import all_passes, get_pass
 
+    if args.markdown:
+        from .schema import builtin_passes
+
+        sys.stdout.write(passes_markdown(builtin_passes()))
+        return 0
     if args.name:
         print(pass_detail(get_pass(args.name)))
         return 0

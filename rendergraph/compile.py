@@ -143,7 +143,7 @@ def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = Non
         RenderGraphError: the first problem found, with file/node/port named.
     """
     file = graph.source
-    context = context or RunContext(graph_file=file, scene=graph.scene)
+    context = context or RunContext(graph_file=file, graph_scene=graph.scene)
     classes: dict[str, type[Pass]] = {}
     planned: dict[str, PlannedNode] = {}
 

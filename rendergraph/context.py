@@ -12,11 +12,24 @@ class RunContext:
 
     Attributes:
         graph_file: the graph's file, or ``None`` for graphs built in Python.
-        scene: the scene to render (``--scene`` or the graph's ``scene``), or ``None``.
+        graph_scene: the graph's own ``scene`` entry, or ``None``.
+        scene_override: ``--scene`` (or ``Executor.run(scene=...)``), or ``None``.
     """
 
     graph_file: str | None = None
-    scene: str | None = None
+    graph_scene: str | None = None
+    scene_override: str | None = None
+
+    def scene_for(self, node_path: str = "") -> str | None:
+        """The scene a ``scene`` node loads: the override, else its own ``path``, else the
+        graph's ``scene``.  Paths from the graph are resolved against its folder; the
+        override is taken as given (relative to the working directory)."""
+        if self.scene_override:
+            return self.scene_override
+        chosen = node_path or self.graph_scene
+        if chosen and not chosen.startswith("builtin:"):
+            return str(self.resolve_path(chosen))
+        return chosen
 
     @property
     def base_dir(self) -> Path:

@@ -57,3 +57,36 @@ def pass_detail(cls: type[Pass]) -> str:
         if info.doc:
             out.append(f"        {info.doc}")
     return "\n".join(out)
+
+
+def passes_markdown(passes: dict[str, type[Pass]]) -> str:
+    """``docs/passes.md``: every pass with its ports, parameters and docstring (cost included)."""
+    out = ["# Built-in passes", "",
+           "Generated from the registry by `rendergraph passes --markdown > docs/passes.md`; a test keeps it current.",
+           "Types read `dtype x channels semantic/space` (see [conventions](conventions.md)); measured costs are in",
+           "[performance.md](performance.md).", ""]
+    for name, cls in passes.items():
+        out += [f"## `{name}`", ""]
+        doc = inspect.cleandoc(cls.__doc__ or "")
+        if doc:
+            out += [doc, ""]
+        if cls.inputs:
+            out += ["| input | type | required | when unconnected | notes |", "| --- | --- | --- | --- | --- |"]
+            for pname, inp in cls.inputs.items():
+                out.append(f"| `{pname}` | {inp.spec.describe()} | {'no' if inp.optional else 'yes'} | "
+                           f"{inp.default if inp.optional else ''} | {inp.doc} |")
+            out.append("")
+        if getattr(cls, "dynamic_outputs", False):
+            out += ["Outputs: the ports recorded in the file, with their recorded types.", ""]
+        if cls.outputs:
+            out += ["| output | type | notes |", "| --- | --- | --- |"]
+            for pname, o in cls.outputs.items():
+                out.append(f"| `{pname}` | {o.spec.describe()} | {o.doc} |")
+            out.append("")
+        if cls.param_info:
+            out += ["| parameter | type | default | range | notes |", "| --- | --- | --- | --- | --- |"]
+            for pname, info in cls.param_info.items():
+                out.append(f"| `{pname}` | {info.type_name} | `{info.default!r}` | {info.describe_range()} | "
+                           f"{info.doc} |")
+            out.append("")
+    return "\n".join(out).rstrip() + "\n"

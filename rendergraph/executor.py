@@ -159,7 +159,7 @@ class Executor:
         t0 = time.perf_counter()
         if overrides:
             graph = apply_overrides(graph, overrides)
-        context = RunContext(graph_file=graph.source, scene=scene if scene is not None else graph.scene)
+        context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene)
         plan = self._compile(graph, outputs, context)
         if dump_nodes is not None:
             dump_nodes = list(dump_nodes)
@@ -275,7 +275,8 @@ class Executor:
         reused, since the file may have changed.
         """
         fingerprint = json.dumps([graph.to_json(), graph.source, [str(o) for o in outputs or ()],
-                                  context.graph_file, context.scene], sort_keys=True, default=str)
+                                  context.graph_file, context.graph_scene, context.scene_override],
+                                 sort_keys=True, default=str)
         if self._plan_cache is not None and self._plan_cache[0] == fingerprint:
             return self._plan_cache[1]
         plan = compile_graph(graph, outputs=outputs, context=context)
