@@ -1,0 +1,49 @@
+"""Default viewpoints and lights for scenes that bring none (a bare glTF file, say)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rendergraph.scene.model import Camera, Light
+
+__all__ = ["frame_bounds", "default_lights", "DEFAULT_SUN_DIRECTION"]
+
+#: The sun of default scenes: from the upper left and slightly in front (travel direction).
+DEFAULT_SUN_DIRECTION = (0.55, -1.0, -0.15)
+
+
+def frame_bounds(bounds: ArrayLike, *, width: int = 512, height: int = 512, fov_y_deg: float = 40.0,
+                 azimuth_deg: float = 25.0, elevation_deg: float = 22.0, fill: float = 0.65) -> Camera:
+    """A three-quarter-view camera that sees all of ``bounds``.
+
+    Args:
+        bounds: ``(2, 3)`` world-space ``[min, max]`` corners.
+        width, height: resolution.
+        fov_y_deg: vertical field of view.
+        azimuth_deg: degrees round the +Y axis from +Z (the front) towards +X.
+        elevation_deg: degrees above the horizontal.
+        fill: how much of the narrower image half-extent the bounding sphere covers, in (0, 1].
+
+    Returns:
+        A camera aimed at the centre of ``bounds`` with near/far planes enclosing it.
+    """
+    b = np.asarray(bounds, dtype=np.float64).reshape(2, 3)
+    centre = b.mean(axis=0)
+    radius = max(float(np.linalg.norm(b[1] - b[0])) / 2.0, 1e-6)
+    half_y = math.radians(fov_y_deg) / 2.0
+    half_x = math.atan(math.tan(half_y) * width / height)
+    distance = max(radius / (fill * math.tan(min(half_x, half_y))), radius * 1.05)
+    a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
+    offset = np.array([math.sin(a) * math.cos(e), math.sin(e), math.cos(a) * math.cos(e)])
+    near = max(distance - 1.5 * radius, distance * 1e-3)
+    far = distance + 1.5 * radius
+    return Camera(centre + distance * offset, centre, (0.0, 1.0, 0.0), fov_y_deg, near, far, width, height)
+
+
+def default_lights() -> tuple[Light, ...]:
+    """A dim white ambient light and a shadow-casting sun (:data:`DEFAULT_SUN_DIRECTION`)."""
+    return (Light("ambient", intensity=0.2, name="ambient"),
+            Light("directional", direction=DEFAULT_SUN_DIRECTION, casts_shadows=True, name="sun"))

@@ -1,0 +1,107 @@
+"""A scene's meshes flattened into one world-space triangle soup, the rasterizer's input."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rendergraph import transforms
+
+__all__ = ["SceneGeometry", "flatten"]
+
+
+@dataclass(frozen=True, eq=False)
+class SceneGeometry:
+    """Every object of a scene in world space, concatenated.  All arrays are read-only.
+
+    Attributes:
+        positions: ``(V, 3) float64`` world-space vertex positions.
+        normals: ``(V, 3) float64`` world-space unit vertex normals (object normals times the
+            inverse transpose of the model matrix, renormalized).
+        uv: ``(V, 2) float64`` texture coordinates; ``(0, 0)`` where the object has none.
+        has_uv: ``(V,) bool``, whether the vertex's object has texture coordinates.
+        faces: ``(F, 3) int32`` indices into the vertex arrays above, counter-clockwise seen
+            from the front in world space (mirrored objects have their winding reversed).
+        face_object: ``(F,) int32`` index into :attr:`Scene.objects` of each face.
+        face_material: ``(F,) int32`` index into :attr:`Scene.materials` of each face.
+        face_has_uv: ``(F,) bool``, ``has_uv`` of the face's vertices.
+        vertex_object: ``(V,) int32`` index into :attr:`Scene.objects` of each vertex.
+        object_names: ``(n_objects,)`` names, so an id buffer can be labelled.
+    """
+
+    positions: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    uv: NDArray[np.float64]
+    has_uv: NDArray[np.bool_]
+    faces: NDArray[np.int32]
+    face_object: NDArray[np.int32]
+    face_material: NDArray[np.int32]
+    face_has_uv: NDArray[np.bool_]
+    vertex_object: NDArray[np.int32]
+    object_names: tuple[str, ...]
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    def bounds(self) -> NDArray[np.float64]:
+        """``(2, 3) float64`` world-space ``[min, max]``; all zeros for an empty scene."""
+        if self.n_vertices == 0:
+            return np.zeros((2, 3))
+        return np.stack([self.positions.min(axis=0), self.positions.max(axis=0)])
+
+    def triangles(self) -> NDArray[np.float64]:
+        """``(F, 3, 3) float64`` world-space corner positions per face."""
+        return self.positions[self.faces]
+
+
+def flatten(objects: Sequence) -> SceneGeometry:
+    """Concatenate :class:`~rendergraph.scene.model.MeshObject` s into a :class:`SceneGeometry`."""
+    pos, nrm, uv, has_uv, faces, f_obj, f_mat, v_obj = [], [], [], [], [], [], [], []
+    offset = 0
+    for i, obj in enumerate(objects):
+        m = obj.transform
+        n_v = len(obj.positions)
+        pos.append(transforms.transform_points(m, obj.positions)[:, :3])
+        nrm.append(transforms.transform_normals(m, obj.normals))
+        uv.append(obj.uv if obj.uv is not None else np.zeros((n_v, 2)))
+        has_uv.append(np.full(n_v, obj.uv is not None))
+        f = obj.faces.astype(np.int64)
+        if np.linalg.det(m[:3, :3]) < 0:
+            f = f[:, [0, 2, 1]]  # a mirror turns counter-clockwise into clockwise
+        faces.append(f + offset)
+        f_obj.append(np.full(len(f), i, dtype=np.int32))
+        f_mat.append(np.full(len(f), obj.material_index, dtype=np.int32))
+        v_obj.append(np.full(n_v, i, dtype=np.int32))
+        offset += n_v
+
+    def cat(parts: list, shape: tuple[int, ...], dtype: type) -> NDArray:
+        a = np.concatenate(parts).astype(dtype, copy=False) if parts else np.zeros(shape, dtype=dtype)
+        a = np.ascontiguousarray(a)
+        a.flags.writeable = False
+        return a
+
+    all_faces = cat(faces, (0, 3), np.int32)
+    all_has_uv = cat(has_uv, (0,), np.bool_)
+    face_has_uv = all_has_uv[all_faces[:, 0]] if len(all_faces) else np.zeros(0, dtype=bool)
+    face_has_uv = np.ascontiguousarray(face_has_uv)
+    face_has_uv.flags.writeable = False
+    return SceneGeometry(
+        positions=cat(pos, (0, 3), np.float64),
+        normals=cat(nrm, (0, 3), np.float64),
+        uv=cat(uv, (0, 2), np.float64),
+        has_uv=all_has_uv,
+        faces=all_faces,
+        face_object=cat(f_obj, (0,), np.int32),
+        face_material=cat(f_mat, (0,), np.int32),
+        face_has_uv=face_has_uv,
+        vertex_object=cat(v_obj, (0,), np.int32),
+        object_names=tuple(o.name for o in objects),
+    )

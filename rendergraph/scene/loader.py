@@ -1,0 +1,571 @@
+"""Scene files: ``rendergraph.scene`` JSON (format in ``docs/scenes.md``), glTF, built-ins.
+
+:func:`load_scene` is the one entry point: ``"builtin:teapot"``, ``"x.json"``, ``"x.gltf"``
+or ``"x.glb"``.  A JSON scene is checked completely before anything is built: unknown keys
+(with a did-you-mean), wrong types, out-of-range values, missing files.  Every error is a
+:class:`~rendergraph.errors.SceneError` whose message names the file and the place in it --
+``camera.fov_y``, ``objects[2] ('lid').transform`` -- and ends with the fix.  Relative
+paths are relative to the scene file's folder.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rendergraph.errors import SceneError, SceneFileNotFoundError
+from rendergraph.scene import placement
+from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
+from rendergraph.scene.model import FALLOFF_MODELS, Camera, Light, Material, MeshObject, Scene, file_sha256
+from rendergraph.scene.primitives import PRIMITIVES, make_primitive
+
+__all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_json"]
+
+FORMAT = "rendergraph.scene"
+VERSION = 1
+
+_TOP_KEYS = ("format", "version", "name", "description", "camera", "lights", "materials", "objects", "gltf")
+_CAMERA_KEYS = ("position", "target", "up", "fov_y", "near", "far", "resolution")
+_LIGHT_KEYS = {
+    "ambient": ("type", "name", "color", "intensity", "casts_shadows"),
+    "directional": ("type", "name", "color", "intensity", "casts_shadows", "direction"),
+    "point": ("type", "name", "color", "intensity", "casts_shadows", "position", "falloff"),
+}
+_MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess", "diffuse_texture", "normal_texture")
+_OBJECT_KEYS = ("name", "mesh", "primitive", "material", "transform")
+_TRANSFORM_KEYS = ("translate", "rotate", "scale", "matrix")
+#: primitive -> its parameters; "teapot" is the Bezier teapot (``resolution`` = patch subdivisions).
+_PRIMITIVE_PARAMS = {name: params for name, (_, params) in PRIMITIVES.items()} | {"teapot": ("resolution",)}
+_MAX_RESOLUTION = 16384
+
+
+def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None) -> Scene:
+    """Load a scene from a JSON scene file, a glTF/GLB file, or ``builtin:NAME``.
+
+    Args:
+        source: ``"builtin:teapot"``, or a path ending in ``.json``, ``.gltf`` or ``.glb``.
+        resolution: ``(width, height)`` overriding the scene's own.
+
+    Raises:
+        SceneFileNotFoundError: the file, or a file it refers to, does not exist.
+        SceneError: anything else wrong with the input (the message says where and how to fix).
+    """
+    text = str(source)
+    if text.startswith(BUILTIN_PREFIX):
+        scene = builtin_scene(text)
+    else:
+        path = Path(text).expanduser()
+        suffix = path.suffix.lower()
+        if suffix == ".json":
+            scene = load_scene_file(path)
+        elif suffix in (".gltf", ".glb"):
+            if not path.is_file():
+                raise SceneFileNotFoundError("scene file not found", file=text, hint="check the path")
+            from rendergraph.scene.gltf import load_gltf_scene
+
+            scene = load_gltf_scene(path, display=text)
+        elif suffix in _MESH_SCENE_SUFFIXES:
+            scene = _mesh_scene(path, text)
+        else:
+            raise SceneError(f"unsupported scene format '{path.suffix or path.name}'", file=text,
+                             hint="use a rendergraph scene .json, a .gltf/.glb file, a mesh file (.obj, .ply, "
+                                  ".stl, .off) or builtin:teapot")
+    if resolution is not None:
+        scene = scene.with_resolution(*resolution)
+    return scene
+
+
+_MESH_SCENE_SUFFIXES = (".obj", ".ply", ".stl", ".off")
+
+
+def _mesh_scene(path: Path, shown: str) -> Scene:
+    """One mesh file as a scene: its materials (or a default), a framing camera, default lights."""
+    from rendergraph.scene.framing import default_lights, frame_bounds
+    from rendergraph.scene.geometry import flatten
+
+    if not path.is_file():
+        raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
+    builder = _Builder(path.parent, None, None)
+    materials: list[Material] = []
+    objects = builder.objects([{"name": path.stem, "mesh": path.name}], materials, {})
+    return Scene(frame_bounds(flatten(objects).bounds()), default_lights(), tuple(objects), tuple(materials),
+                 tuple(builder.files), name=path.stem)
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+def load_scene_file(path: str | Path) -> Scene:
+    """Read a ``rendergraph.scene`` JSON file (see ``docs/scenes.md``)."""
+    p = Path(path)
+    shown = str(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise SceneFileNotFoundError("scene file not found", file=shown, hint="check the path") from None
+    except OSError as exc:
+        raise SceneError(f"cannot read the scene file: {exc}", file=shown) from None
+    try:
+        data = json.loads(raw.decode("utf-8"), object_pairs_hook=_no_duplicates)
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"not UTF-8 text ({exc})", file=shown, hint="save the scene file as UTF-8") from None
+    except json.JSONDecodeError as exc:
+        raise SceneError(f"line {exc.lineno}, column {exc.colno}: invalid JSON: {exc.msg}", file=shown,
+                         hint="fix the syntax there (a missing comma or quote, or a trailing comma, is the usual "
+                              "cause)", line=exc.lineno, column=exc.colno) from None
+    except _DuplicateKey as exc:
+        raise SceneError(f"key '{exc.args[0]}' appears twice in one JSON object", file=shown,
+                         hint="keep one of them") from None
+    return scene_from_json(data, base_dir=p.parent, source=shown, source_sha256=file_sha256(p))
+
+
+def scene_from_json(data: Any, *, base_dir: str | Path = ".", source: str | None = None,
+                    source_sha256: str | None = None) -> Scene:
+    """Build a scene from parsed JSON.
+
+    Args:
+        data: the parsed document.
+        base_dir: folder that relative paths are resolved against.
+        source: the file name, for messages (``None`` for JSON built in code).
+        source_sha256: the scene file's digest, recorded first in ``source_files``.
+    """
+    return _Builder(Path(base_dir), source, source_sha256).build(data)
+
+
+# -- value checks --------------------------------------------------------------------------
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "a boolean", str: "a string", list: "a list", dict: "an object", type(None): "null",
+            int: "a number", float: "a number"}.get(type(value), type(value).__name__)
+
+
+class _Builder:
+    def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None) -> None:
+        self.base_dir = base_dir
+        self.source = source
+        self.files: list[tuple[str, str]] = []
+        if source is not None and source_sha256 is not None:
+            self.files.append((source, source_sha256))
+
+    # errors ---------------------------------------------------------------------------
+
+    def error(self, where: str, message: str, hint: str | None = None) -> SceneError:
+        return SceneError(f"{where}: {message}" if where else message, file=self.source, hint=hint, where=where)
+
+    def keys(self, obj: Any, allowed: Iterable[str], where: str, required: Iterable[str] = ()) -> dict[str, Any]:
+        if not isinstance(obj, dict):
+            raise self.error(where, f"must be a JSON object, got {_type_name(obj)}")
+        allowed = tuple(allowed)
+        for key in obj:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+                raise self.error(where, f"unknown key '{key}'",
+                                 hint=f"did you mean '{close[0]}'?" if close else f"allowed keys: {', '.join(allowed)}")
+        for key in required:
+            if obj.get(key) is None:
+                raise self.error(where, f"missing '{key}'")
+        return obj
+
+    def number(self, value: Any, where: str, *, low: float | None = None, high: float | None = None,
+               low_open: bool = False, high_open: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(where, f"must be a finite number, got {json.dumps(value)}")
+        v = float(value)
+        too_low = low is not None and (v <= low if low_open else v < low)
+        too_high = high is not None and (v >= high if high_open else v > high)
+        if too_low or too_high:
+            lo = "-inf" if low is None else f"{low:g}"
+            hi = "inf" if high is None else f"{high:g}"
+            interval = f"{'(' if low_open or low is None else '['}{lo}, {hi}{')' if high_open or high is None else ']'}"
+            raise self.error(where, f"must be in {interval}, got {value:g}")
+        return v
+
+    def integer(self, value: Any, where: str, *, low: int = 1, high: int = _MAX_RESOLUTION) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(where, f"must be an integer, got {json.dumps(value)}")
+        if not low <= value <= high:
+            raise self.error(where, f"must be in [{low}, {high}], got {value}")
+        return value
+
+    def vector(self, value: Any, n: int, where: str) -> list[float]:
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(where, f"must be a list of {n} numbers, got {json.dumps(value)}")
+        return [self.number(v, f"{where}[{i}]") for i, v in enumerate(value)]
+
+    def colour(self, value: Any, where: str) -> list[float]:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return [self.number(value, where, low=0.0)] * 3
+        if isinstance(value, list) and len(value) == 3:
+            return [self.number(v, f"{where}[{i}]", low=0.0) for i, v in enumerate(value)]
+        raise self.error(where, f"must be [r, g, b] or one grey factor, got {json.dumps(value)}",
+                         hint="colours are linear RGB, each >= 0 (usually <= 1)")
+
+    def boolean(self, value: Any, where: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.error(where, f"must be true or false, got {json.dumps(value)}")
+        return value
+
+    def string(self, value: Any, where: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.error(where, f"must be a non-empty string, got {json.dumps(value)}")
+        return value
+
+    def file(self, value: Any, where: str, what: str) -> Path:
+        rel = self.string(value, where)
+        path = Path(rel).expanduser()
+        path = path if path.is_absolute() else self.base_dir / path
+        if not path.is_file():
+            raise SceneFileNotFoundError(f"{where}: {what} '{rel}' not found (looked for {path})", file=self.source,
+                                         hint="check the path; relative paths are relative to the scene file's folder",
+                                         where=where)
+        return path
+
+    def record(self, paths: Iterable[Path]) -> None:
+        seen = {p for p, _ in self.files}
+        for p in paths:
+            if str(p) not in seen:
+                self.files.append((str(p), file_sha256(p)))
+                seen.add(str(p))
+
+    # sections -------------------------------------------------------------------------
+
+    def build(self, data: Any) -> Scene:
+        if not isinstance(data, dict):
+            raise self.error("", f"a scene file must hold a JSON object, got {_type_name(data)}")
+        fmt = data.get("format")
+        if fmt != FORMAT:
+            hint = ("this is a graph file; pass it as the graph, not the scene" if fmt == "rendergraph.graph"
+                    else f'scene files start with "format": "{FORMAT}", "version": {VERSION}')
+            raise self.error("", "missing 'format'" if fmt is None else f"'format' is {json.dumps(fmt)}, not "
+                             f"\"{FORMAT}\"", hint=hint)
+        version = data.get("version")
+        if version is None:
+            raise self.error("", "missing 'version'", hint=f'add "version": {VERSION}')
+        if isinstance(version, bool) or version != VERSION:
+            raise self.error("", f"scene format version {json.dumps(version)} is not supported (this rendergraph "
+                             f"reads version {VERSION})", hint="upgrade rendergraph or convert the file")
+        self.keys(data, _TOP_KEYS, "the scene")
+        for key in ("name", "description"):
+            if key in data and not isinstance(data[key], str):
+                raise self.error(key, f"must be a string, got {_type_name(data[key])}")
+
+        materials, by_name = self.materials(data.get("materials", []))
+        camera = self.camera(data["camera"]) if data.get("camera") is not None else None
+        lights = self.lights(data.get("lights", []))
+        objects = self.objects(data.get("objects", []), materials, by_name)
+        gltf_camera = None
+        if data.get("gltf") is not None:
+            gltf_camera = self.gltf(data["gltf"], objects, materials)
+        if camera is None:
+            from rendergraph.scene.framing import frame_bounds
+            from rendergraph.scene.geometry import flatten
+
+            bounds = flatten(objects).bounds()
+            camera = gltf_camera(bounds, 512, None) if gltf_camera is not None else frame_bounds(bounds)
+        return Scene(camera, tuple(lights), tuple(objects), tuple(materials), tuple(self.files),
+                     name=data.get("name") or (Path(self.source).stem if self.source else ""))
+
+    def camera(self, obj: Any) -> Camera:
+        self.keys(obj, _CAMERA_KEYS, "camera", required=("position", "target"))
+        position = self.vector(obj["position"], 3, "camera.position")
+        target = self.vector(obj["target"], 3, "camera.target")
+        if position == target:
+            raise self.error("camera", "position and target are the same point", hint="move the target")
+        up = self.vector(obj.get("up", [0.0, 1.0, 0.0]), 3, "camera.up")
+        if not any(up):
+            raise self.error("camera.up", "must not be the zero vector", hint="use [0, 1, 0]")
+        fov = self.number(obj.get("fov_y", 45.0), "camera.fov_y", low=0.0, high=180.0, low_open=True, high_open=True)
+        near = self.number(obj.get("near", 0.1), "camera.near", low=0.0, low_open=True)
+        far = self.number(obj.get("far", 100.0), "camera.far", low=0.0, low_open=True)
+        if near >= far:
+            raise self.error("camera", f"near ({near:g}) must be less than far ({far:g})",
+                             hint="near is the closest visible distance, e.g. 0.1; far the farthest, e.g. 100")
+        res = obj.get("resolution", [512, 512])
+        if not isinstance(res, list) or len(res) != 2:
+            raise self.error("camera.resolution", f"must be [width, height], got {json.dumps(res)}")
+        width = self.integer(res[0], "camera.resolution[0]")
+        height = self.integer(res[1], "camera.resolution[1]")
+        return Camera(position, target, up, fov, near, far, width, height)
+
+    def lights(self, items: Any) -> list[Light]:
+        if not isinstance(items, list):
+            raise self.error("lights", f"must be a list of light objects, got {_type_name(items)}")
+        out = []
+        for i, obj in enumerate(items):
+            where = f"lights[{i}]"
+            if not isinstance(obj, dict):
+                raise self.error(where, f"must be a JSON object, got {_type_name(obj)}")
+            kind = obj.get("type")
+            if not isinstance(kind, str) or kind not in _LIGHT_KEYS:
+                close = difflib.get_close_matches(str(kind), list(_LIGHT_KEYS), n=1, cutoff=0.5)
+                raise self.error(where, "missing 'type'" if kind is None else f"unknown light type {json.dumps(kind)}",
+                                 hint=f"did you mean '{close[0]}'?" if close else
+                                 "use \"ambient\", \"directional\" or \"point\"")
+            name = obj.get("name")
+            if name is not None:
+                where = f"lights[{i}] ('{self.string(name, where + '.name')}')"
+            self.keys(obj, _LIGHT_KEYS[kind], where)
+            args: dict[str, Any] = {
+                "color": self.colour(obj.get("color", 1.0), f"{where}.color"),
+                "intensity": self.number(obj.get("intensity", 1.0), f"{where}.intensity", low=0.0),
+                "casts_shadows": self.boolean(obj.get("casts_shadows", False), f"{where}.casts_shadows"),
+                "name": name or f"{kind}{i}",
+            }
+            if kind == "ambient" and args["casts_shadows"]:
+                raise self.error(where, "an ambient light cannot cast shadows", hint="remove casts_shadows")
+            if kind == "directional":
+                self.keys(obj, _LIGHT_KEYS[kind], where, required=("direction",))
+                direction = self.vector(obj["direction"], 3, f"{where}.direction")
+                if not any(direction):
+                    raise self.error(f"{where}.direction", "must not be the zero vector",
+                                     hint="give the direction the light travels, e.g. [-1, -2, -1] for a sun high "
+                                          "on the right")
+                args["direction"] = direction
+            if kind == "point":
+                self.keys(obj, _LIGHT_KEYS[kind], where, required=("position",))
+                args["position"] = self.vector(obj["position"], 3, f"{where}.position")
+                args["falloff"] = self.falloff(obj.get("falloff", "inverse_square"), f"{where}.falloff")
+            out.append(Light(kind, **args))
+        return out
+
+    def falloff(self, value: Any, where: str) -> tuple[float, float, float]:
+        if isinstance(value, str):
+            if value not in FALLOFF_MODELS:
+                close = difflib.get_close_matches(value, list(FALLOFF_MODELS), n=1, cutoff=0.5)
+                raise self.error(where, f"unknown falloff {json.dumps(value)}",
+                                 hint=f"did you mean '{close[0]}'?" if close else
+                                 f"use one of {', '.join(FALLOFF_MODELS)} or [constant, linear, quadratic]")
+            return FALLOFF_MODELS[value]
+        c, lin, q = self.vector(value, 3, where)
+        if min(c, lin, q) < 0 or max(c, lin, q) == 0:
+            raise self.error(where, f"attenuation [constant, linear, quadratic] must be >= 0 and not all zero, "
+                             f"got {json.dumps(value)}")
+        return (c, lin, q)
+
+    def material(self, obj: Any, where: str, default_name: str | None = None) -> Material:
+        self.keys(obj, _MATERIAL_KEYS, where, required=() if default_name else ("name",))
+        name = self.string(obj["name"], f"{where}.name") if obj.get("name") is not None else default_name
+        args: dict[str, Any] = {}
+        for key in ("ambient", "diffuse", "specular"):
+            if obj.get(key) is not None:
+                args[key] = self.colour(obj[key], f"{where}.{key}")
+        if obj.get("shininess") is not None:
+            args["shininess"] = self.number(obj["shininess"], f"{where}.shininess", low=0.0, low_open=True)
+        for key in ("diffuse_texture", "normal_texture"):
+            if obj.get(key) is not None:
+                path = self.file(obj[key], f"{where}.{key}", "texture")
+                self.record([path])
+                args[key] = path
+        return Material(name, **args)  # type: ignore[arg-type]
+
+    def materials(self, items: Any) -> tuple[list[Material], dict[str, int]]:
+        if not isinstance(items, list):
+            raise self.error("materials", f"must be a list of material objects, got {_type_name(items)}")
+        out: list[Material] = []
+        by_name: dict[str, int] = {}
+        for i, obj in enumerate(items):
+            where = f"materials[{i}]"
+            if isinstance(obj, dict) and isinstance(obj.get("name"), str):
+                where = f"materials[{i}] ('{obj['name']}')"
+            m = self.material(obj, where)
+            if m.name in by_name:
+                first = by_name[m.name]
+                raise self.error(where, f"a material named '{m.name}' is already defined (materials[{first}])",
+                                 hint="give every material a unique name")
+            by_name[m.name] = len(out)
+            out.append(m)
+        return out, by_name
+
+    def transform(self, obj: Any, where: str) -> np.ndarray:
+        self.keys(obj, _TRANSFORM_KEYS, where)
+        if obj.get("matrix") is not None:
+            others = [k for k in obj if k != "matrix" and obj[k] is not None]
+            if others:
+                raise self.error(where, f"give either 'matrix' or translate/rotate/scale, not both (found "
+                                 f"{', '.join(others)})", hint="fold them into the matrix, or drop the matrix")
+            rows = obj["matrix"]
+            if not isinstance(rows, list) or len(rows) != 4:
+                raise self.error(f"{where}.matrix", "must be 4 rows of 4 numbers, [[m00, m01, m02, m03], ...]",
+                                 hint="rows act on column vectors; the translation is the last column")
+            m = np.array([self.vector(r, 4, f"{where}.matrix[{i}]") for i, r in enumerate(rows)])
+            if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
+                raise self.error(f"{where}.matrix", f"must be affine: last row [0, 0, 0, 1], got {m[3].tolist()}",
+                                 hint="is the matrix transposed? the translation belongs in the last column")
+            m[3] = [0.0, 0.0, 0.0, 1.0]
+        else:
+            translate = self.vector(obj.get("translate", [0.0, 0.0, 0.0]), 3, f"{where}.translate")
+            rotate = self.vector(obj.get("rotate", [0.0, 0.0, 0.0]), 3, f"{where}.rotate")
+            scale_value = obj.get("scale", 1.0)
+            if isinstance(scale_value, list):
+                scale: Any = self.vector(scale_value, 3, f"{where}.scale")
+            else:
+                scale = self.number(scale_value, f"{where}.scale")
+            m = placement.compose(translate, rotate, scale)
+        if abs(np.linalg.det(m[:3, :3])) < 1e-12:
+            raise self.error(where, "is singular (a zero scale?)", hint="use non-zero scale factors")
+        return m
+
+    def objects(self, items: Any, materials: list[Material], by_name: dict[str, int]) -> list[MeshObject]:
+        from rendergraph.scene.validate import prepare_mesh
+
+        if not isinstance(items, list):
+            raise self.error("objects", f"must be a list of object objects, got {_type_name(items)}")
+        out: list[MeshObject] = []
+        explicit = {o["name"] for o in items if isinstance(o, dict) and isinstance(o.get("name"), str)}
+        taken: set[str] = set()
+        default_material: list[int] = []
+        for i, obj in enumerate(items):
+            where = f"objects[{i}]"
+            if not isinstance(obj, dict):
+                raise self.error(where, f"must be a JSON object, got {_type_name(obj)}")
+            if obj.get("name") is not None:
+                name = self.string(obj["name"], f"{where}.name")
+                if name in taken:
+                    raise self.error(f"{where} ('{name}')", f"another object is already named '{name}'",
+                                     hint="give every object a unique name")
+                where = f"objects[{i}] ('{name}')"
+            has_mesh, has_prim = obj.get("mesh") is not None, obj.get("primitive") is not None
+            if has_mesh == has_prim:
+                raise self.error(where, "give exactly one of 'mesh' (a file) and 'primitive'" if has_mesh else
+                                 "needs a 'mesh' file or a 'primitive'",
+                                 hint=f"primitives: {', '.join(_PRIMITIVE_PARAMS)}")
+            kind = None
+            if has_prim:
+                kind = obj["primitive"]
+                if not isinstance(kind, str) or kind not in _PRIMITIVE_PARAMS:
+                    close = difflib.get_close_matches(str(kind), list(_PRIMITIVE_PARAMS), n=1, cutoff=0.5)
+                    raise self.error(f"{where}.primitive", f"unknown primitive {json.dumps(kind)}",
+                                     hint=f"did you mean '{close[0]}'?" if close else
+                                     f"primitives: {', '.join(_PRIMITIVE_PARAMS)}")
+            self.keys(obj, _OBJECT_KEYS + (_PRIMITIVE_PARAMS[kind] if kind else ()), where)
+            transform = self.transform(obj["transform"], f"{where}.transform") if obj.get(
+                "transform") is not None else np.eye(4)
+            base = obj.get("name") or (Path(obj["mesh"]).stem if has_mesh and isinstance(obj["mesh"], str) else kind)
+            name = obj.get("name") or _fresh(str(base), taken | explicit)
+
+            material_index: int | None = None
+            ref = obj.get("material")
+            if isinstance(ref, str):
+                if ref not in by_name:
+                    close = difflib.get_close_matches(ref, list(by_name), n=1, cutoff=0.5)
+                    raise self.error(f"{where}.material", f"material '{ref}' is not defined",
+                                     hint=f"did you mean '{close[0]}'?" if close else
+                                     "define it in \"materials\" or give the material inline as an object")
+                material_index = by_name[ref]
+            elif isinstance(ref, dict):
+                m = self.material(ref, f"{where}.material", default_name=_fresh(name, set(by_name)))
+                if m.name in by_name:
+                    raise self.error(f"{where}.material", f"a material named '{m.name}' is already defined",
+                                     hint="refer to it by name instead, or rename this one")
+                by_name[m.name] = len(materials)
+                material_index = len(materials)
+                materials.append(m)
+            elif ref is not None:
+                raise self.error(f"{where}.material", f"must be a material name or an inline material object, got "
+                                 f"{_type_name(ref)}")
+
+            def default() -> int:
+                if not default_material:
+                    default_material.append(len(materials))
+                    materials.append(Material(_fresh("default", set(by_name))))
+                    by_name[materials[-1].name] = default_material[0]
+                return default_material[0]
+
+            if has_prim:
+                params = {k: obj[k] for k in _PRIMITIVE_PARAMS[kind] if obj.get(k) is not None}
+                for key, value in params.items():
+                    if key in ("caps", "cap"):
+                        self.boolean(value, f"{where}.{key}")
+                    elif key in ("subdivisions", "segments", "rings", "resolution"):
+                        self.integer(value, f"{where}.{key}", high=4096)
+                    elif not isinstance(value, list):
+                        self.number(value, f"{where}.{key}")
+                try:
+                    mesh = make_primitive(kind, **params)
+                except SceneError as exc:
+                    raise self.error(where, str(exc)) from None
+                except (TypeError, ValueError) as exc:
+                    takes = ", ".join(_PRIMITIVE_PARAMS[kind]) or "no parameters"
+                    raise self.error(where, f"bad primitive parameters: {exc}", hint=f"{kind} takes {takes}") from None
+                index = default() if material_index is None else material_index
+                out.append(MeshObject(name, mesh.positions, mesh.faces, mesh.normals, mesh.uv, transform, index,
+                                      self.source))
+                taken.add(name)
+                continue
+
+            from rendergraph.scene.meshfile import read_mesh_file
+
+            path = self.file(obj["mesh"], f"{where}.mesh", "mesh file")
+            shown = str(path)
+            mesh_file = read_mesh_file(path, display=shown)
+            self.record(mesh_file.files)
+            multi = len(mesh_file.parts) > 1
+            for part in mesh_file.parts:
+                part_name = f"{name}/{part.name}" if multi else name
+                if material_index is not None:
+                    index = material_index
+                elif part.material is not None:
+                    key = f"{path.stem}:{part.material}"
+                    if key not in by_name:
+                        src = mesh_file.materials[part.material]
+                        by_name[key] = len(materials)
+                        materials.append(Material(key, src.ambient, src.diffuse, src.specular, src.shininess,
+                                                  src.diffuse_texture, src.normal_texture))
+                    index = by_name[key]
+                else:
+                    index = default()
+                m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=part_name, file=shown)
+                out.append(MeshObject(part_name, m.positions, m.faces, m.normals, m.uv, transform @ part.transform,
+                                      index, shown))
+                taken.add(part_name)
+        return out
+
+    def gltf(self, value: Any, objects: list[MeshObject], materials: list[Material]) -> Any:
+        from rendergraph.scene.gltf import read_gltf
+
+        path = self.file(value, "gltf", "glTF file")
+        if path.suffix.lower() not in (".gltf", ".glb"):
+            raise self.error("gltf", f"'{value}' is not a .gltf or .glb file",
+                             hint="other mesh files go in \"objects\" as {\"mesh\": ...}")
+        content = read_gltf(path, display=str(path), material_offset=len(materials))
+        self.record(content.files)
+        taken = {o.name for o in objects}
+        names = {m.name for m in materials}
+        for m in content.materials:
+            new = _fresh(m.name, names)
+            names.add(new)
+            materials.append(Material(new, m.ambient, m.diffuse, m.specular, m.shininess, m.diffuse_texture,
+                                      m.normal_texture))
+        for o in content.objects:
+            new = _fresh(o.name, taken)
+            taken.add(new)
+            objects.append(MeshObject(new, o.positions, o.faces, o.normals, o.uv, o.transform, o.material_index,
+                                      o.source))
+        return content.camera
+
+
+def _fresh(base: str, taken: set[str]) -> str:
+    """``base``, or ``base.2``, ``base.3``, ... whichever is not taken."""
+    if base not in taken:
+        return base
+    k = 2
+    while f"{base}.{k}" in taken:
+        k += 1
+    return f"{base}.{k}"

@@ -1,0 +1,285 @@
+"""Reading mesh files through trimesh: OBJ (with MTL), glTF/GLB, PLY, STL, OFF.
+
+Files are loaded with ``process=False`` so trimesh neither merges vertices nor drops the
+file's normals and uv.  For OBJ that means one vertex per distinct ``v/vt/vn`` triple, which
+is what a rasterizer wants (a vertex has one normal and one uv).  A file may hold several
+parts -- one per ``usemtl`` in OBJ, one per node in glTF -- each with its own material and
+node transform.
+
+Nothing here repairs anything: :func:`read_mesh_file` returns raw arrays and
+:func:`rendergraph.scene.validate.prepare_mesh` checks them.  Every file referred to must
+exist: a missing MTL or texture is an error naming the file that refers to it.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rendergraph.errors import SceneError, SceneFileNotFoundError
+from rendergraph.scene.model import Material
+
+__all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "read_mesh_file", "read_mtl"]
+
+#: Suffix -> trimesh file type.
+MESH_FORMATS: dict[str, str] = {".obj": "obj", ".gltf": "gltf", ".glb": "glb", ".ply": "ply", ".stl": "stl",
+                                ".off": "off"}
+
+
+@dataclass
+class MeshPart:
+    """One triangle mesh of a file, before checking.
+
+    Attributes:
+        name: the part's name in the file (OBJ material group, glTF node), or the file stem.
+        positions: ``(V, 3) float64`` in the part's own space.
+        faces: ``(F, 3) int64``.
+        normals: ``(V, 3) float64`` from the file, or ``None`` when it has none.
+        uv: ``(V, 2) float64`` from the file (bottom-left origin), or ``None``.
+        transform: ``(4, 4) float64`` the part's node transform within the file (identity
+            except for glTF).
+        material: key into :attr:`MeshFile.materials`, or ``None``.
+    """
+
+    name: str
+    positions: NDArray[np.float64]
+    faces: NDArray[np.int64]
+    normals: NDArray[np.float64] | None
+    uv: NDArray[np.float64] | None
+    transform: NDArray[np.float64]
+    material: str | None = None
+
+
+@dataclass
+class MeshFile:
+    """What one mesh file holds.
+
+    Attributes:
+        path: the file.
+        parts: its triangle meshes, at least one.
+        materials: Phong materials it defines (MTL, glTF), by name.
+        files: every file read, the mesh first (for content keys).
+        trimesh_scene: trimesh's scene graph (glTF cameras are read from it).
+    """
+
+    path: Path
+    parts: list[MeshPart]
+    materials: dict[str, Material] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+    trimesh_scene: Any = None
+
+
+def _trimesh() -> Any:
+    try:
+        import trimesh
+    except ImportError:  # pragma: no cover - trimesh is a dependency
+        raise SceneError("reading mesh files needs trimesh", hint="pip install 'trimesh>=4'") from None
+    return trimesh
+
+
+def read_mesh_file(path: str | Path, *, display: str | None = None) -> MeshFile:
+    """Read every triangle mesh in ``path``.
+
+    Args:
+        path: the mesh file; its suffix picks the format (:data:`MESH_FORMATS`).
+        display: how to name the file in messages (defaults to ``str(path)``).
+
+    Raises:
+        SceneFileNotFoundError: the file, an MTL it names, or a texture is missing.
+        SceneError: unsupported format, a file trimesh cannot parse, or no triangles in it.
+    """
+    p = Path(path)
+    shown = display or str(path)
+    suffix = p.suffix.lower()
+    if suffix not in MESH_FORMATS:
+        raise SceneError(f"unsupported mesh format '{p.suffix or p.name}'", file=shown,
+                         hint=f"use one of {', '.join(MESH_FORMATS)} (convert other formats, e.g. with Blender)")
+    if not p.is_file():
+        raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
+    files = [p]
+    materials: dict[str, Material] = {}
+    if suffix == ".obj":
+        for mtl in _mtllibs(p, shown):
+            files.append(mtl)
+            mats, textures = read_mtl(mtl)
+            materials.update(mats)
+            files.extend(textures)
+    node_order: dict[str, int] = {}
+    if suffix in (".gltf", ".glb"):
+        from rendergraph.scene.gltf import gltf_dependencies, read_gltf_json
+
+        files.extend(gltf_dependencies(p, shown))
+        nodes = read_gltf_json(p, shown).get("nodes", []) or []
+        node_order = {n.get("name"): i for i, n in reversed(list(enumerate(nodes))) if isinstance(n, dict)}
+
+    tm = _trimesh()
+    # trimesh logs (rather than raises) on some malformed input; its messages are not ours.
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        scene = tm.load_scene(str(p), file_type=MESH_FORMATS[suffix], process=False)
+    except IndexError as exc:
+        raise _index_error(p, shown, exc) from None
+    except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad input
+        raise SceneError(f"cannot parse the file ({type(exc).__name__}: {exc})", file=shown,
+                         hint="check that it really is a valid file of that format; re-export it") from None
+    finally:
+        log.setLevel(level)
+
+    parts = []
+    # File order (glTF node order), not trimesh's graph order, so object order is predictable.
+    for node in sorted(scene.graph.nodes_geometry, key=lambda n: (node_order.get(n, len(node_order)), str(n))):
+        transform, geom_name = scene.graph[node]
+        geom = scene.geometry[geom_name]
+        if not hasattr(geom, "faces") or len(geom.faces) == 0:
+            continue  # points and lines are not rendered
+        parts.append(_part(geom, str(node), np.asarray(transform, dtype=np.float64), materials))
+    if not parts:
+        kinds = sorted({type(g).__name__ for g in scene.geometry.values()})
+        what = f"only {', '.join(kinds)}" if kinds else "nothing trimesh could read"
+        raise SceneError(f"the mesh is empty: no triangles in the file ({what})", file=shown,
+                         hint="check that it holds a triangle mesh, not only points or lines")
+    if len(parts) == 1:
+        parts[0].name = p.stem
+    return MeshFile(p, parts, materials, files, scene)
+
+
+def _part(geom: Any, node: str, transform: NDArray[np.float64], materials: dict[str, Material]) -> MeshPart:
+    normals = None
+    if "vertex_normals" in geom._cache:  # only the file's own normals are cached after process=False
+        normals = np.asarray(geom.vertex_normals, dtype=np.float64)
+    uv = None
+    visual = getattr(geom, "visual", None)
+    material_name = None
+    if visual is not None and getattr(visual, "kind", None) == "texture":
+        if visual.uv is not None and len(visual.uv) == len(geom.vertices):
+            uv = np.asarray(visual.uv, dtype=np.float64)
+        mat = getattr(visual, "material", None)
+        name = getattr(mat, "name", None) if mat is not None else None
+        if name and name not in materials:
+            converted = _from_trimesh_material(name, mat)
+            if converted is not None:
+                materials[name] = converted
+        # An OBJ without MTL gets trimesh's placeholder "material_0": no material of ours.
+        material_name = name if name in materials else None
+    return MeshPart(node, np.asarray(geom.vertices, dtype=np.float64), np.asarray(geom.faces, dtype=np.int64),
+                    normals, uv, transform, material_name)
+
+
+def _from_trimesh_material(name: str, mat: Any) -> Material | None:
+    """A glTF PBR material approximated as Phong (base colour -> diffuse; roughness -> shininess)."""
+    base = getattr(mat, "baseColorFactor", None)
+    if base is None:
+        return None
+    rgb = np.asarray(base, dtype=np.float64)[:3]
+    if rgb.max() > 1.0:  # trimesh stores uint8 factors
+        rgb = rgb / 255.0
+    metallic = float(getattr(mat, "metallicFactor", None) or 0.0)
+    rough = getattr(mat, "roughnessFactor", None)
+    rough = 1.0 if rough is None else float(rough)
+    specular = 0.04 * (1.0 - metallic) + rgb * metallic
+    shininess = float(np.clip(2.0 / max(rough, 0.05) ** 4 - 2.0, 1.0, 1000.0))
+    return Material(name, diffuse=rgb * (1.0 - metallic), specular=specular, shininess=shininess)
+
+
+def _mtllibs(obj: Path, shown: str) -> list[Path]:
+    text = obj.read_text(encoding="utf-8", errors="replace")
+    out = []
+    for match in re.finditer(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
+        mtl = obj.parent / match.group(1)
+        if not mtl.is_file():
+            raise SceneFileNotFoundError(
+                f"material library '{match.group(1)}' not found (looked in {obj.parent})", file=shown,
+                hint="copy the .mtl file next to the OBJ or remove the mtllib line")
+        out.append(mtl)
+    return out
+
+
+def read_mtl(path: Path) -> tuple[dict[str, Material], list[Path]]:
+    """Phong materials of an MTL file, and the texture files they use.
+
+    Reads ``newmtl``, ``Ka``, ``Kd``, ``Ks``, ``Ns``, ``map_Kd`` and ``map_Bump`` / ``bump`` /
+    ``norm`` (taken as a tangent-space normal map); other statements are ignored.
+
+    Raises:
+        SceneFileNotFoundError: a texture it names does not exist.
+    """
+    materials: dict[str, Material] = {}
+    textures: list[Path] = []
+    current: dict[str, Any] | None = None
+
+    def close() -> None:
+        if current is not None:
+            try:
+                materials[current["name"]] = Material(**current)
+            except SceneError as exc:
+                raise SceneError(str(exc), file=str(path), hint="fix the material's values") from None
+
+    for lineno, raw in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+        words = raw.split("#", 1)[0].split()
+        if not words:
+            continue
+        key, args = words[0].lower(), words[1:]
+        if key == "newmtl":
+            close()
+            current = {"name": " ".join(args) or f"material{len(materials)}"}
+            continue
+        if current is None:
+            continue
+        if key in ("ka", "kd", "ks", "ns") and args:
+            try:
+                values = [float(a) for a in args[:3]]
+            except ValueError:
+                raise SceneError(f"line {lineno}: cannot read {raw.strip()!r}", file=str(path),
+                                 hint="colours are three numbers, Ns one number") from None
+            if key == "ns":
+                current["shininess"] = max(values[0], 1e-3)
+            else:
+                current[{"ka": "ambient", "kd": "diffuse", "ks": "specular"}[key]] = (
+                    values if len(values) == 3 else values[0])
+        elif key in ("map_kd", "map_bump", "bump", "norm") and args:
+            texture = path.parent / args[-1]  # options such as "-bm 1.0" come first
+            if not texture.is_file():
+                raise SceneFileNotFoundError(
+                    f"line {lineno}: material '{current['name']}': texture '{args[-1]}' not found "
+                    f"(looked in {path.parent})", file=str(path), hint="add the image or remove the line")
+            textures.append(texture)
+            current["diffuse_texture" if key == "map_kd" else "normal_texture"] = texture
+    close()
+    return materials, textures
+
+
+def _index_error(p: Path, shown: str, exc: IndexError) -> SceneError:
+    """Locate the OBJ face that trimesh choked on; other formats report trimesh's message."""
+    if p.suffix.lower() == ".obj":
+        counts = {"v": 0, "vt": 0, "vn": 0}
+        kinds = ("v", "vt", "vn")
+        with open(p, encoding="utf-8", errors="replace") as fh:
+            for lineno, line in enumerate(fh, 1):
+                words = line.split()
+                if not words:
+                    continue
+                if words[0] in counts:
+                    counts[words[0]] += 1
+                elif words[0] == "f":
+                    for corner in words[1:]:
+                        for kind, ref in zip(kinds, corner.split("/")):
+                            if not ref:
+                                continue
+                            try:
+                                i = int(ref)
+                            except ValueError:
+                                continue
+                            if i == 0 or i > counts[kind] or -i > counts[kind]:
+                                return SceneError(
+                                    f"line {lineno}: face index out of range: {kind} index {i}, but only "
+                                    f"{counts[kind]} '{kind}' lines come before it", file=shown,
+                                    hint="OBJ indices start at 1 and may only refer to earlier lines; re-export it")
+    return SceneError(f"face index out of range ({exc})", file=shown, hint="re-export the file")

@@ -1,0 +1,543 @@
+"""What a scene is: camera, lights, Phong materials and triangle meshes, as frozen dataclasses.
+
+Spaces follow :mod:`rendergraph.transforms`: world space is right-handed and +Y up; a mesh's
+positions are in its own *object* space and its ``transform`` maps them to world space.
+Colours are linear RGB.  Every array is ``float64`` (``int32`` for indices) and read-only; a
+dataclass never changes after construction -- derive a new one with ``with_*`` or
+:func:`dataclasses.replace`.  Equality is identity: compare scenes with
+:meth:`Scene.content_key`.
+
+Construct meshes from raw arrays with :meth:`MeshObject.from_arrays`, which checks and
+repairs them (:mod:`rendergraph.scene.validate`); the plain constructor only checks shapes
+and insists on finite, unit normals.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rendergraph import transforms
+from rendergraph.errors import SceneError
+
+if TYPE_CHECKING:
+    from rendergraph.scene.geometry import SceneGeometry
+
+__all__ = ["Camera", "Light", "Material", "MeshObject", "Scene", "LightKind", "FALLOFF_MODELS", "file_sha256"]
+
+LightKind = Literal["ambient", "directional", "point"]
+
+#: Named point-light falloffs as ``(constant, linear, quadratic)`` attenuation coefficients.
+FALLOFF_MODELS: dict[str, tuple[float, float, float]] = {
+    "none": (1.0, 0.0, 0.0),
+    "linear": (0.0, 1.0, 0.0),
+    "inverse_square": (0.0, 0.0, 1.0),
+}
+
+
+def _vec(value: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
+    """A read-only finite float64 vector of length ``n`` (a scalar is broadcast)."""
+    try:
+        a = np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)))
+    except (TypeError, ValueError):
+        raise SceneError(f"{what} must be {n} numbers, got {value!r}") from None
+    if not np.isfinite(a).all():
+        raise SceneError(f"{what} must be finite, got {a.tolist()}")
+    a.flags.writeable = False
+    return a
+
+
+def _frozen(a: NDArray[Any]) -> NDArray[Any]:
+    """``a`` read-only; a writeable array is copied first so the caller's array stays theirs."""
+    if a.flags.writeable or not a.flags.c_contiguous:
+        a = np.array(a, order="C")
+        a.flags.writeable = False
+    return a
+
+
+def _set(obj: object, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)
+
+
+def _colour(value: ArrayLike, what: str) -> NDArray[np.float64]:
+    c = _vec(value, 3, what)
+    if (c < 0).any():
+        raise SceneError(f"{what} must be non-negative, got {c.tolist()}")
+    return c
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """A perspective pinhole camera.
+
+    Attributes:
+        position: ``(3,) float64`` world-space eye point.
+        target: ``(3,) float64`` world-space point looked at (not equal to ``position``).
+        up: ``(3,) float64`` approximate world up; need not be unit or orthogonal.
+        fov_y_deg: vertical field of view in degrees, in ``(0, 180)``.
+        near, far: view-depth clip distances, ``0 < near < far < inf``.
+        width, height: image resolution in pixels, ``>= 1``.
+    """
+
+    position: NDArray[np.float64]
+    target: NDArray[np.float64]
+    up: NDArray[np.float64] = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
+    fov_y_deg: float = 45.0
+    near: float = 0.1
+    far: float = 100.0
+    width: int = 512
+    height: int = 512
+
+    def __post_init__(self) -> None:
+        for name in ("position", "target", "up"):
+            _set(self, name, _vec(getattr(self, name), 3, f"camera {name}"))
+        if np.linalg.norm(self.target - self.position) == 0:
+            raise SceneError("camera position and target are the same point", hint="move the target")
+        if np.linalg.norm(self.up) == 0:
+            raise SceneError("camera up is the zero vector", hint="use [0, 1, 0]")
+        fov, near, far = float(self.fov_y_deg), float(self.near), float(self.far)
+        if not 0.0 < fov < 180.0:
+            raise SceneError(f"camera fov_y must be in (0, 180) degrees, got {fov:g}", hint="try 45")
+        if not (0.0 < near < far and math.isfinite(far)):
+            raise SceneError(f"camera needs 0 < near < far < inf, got near={near:g}, far={far:g}",
+                             hint="e.g. near 0.1, far 100")
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise SceneError(f"camera {name} must be a positive integer, got {v!r}")
+        _set(self, "fov_y_deg", fov)
+        _set(self, "near", near)
+        _set(self, "far", far)
+        _set(self, "width", int(self.width))
+        _set(self, "height", int(self.height))
+
+    @property
+    def aspect(self) -> float:
+        """``width / height``."""
+        return self.width / self.height
+
+    @property
+    def forward(self) -> NDArray[np.float64]:
+        """``(3,)`` unit world-space viewing direction (towards the target)."""
+        d = self.target - self.position
+        return d / np.linalg.norm(d)
+
+    def view_matrix(self) -> NDArray[np.float64]:
+        """``(4, 4)`` world-to-view matrix (:func:`rendergraph.transforms.look_at`)."""
+        return transforms.look_at(self.position, self.target, self.up)
+
+    def projection_matrix(self) -> NDArray[np.float64]:
+        """``(4, 4)`` view-to-clip OpenGL perspective with this camera's aspect."""
+        return transforms.perspective(self.fov_y_deg, self.aspect, self.near, self.far)
+
+    def world_to_clip(self) -> NDArray[np.float64]:
+        """``projection_matrix() @ view_matrix()``."""
+        return self.projection_matrix() @ self.view_matrix()
+
+    def with_resolution(self, width: int, height: int) -> Camera:
+        """The same camera rendering ``width x height`` pixels (the vertical fov is kept)."""
+        return dataclasses.replace(self, width=width, height=height)
+
+    def describe(self) -> dict[str, Any]:
+        """Canonical JSON-able description (used by :meth:`Scene.content_key`)."""
+        return {"position": self.position.tolist(), "target": self.target.tolist(), "up": self.up.tolist(),
+                "fov_y": self.fov_y_deg, "near": self.near, "far": self.far,
+                "resolution": [self.width, self.height]}
+
+
+@dataclass(frozen=True, eq=False)
+class Light:
+    """One light of the Phong model.
+
+    Attributes:
+        kind: ``"ambient"`` (uniform, no position or direction), ``"directional"`` (a sun) or
+            ``"point"``.
+        color: ``(3,) float64`` linear RGB, non-negative; the light's radiance is
+            ``color * intensity``.
+        intensity: scalar multiplier, ``>= 0``.
+        direction: ``(3,) float64`` unit world-space direction **the light travels**, from the
+            light towards the scene (a sun overhead has ``(0, -1, 0)``); the vector towards the
+            light, ``L`` in the Phong model, is ``-direction``.  Directional lights only,
+            ``None`` otherwise.
+        position: ``(3,) float64`` world-space position of a point light, ``None`` otherwise.
+        falloff: point-light attenuation coefficients ``(constant, linear, quadratic)``; the
+            light reaching distance ``d`` is scaled by ``1 / (c + l*d + q*d**2)``
+            (:meth:`attenuation`).  ``(1, 0, 0)`` is no falloff, ``(0, 0, 1)`` physical
+            inverse-square.  Non-negative, not all zero.  Ignored for other kinds.
+        casts_shadows: whether shadow passes render a map for it (never for ambient lights).
+        name: for messages and per-light outputs; may be empty.
+    """
+
+    kind: LightKind
+    color: NDArray[np.float64] = field(default_factory=lambda: np.ones(3))
+    intensity: float = 1.0
+    direction: NDArray[np.float64] | None = None
+    position: NDArray[np.float64] | None = None
+    falloff: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    casts_shadows: bool = False
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        label = f"light '{self.name}'" if self.name else f"{self.kind} light"
+        if self.kind not in ("ambient", "directional", "point"):
+            raise SceneError(f"{label}: kind must be 'ambient', 'directional' or 'point', got {self.kind!r}")
+        _set(self, "color", _colour(self.color, f"{label} color"))
+        intensity = float(self.intensity)
+        if not (math.isfinite(intensity) and intensity >= 0):
+            raise SceneError(f"{label}: intensity must be a finite number >= 0, got {self.intensity!r}")
+        _set(self, "intensity", intensity)
+        if self.kind == "directional":
+            if self.direction is None:
+                raise SceneError(f"{label}: a directional light needs a direction", hint="e.g. [-1, -2, -1]")
+            d = _vec(self.direction, 3, f"{label} direction")
+            n = float(np.linalg.norm(d))
+            if n == 0:
+                raise SceneError(f"{label}: direction is the zero vector", hint="give the way the light travels")
+            d = d / n
+            d.flags.writeable = False
+            _set(self, "direction", d)
+        elif self.direction is not None:
+            raise SceneError(f"{label}: only directional lights have a direction")
+        if self.kind == "point":
+            if self.position is None:
+                raise SceneError(f"{label}: a point light needs a position")
+            _set(self, "position", _vec(self.position, 3, f"{label} position"))
+        elif self.position is not None:
+            raise SceneError(f"{label}: only point lights have a position")
+        falloff = tuple(float(x) for x in _vec(self.falloff, 3, f"{label} falloff"))
+        if min(falloff) < 0 or max(falloff) == 0:
+            raise SceneError(f"{label}: falloff (constant, linear, quadratic) must be >= 0 and not all zero, "
+                             f"got {list(falloff)}")
+        _set(self, "falloff", falloff)
+        if self.kind == "ambient" and self.casts_shadows:
+            raise SceneError(f"{label}: ambient light cannot cast shadows", hint="set casts_shadows to false")
+        _set(self, "casts_shadows", bool(self.casts_shadows))
+        _set(self, "name", str(self.name))
+
+    @property
+    def radiance(self) -> NDArray[np.float64]:
+        """``(3,) float64``: ``color * intensity``."""
+        return self.color * self.intensity
+
+    def attenuation(self, distance: ArrayLike) -> NDArray[np.float64]:
+        """``1 / (c + l*d + q*d**2)`` for a point light (1 for other kinds); same shape as ``distance``.
+
+        Inverse-square is infinite at ``d = 0``; shading code should clamp ``d`` to a small
+        positive minimum.
+        """
+        d = np.asarray(distance, dtype=np.float64)
+        if self.kind != "point":
+            return np.ones_like(d)
+        c, lin, q = self.falloff
+        with np.errstate(divide="ignore"):
+            return 1.0 / (c + lin * d + q * d * d)
+
+    def describe(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"type": self.kind, "name": self.name, "color": self.color.tolist(),
+                             "intensity": self.intensity, "casts_shadows": self.casts_shadows}
+        if self.direction is not None:
+            d["direction"] = self.direction.tolist()
+        if self.position is not None:
+            d["position"] = self.position.tolist()
+            d["falloff"] = list(self.falloff)
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class Material:
+    """A Phong material.
+
+    Attributes:
+        name: unique within a scene.
+        ambient: ``(3,) float64`` ambient reflectance; ``None`` at construction means "same as
+            diffuse".
+        diffuse: ``(3,) float64`` diffuse reflectance (albedo); multiplied by the diffuse
+            texture where there is one.
+        specular: ``(3,) float64`` specular reflectance.
+        shininess: Phong exponent, ``> 0`` (about 1 = rough, 100+ = glossy).
+        diffuse_texture: image file, or ``None``.
+        normal_texture: tangent-space normal map file, or ``None``.
+
+    A colour may be given as a scalar factor (grey): ``diffuse=0.8`` is ``(0.8, 0.8, 0.8)``.
+    """
+
+    name: str
+    ambient: NDArray[np.float64] | None = None
+    diffuse: NDArray[np.float64] = field(default_factory=lambda: np.full(3, 0.8))
+    specular: NDArray[np.float64] = field(default_factory=lambda: np.full(3, 0.2))
+    shininess: float = 32.0
+    diffuse_texture: Path | None = None
+    normal_texture: Path | None = None
+
+    def __post_init__(self) -> None:
+        label = f"material '{self.name}'"
+        _set(self, "diffuse", _colour(self.diffuse, f"{label} diffuse"))
+        _set(self, "ambient", self.diffuse if self.ambient is None else _colour(self.ambient, f"{label} ambient"))
+        _set(self, "specular", _colour(self.specular, f"{label} specular"))
+        shininess = float(self.shininess)
+        if not (math.isfinite(shininess) and shininess > 0):
+            raise SceneError(f"{label}: shininess must be a finite number > 0, got {self.shininess!r}",
+                             hint="try 32")
+        _set(self, "shininess", shininess)
+        for name in ("diffuse_texture", "normal_texture"):
+            v = getattr(self, name)
+            if v is not None:
+                _set(self, name, Path(v))
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "ambient": self.ambient.tolist(), "diffuse": self.diffuse.tolist(),
+                "specular": self.specular.tolist(), "shininess": self.shininess,
+                "diffuse_texture": _file_token(self.diffuse_texture),
+                "normal_texture": _file_token(self.normal_texture)}
+
+
+@dataclass(frozen=True, eq=False)
+class MeshObject:
+    """One triangle mesh placed in the world.
+
+    Attributes:
+        name: unique within a scene.
+        positions: ``(V, 3) float64`` object-space vertex positions, finite.
+        faces: ``(F, 3) int32`` vertex indices, counter-clockwise seen from the front.
+        normals: ``(V, 3) float64`` object-space unit vertex normals.
+        uv: ``(V, 2) float64`` texture coordinates (origin bottom-left, as in OBJ/glTF after
+            flipping), or ``None``.
+        transform: ``(4, 4) float64`` affine model-to-world matrix, invertible.  A mirroring
+            transform (negative determinant) is allowed; :meth:`Scene.geometry` then reverses
+            the winding so front faces stay counter-clockwise.
+        material_index: index into :attr:`Scene.materials`.
+        source: the file the mesh came from, for messages, or ``None``.
+    """
+
+    name: str
+    positions: NDArray[np.float64]
+    faces: NDArray[np.int32]
+    normals: NDArray[np.float64]
+    uv: NDArray[np.float64] | None = None
+    transform: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    material_index: int = 0
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        label = f"mesh '{self.name}'"
+        pos = np.asarray(self.positions, dtype=np.float64)
+        faces = np.asarray(self.faces)
+        normals = np.asarray(self.normals, dtype=np.float64)
+        if pos.ndim != 2 or pos.shape[1] != 3 or len(pos) == 0:
+            raise SceneError(f"{label}: positions must be (V, 3) with V >= 1, got {pos.shape}", file=self.source)
+        if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0 or not np.issubdtype(faces.dtype, np.integer):
+            raise SceneError(f"{label}: faces must be (F, 3) integers with F >= 1, got {faces.shape} {faces.dtype}",
+                             file=self.source)
+        if faces.min() < 0 or faces.max() >= len(pos):
+            raise SceneError(f"{label}: face indices must be in [0, {len(pos)})", file=self.source)
+        if normals.shape != pos.shape:
+            raise SceneError(f"{label}: normals must have shape {pos.shape}, got {normals.shape}", file=self.source)
+        length = np.linalg.norm(normals, axis=1)
+        if not (np.isfinite(pos).all() and np.all(np.abs(length - 1.0) < 1e-6)):
+            raise SceneError(f"{label}: positions must be finite and normals unit length", file=self.source,
+                             hint="build meshes from raw arrays with MeshObject.from_arrays, which repairs them")
+        _set(self, "positions", _frozen(pos))
+        _set(self, "faces", _frozen(faces.astype(np.int32, copy=False)))
+        _set(self, "normals", _frozen(normals))
+        if self.uv is not None:
+            uv = np.asarray(self.uv, dtype=np.float64)
+            if uv.shape != (len(pos), 2) or not np.isfinite(uv).all():
+                raise SceneError(f"{label}: uv must be finite with shape ({len(pos)}, 2), got {uv.shape}",
+                                 file=self.source)
+            _set(self, "uv", _frozen(uv))
+        m = np.asarray(self.transform, dtype=np.float64)
+        if m.shape != (4, 4) or not np.isfinite(m).all():
+            raise SceneError(f"{label}: transform must be a finite (4, 4) matrix", file=self.source)
+        if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+            raise SceneError(f"{label}: transform must be affine (last row [0, 0, 0, 1]), got {m[3].tolist()}",
+                             file=self.source)
+        if abs(np.linalg.det(m[:3, :3])) < 1e-12:
+            raise SceneError(f"{label}: transform is singular (a scale of zero?)", file=self.source,
+                             hint="use non-zero scale factors")
+        _set(self, "transform", _frozen(m))
+        if isinstance(self.material_index, bool) or not isinstance(self.material_index, (int, np.integer)) \
+                or self.material_index < 0:
+            raise SceneError(f"{label}: material_index must be an integer >= 0, got {self.material_index!r}")
+        _set(self, "material_index", int(self.material_index))
+
+    @classmethod
+    def from_arrays(cls, name: str, positions: ArrayLike, faces: ArrayLike, normals: ArrayLike | None = None,
+                    uv: ArrayLike | None = None, *, transform: ArrayLike | None = None, material_index: int = 0,
+                    source: str | None = None) -> MeshObject:
+        """Check and repair raw arrays (:func:`~rendergraph.scene.validate.prepare_mesh`), then build.
+
+        Missing normals become smooth area-weighted vertex normals.  Repairs are reported in
+        one :class:`~rendergraph.scene.validate.MeshRepairWarning`; unrepairable data raises
+        :class:`~rendergraph.errors.SceneError`.
+        """
+        from rendergraph.scene.validate import prepare_mesh
+
+        m = prepare_mesh(positions, faces, normals, uv, name=name, file=source)
+        return cls(name, m.positions, m.faces, m.normals, m.uv,
+                   np.eye(4) if transform is None else np.asarray(transform, dtype=np.float64),
+                   material_index, source)
+
+    @property
+    def world_positions(self) -> NDArray[np.float64]:
+        """``(V, 3) float64`` positions in world space."""
+        return transforms.transform_points(self.transform, self.positions)[:, :3]
+
+    @property
+    def world_normals(self) -> NDArray[np.float64]:
+        """``(V, 3) float64`` unit world-space normals (inverse transpose of the transform)."""
+        return transforms.transform_normals(self.transform, self.normals)
+
+    def describe(self) -> dict[str, Any]:
+        h = hashlib.sha256()
+        for a in (self.positions, self.faces, self.normals, self.uv):
+            h.update(b"-" if a is None else a.tobytes())
+        return {"name": self.name, "arrays": h.hexdigest(), "shape": [len(self.positions), len(self.faces)],
+                "uv": self.uv is not None, "transform": self.transform.tolist(),
+                "material_index": self.material_index}
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Everything a render graph renders.
+
+    Attributes:
+        camera: the viewpoint and resolution.
+        lights: ``tuple[Light, ...]``, possibly empty.
+        objects: ``tuple[MeshObject, ...]``, possibly empty; names are unique.
+        materials: ``tuple[Material, ...]``; every object's ``material_index`` indexes it.
+        source_files: ``((path, sha256_hex), ...)`` of every file read to build the scene
+            (scene file, meshes, MTLs, textures, glTF buffers), in reading order.
+        name: a label, e.g. ``"teapot"``; may be empty.
+    """
+
+    camera: Camera
+    lights: tuple[Light, ...] = ()
+    objects: tuple[MeshObject, ...] = ()
+    materials: tuple[Material, ...] = ()
+    source_files: tuple[tuple[str, str], ...] = ()
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.camera, Camera):
+            raise SceneError(f"scene camera must be a Camera, got {type(self.camera).__name__}")
+        _set(self, "lights", tuple(self.lights))
+        _set(self, "objects", tuple(self.objects))
+        _set(self, "materials", tuple(self.materials))
+        _set(self, "source_files", tuple((str(p), str(h)) for p, h in self.source_files))
+        for kind, items, cls in (("lights", self.lights, Light), ("objects", self.objects, MeshObject),
+                                 ("materials", self.materials, Material)):
+            for i, item in enumerate(items):
+                if not isinstance(item, cls):
+                    raise SceneError(f"scene {kind}[{i}] must be a {cls.__name__}, got {type(item).__name__}")
+        for kind, items in (("object", self.objects), ("material", self.materials)):
+            seen: set[str] = set()
+            for item in items:
+                if item.name in seen:
+                    raise SceneError(f"two {kind}s are named '{item.name}'", hint=f"give every {kind} a unique name")
+                seen.add(item.name)
+        for obj in self.objects:
+            if obj.material_index >= len(self.materials):
+                raise SceneError(f"mesh '{obj.name}': material_index {obj.material_index} is out of range "
+                                 f"({len(self.materials)} materials)", hint="add the material to the scene")
+
+    # -- derived data -------------------------------------------------------------------
+
+    def geometry(self) -> SceneGeometry:
+        """All objects flattened into world space (:class:`~rendergraph.scene.geometry.SceneGeometry`).
+
+        Computed on the first call and cached; later calls return the same object.
+        """
+        return self._geometry
+
+    @cached_property
+    def _geometry(self) -> SceneGeometry:
+        from rendergraph.scene.geometry import flatten
+
+        return flatten(self.objects)
+
+    def content_key(self) -> str:
+        """sha256 hex digest of the scene's content, stable across processes and machines.
+
+        Covers the canonical description of camera, lights, materials and objects (mesh arrays
+        included) and the bytes of every file in :attr:`source_files`, so editing any file the
+        scene was read from changes the key, while moving the files does not.
+        """
+        return self._content_key
+
+    @cached_property
+    def _content_key(self) -> str:
+        desc = {
+            "format": "rendergraph.scene.key/1",
+            "camera": self.camera.describe(),
+            "lights": [light.describe() for light in self.lights],
+            "materials": [m.describe() for m in self.materials],
+            "objects": [o.describe() for o in self.objects],
+            "files": [h for _, h in self.source_files],
+        }
+        return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()
+
+    def material_of(self, obj: MeshObject | int) -> Material:
+        """The material of an object (or of ``objects[i]``)."""
+        o = self.objects[obj] if isinstance(obj, int) else obj
+        return self.materials[o.material_index]
+
+    def bounds(self) -> NDArray[np.float64]:
+        """``(2, 3) float64`` world-space ``[min, max]`` corners of all objects."""
+        return self.geometry().bounds()
+
+    # -- derived scenes -----------------------------------------------------------------
+
+    def _derive(self, **changes: Any) -> Scene:
+        new = dataclasses.replace(self, **changes)
+        if "objects" not in changes and "_geometry" in self.__dict__:
+            new.__dict__["_geometry"] = self.__dict__["_geometry"]  # geometry does not depend on the camera
+        return new
+
+    def with_camera(self, camera: Camera | None = None, /, **changes: Any) -> Scene:
+        """This scene seen through ``camera``, or through the current camera with ``changes``.
+
+        Example: ``scene.with_camera(fov_y_deg=30, position=(0, 2, 8))``.
+        """
+        if camera is not None and changes:
+            raise TypeError("pass a Camera or keyword changes, not both")
+        return self._derive(camera=camera if camera is not None else dataclasses.replace(self.camera, **changes))
+
+    def with_resolution(self, width: int, height: int) -> Scene:
+        """This scene rendered at ``width x height`` pixels."""
+        return self._derive(camera=self.camera.with_resolution(width, height))
+
+    def with_lights(self, lights: tuple[Light, ...] | list[Light]) -> Scene:
+        """This scene with ``lights`` instead of its own."""
+        return self._derive(lights=tuple(lights))
+
+    def __repr__(self) -> str:
+        return (f"Scene({self.name!r}, {len(self.objects)} objects, {len(self.lights)} lights, "
+                f"{len(self.materials)} materials, {self.camera.width}x{self.camera.height})")
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 hex digest of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _file_token(path: Path | None) -> str | None:
+    """A texture by content where it exists (so keys survive moving the files), else by path."""
+    if path is None:
+        return None
+    try:
+        return "sha256:" + file_sha256(path)
+    except OSError:
+        return "path:" + str(path)
