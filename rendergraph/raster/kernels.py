@@ -1,0 +1,468 @@
+"""Numba kernels of the scan converter: vertex stage, triangle setup, visibility, resolve.
+
+Data passed between them (prepared by :mod:`rendergraph.raster.rasterize`):
+
+* ``XY``: ``(Vw, 2) int64`` screen-space vertex positions snapped to the sub-pixel grid,
+  in units of ``1 / SUBPIXEL`` pixel (origin top-left, y down, pixel centres at +0.5).
+* ``SF``: ``(Vw, 4) float64`` per vertex: unsnapped screen ``x, y`` (pixels), NDC ``z``
+  and ``1 / w_clip``.
+* ``faces``: ``(F, 3) int64`` the caller's faces; ``pieces``: ``(P, 3) int64`` faces made
+  by clipping (indexing the same vertex arrays, whose tail holds the clip-made vertices);
+  ``piece_src``: ``(P,) int64`` each piece's original face; ``piece_bary``:
+  ``(P, 3, 3) float64``, row ``k`` the barycentrics of the piece's corner ``k`` w.r.t. the
+  original face's three vertices.
+* ``rows_f``, ``rows_p``: ``(F, 2)``, ``(P, 2) int32`` the first and last image row a
+  triangle can cover, from :func:`triangle_setup`; first > last for a triangle that draws
+  nothing (culled, degenerate, clipped away, or too small to contain a pixel centre).
+
+A *working triangle* ``t`` is face ``t`` for ``t < F`` and piece ``t - F`` otherwise.
+
+**Coverage** is decided exactly with int64 edge functions on the snapped vertices, so the
+fill rule is exact and shared edges never crack.  The integer budget: the guard band and
+a clamp bound vertex coordinates by ``L = 1.5 * 2**29`` units (see ``rasterize.py``), so
+an edge function ``(bx-ax)(py-ay) - (by-ay)(px-ax)`` is at most ``8 L**2 < 2**62.2`` in
+magnitude and cannot overflow int64.
+
+**Depth and barycentrics** are evaluated in float64 on the *unsnapped* vertex positions
+(:func:`_attribute_frame`), so snapping (at most 2**-13 px per coordinate) moves coverage
+by a hair but does not bias depth or interpolation.  Only for slivers whose float and
+snapped areas disagree by more than 25% -- where the float plane would be
+ill-conditioned -- are the snapped positions used instead.
+
+No kernel uses ``fastmath``: results must be reproducible bit for bit (the tests compare
+them with plain-Python references for equality).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+SUBPIXEL_BITS = 12
+"""Sub-pixel precision of the snapped vertex grid: positions are multiples of 1/4096 px."""
+SUBPIXEL = 1 << SUBPIXEL_BITS
+_HALF = SUBPIXEL // 2  # pixel centres sit at +0.5 px, an integer number of units
+_UNIT = 1.0 / SUBPIXEL
+
+CULL_NONE, CULL_BACK, CULL_FRONT = 0, 1, 2
+OUT_NEAR, OUT_GUARD_X_POS, OUT_GUARD_X_NEG, OUT_GUARD_Y_POS, OUT_GUARD_Y_NEG = 1, 2, 4, 8, 16
+OUT_PLANES = 31  # the bits above: a triangle with all three corners outside one plane is invisible
+OUT_W = 32  # inside every plane but w not a positive normal float (x = y = 0): dropped
+_W_MIN = 2.2250738585072014e-308  # smallest normal float64: below it 1 / w overflows
+STATE_DRAW, STATE_CLIP = 0, 1
+
+
+@njit(cache=True, parallel=True)
+def vertex_stage(clip, width, height, gx, gy, clamp_px, classify):
+    """Classify clip-space vertices and project the visible ones to the snapped grid.
+
+    Args:
+        clip: ``(V, 4) float64`` clip-space positions.
+        width, height: image size in pixels.
+        gx, gy: guard band, ``|x| <= gx w`` and ``|y| <= gy w`` (NDC units).
+        clamp_px: screen coordinates are clamped to ``[-clamp_px, clamp_px]`` before
+            snapping; a no-op except for rounding just past a guard plane.
+        classify: test the vertices against the planes.  False for vertices made by
+            clipping: they lie on or inside every plane by construction, and re-testing
+            them would reject some for a rounding error (then only ``w`` is checked).
+
+    Returns:
+        code: ``(V,) uint8`` outcode (``OUT_*`` bits); 0 means inside, and only those
+            vertices are projected -- the others get zeros.
+        XY: ``(V, 2) int64`` snapped screen position.
+        SF: ``(V, 4) float64`` screen x, y (pixels, clamped like XY), NDC z, ``1 / w``.
+        n_bad: number of vertices with a non-finite coordinate (all outputs are then
+            meaningless and the caller raises).
+    """
+    n = clip.shape[0]
+    code = np.empty(n, dtype=np.uint8)
+    XY = np.empty((n, 2), dtype=np.int64)
+    SF = np.empty((n, 4), dtype=np.float64)
+    half_w = 0.5 * width
+    half_h = 0.5 * height
+    scale = float(SUBPIXEL)
+    n_bad = 0
+    for i in prange(n):
+        x = clip[i, 0]
+        y = clip[i, 1]
+        z = clip[i, 2]
+        w = clip[i, 3]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z) and np.isfinite(w)):
+            n_bad += 1
+        c = 0
+        if classify:
+            if z + w < 0.0:
+                c |= OUT_NEAR
+            if x > gx * w:
+                c |= OUT_GUARD_X_POS
+            if -x > gx * w:
+                c |= OUT_GUARD_X_NEG
+            if y > gy * w:
+                c |= OUT_GUARD_Y_POS
+            if -y > gy * w:
+                c |= OUT_GUARD_Y_NEG
+        if c == 0 and not w >= _W_MIN:
+            c = OUT_W
+        code[i] = c
+        if c == 0:
+            sx = min(max((x / w + 1.0) * half_w, -clamp_px), clamp_px)
+            sy = min(max((1.0 - y / w) * half_h, -clamp_px), clamp_px)
+            XY[i, 0] = np.int64(np.rint(sx * scale))
+            XY[i, 1] = np.int64(np.rint(sy * scale))
+            SF[i, 0] = sx
+            SF[i, 1] = sy
+            SF[i, 2] = z / w
+            SF[i, 3] = 1.0 / w
+        else:
+            XY[i, 0] = 0
+            XY[i, 1] = 0
+            SF[i, 0] = 0.0
+            SF[i, 1] = 0.0
+            SF[i, 2] = 0.0
+            SF[i, 3] = 0.0
+    return code, XY, SF, n_bad
+
+
+@njit(cache=True, inline="always")
+def _ceil_div(a, b):
+    return -((-a) // b)
+
+
+@njit(cache=True, inline="always")
+def _pixel_range(a, b, c, limit):
+    # Pixels whose centre (i*S + H) lies in [min, max] of a, b, c, clamped to [0, limit).
+    lo = _ceil_div(min(a, b, c) - _HALF, SUBPIXEL)
+    hi = (max(a, b, c) - _HALF) // SUBPIXEL
+    return max(lo, 0), min(hi, limit - 1)
+
+
+@njit(cache=True, parallel=True)
+def triangle_setup(tris, code, XY, width, height, cull):
+    """Per-triangle triage: cull, reject, or find the rows it may cover.
+
+    Args:
+        tris: ``(T, 3) int64`` vertex indices (already range-checked by the caller).
+        code, XY: from :func:`vertex_stage`.
+        cull: ``CULL_NONE``, ``CULL_BACK`` or ``CULL_FRONT``.
+
+    Returns:
+        rows: ``(T, 2) int32`` first and last row whose pixel centres the bounding box
+            spans; first > last when the triangle draws nothing.
+        state: ``(T,) uint8``, ``STATE_CLIP`` for triangles that cross a clip plane (their
+            rows are empty: clipping replaces them by pieces), else ``STATE_DRAW``.
+    """
+    n = tris.shape[0]
+    rows = np.empty((n, 2), dtype=np.int32)
+    state = np.empty(n, dtype=np.uint8)
+    for t in prange(n):
+        i0 = tris[t, 0]
+        i1 = tris[t, 1]
+        i2 = tris[t, 2]
+        rows[t, 0] = 1
+        rows[t, 1] = 0
+        state[t] = STATE_DRAW
+        c0 = code[i0]
+        c1 = code[i1]
+        c2 = code[i2]
+        if (c0 | c1 | c2) != 0:
+            if (c0 & c1 & c2 & OUT_PLANES) == 0:
+                state[t] = STATE_CLIP
+            continue
+        x0 = XY[i0, 0]
+        x1 = XY[i1, 0]
+        x2 = XY[i2, 0]
+        y0 = XY[i0, 1]
+        y1 = XY[i1, 1]
+        y2 = XY[i2, 1]
+        area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+        if area == 0:
+            continue  # degenerate after snapping: covers nothing, by definition
+        # Screen y points down, so a counter-clockwise (front) face in NDC has area < 0.
+        front = area < 0
+        if (cull == CULL_BACK and not front) or (cull == CULL_FRONT and front):
+            continue
+        ca, cb = _pixel_range(x0, x1, x2, width)
+        ra, rb = _pixel_range(y0, y1, y2, height)
+        if ca > cb or ra > rb:
+            continue
+        rows[t, 0] = ra
+        rows[t, 1] = rb
+    return rows, state
+
+
+@njit(cache=True)
+def live_triangles(rows_f, rows_p):
+    """Working triangles that may draw something, in increasing order, with their rows.
+
+    Returns ``(N,) int64`` working-triangle ids and their ``(N, 2) int32`` row ranges.
+    Compacting once, serially and without branches, spares every visibility worker an
+    unpredictable branch on each culled or pixel-less triangle.
+    """
+    n_faces = rows_f.shape[0]
+    n_total = n_faces + rows_p.shape[0]
+    live = np.empty(n_total, dtype=np.int64)
+    rows = np.empty((n_total, 2), dtype=np.int32)
+    n = 0
+    for t in range(n_total):
+        if t < n_faces:
+            r0 = rows_f[t, 0]
+            r1 = rows_f[t, 1]
+        else:
+            r0 = rows_p[t - n_faces, 0]
+            r1 = rows_p[t - n_faces, 1]
+        live[n] = t
+        rows[n, 0] = r0
+        rows[n, 1] = r1
+        n += r0 <= r1
+    return live[:n], rows[:n]
+
+
+@njit(cache=True, inline="always")
+def _is_top_left(dx, dy):
+    # Edge a->b of a triangle whose interior has E >= 0 (E grows towards the interior).
+    # Screen y points down.  A left edge has its interior at larger x (dy < 0); a top edge
+    # is horizontal with its interior below it, at larger y (dx > 0).
+    return dy < 0 or (dy == 0 and dx > 0)
+
+
+@njit(cache=True, inline="always")
+def _corner_ids(t, faces, pieces):
+    n = faces.shape[0]
+    if t < n:
+        return faces[t, 0], faces[t, 1], faces[t, 2]
+    k = t - n
+    return pieces[k, 0], pieces[k, 1], pieces[k, 2]
+
+
+@njit(cache=True, inline="always")
+def _source_face(t, n_faces, piece_src):
+    return t if t < n_faces else piece_src[t - n_faces]
+
+
+@njit(cache=True, inline="always")
+def _attribute_frame(i0, i1, i2, XY, SF):
+    """Screen positions (pixels) that depth and barycentrics of a triangle are evaluated on.
+
+    The unsnapped float positions, unless the triangle is a sliver whose float area
+    differs from its snapped area by more than 25% (then the snapped positions, exactly
+    as float).  Returns ``ax, ay, bx, by, cx, cy, det`` with ``det`` the doubled signed
+    area ``(b - a) x (c - a)`` of the chosen positions, never zero for a triangle the
+    visibility pass draws (its snapped area is non-zero).
+    """
+    ax = SF[i0, 0]
+    ay = SF[i0, 1]
+    bx = SF[i1, 0]
+    by = SF[i1, 1]
+    cx = SF[i2, 0]
+    cy = SF[i2, 1]
+    det = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    x0 = XY[i0, 0]
+    y0 = XY[i0, 1]
+    x1 = XY[i1, 0]
+    y1 = XY[i1, 1]
+    x2 = XY[i2, 0]
+    y2 = XY[i2, 1]
+    snapped = float((x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)) * (_UNIT * _UNIT)
+    if abs(det - snapped) <= 0.25 * abs(snapped):
+        return ax, ay, bx, by, cx, cy, det
+    return x0 * _UNIT, y0 * _UNIT, x1 * _UNIT, y1 * _UNIT, x2 * _UNIT, y2 * _UNIT, snapped
+
+
+@njit(cache=True)
+def _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF):
+    """Barycentrics of row ``r``'s visible fragments; ``tbuf[r]`` becomes original face ids.
+
+    Evaluates, once per covered pixel, the winning triangle's screen-space barycentrics
+    ``b_k`` at the pixel centre on its attribute frame, clamped to >= 0 (a centre covered
+    by the snapped triangle may lie up to ~1e-4 px outside the unsnapped one), and makes
+    them perspective-correct: ``lambda_k = (b_k / w_k) / sum_j (b_j / w_j)``.  Clipped
+    pieces map theirs back to the original face through ``piece_bary``.
+    """
+    n_faces = faces.shape[0]
+    py = r + 0.5
+    for c in range(tbuf.shape[1]):
+        t = tbuf[r, c]
+        if t < 0:
+            bary[r, c, 0] = 0.0
+            bary[r, c, 1] = 0.0
+            bary[r, c, 2] = 0.0
+            continue
+        i0, i1, i2 = _corner_ids(t, faces, pieces)
+        ax, ay, bx, by, cx, cy, det = _attribute_frame(i0, i1, i2, XY, SF)
+        px = c + 0.5
+        s0 = max(((cx - bx) * (py - by) - (cy - by) * (px - bx)) / det, 0.0)
+        s1 = max(((ax - cx) * (py - cy) - (ay - cy) * (px - cx)) / det, 0.0)
+        s2 = max(((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / det, 0.0)
+        q0 = s0 * SF[i0, 3]
+        q1 = s1 * SF[i1, 3]
+        q2 = s2 * SF[i2, 3]
+        s = q0 + q1 + q2
+        l0 = q0 / s
+        l1 = q1 / s
+        l2 = q2 / s
+        if t < n_faces:
+            bary[r, c, 0] = l0
+            bary[r, c, 1] = l1
+            bary[r, c, 2] = l2
+        else:
+            k = t - n_faces
+            tbuf[r, c] = piece_src[k]
+            for j in range(3):
+                bary[r, c, j] = (l0 * piece_bary[k, 0, j] + l1 * piece_bary[k, 1, j]
+                                 + l2 * piece_bary[k, 2, j])
+
+
+@njit(cache=True, parallel=True)
+def raster(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width, height,
+           count_overdraw, n_workers, block_rows):
+    """Coverage, far-plane discard and depth test of the working triangles ``live``, then
+    the resolve of the winners' barycentrics.
+
+    ``live``, ``live_rows``: from :func:`live_triangles` (ids in increasing order).
+
+    The image is cut into blocks of ``block_rows`` rows dealt round-robin to
+    ``n_workers`` parallel workers; each worker walks the whole triangle list and draws
+    only into its own blocks, so no two threads write one pixel and the work evens out
+    even when the geometry bunches up in part of the image.  The result does not depend
+    on ``n_workers`` or ``block_rows``.
+
+    Depth is the triangle's NDC-z plane over the attribute frame, evaluated at the pixel
+    centre: ``z0 + dz/dx (px - ax) + dz/dy (py - ay)``.
+
+    Once a worker has drawn every triangle into its blocks it resolves them
+    (:func:`_resolve_row`), so the whole pass is one parallel region: on a busy machine
+    each region waits for its slowest thread to be scheduled.
+
+    Returns:
+        zbuf: ``(H, W) float64`` nearest NDC z (clamped to >= -1), ``+inf`` where empty.
+        face_id: ``(H, W) int32`` original face of that fragment, ``-1`` where empty.
+        bary: ``(H, W, 3) float32`` its perspective-correct barycentrics w.r.t. the
+            original face's vertices, 0 where empty.
+        overdraw: ``(H, W) int32`` fragments that passed the fill rule and the far plane
+            (``(0, 0)`` unless ``count_overdraw``).
+    """
+    n_faces = faces.shape[0]
+    S = SUBPIXEL
+    H = _HALF
+    zbuf = np.empty((height, width), dtype=np.float64)
+    tbuf = np.empty((height, width), dtype=np.int32)
+    bary = np.empty((height, width, 3), dtype=np.float32)
+    overdraw = np.empty((height, width) if count_overdraw else (0, 0), dtype=np.int32)
+    n_blocks = (height + block_rows - 1) // block_rows
+    for worker in prange(n_workers):
+        # Initialise the worker's own rows here, so memory is first touched in parallel.
+        for k in range(worker, n_blocks, n_workers):
+            for r in range(k * block_rows, min(height, (k + 1) * block_rows)):
+                zbuf[r, :] = np.inf
+                tbuf[r, :] = -1
+                if count_overdraw:
+                    overdraw[r, :] = 0
+        for j in range(live.shape[0]):
+            r0 = live_rows[j, 0]
+            r1 = live_rows[j, 1]
+            k1 = r1 // block_rows
+            k = r0 // block_rows
+            k += (worker - k) % n_workers  # first block at or after r0 that is ours
+            if k > k1:
+                continue
+            t = live[j]
+            i0, i1, i2 = _corner_ids(t, faces, pieces)
+            x0 = XY[i0, 0]
+            x1 = XY[i1, 0]
+            x2 = XY[i2, 0]
+            y0 = XY[i0, 1]
+            y1 = XY[i1, 1]
+            y2 = XY[i2, 1]
+            c0, c1 = _pixel_range(x0, x1, x2, width)
+            # Edge k is opposite vertex k; E_k(p) = (b - a) x (p - a) for edge a->b.
+            dx0 = x2 - x1
+            dy0 = y2 - y1
+            dx1 = x0 - x2
+            dy1 = y0 - y2
+            dx2 = x1 - x0
+            dy2 = y1 - y0
+            if dx2 * (y2 - y0) - dy2 * (x2 - x0) < 0:
+                # Reverse every edge (negating E) so the interior has E >= 0.
+                dx0, dy0, dx1, dy1, dx2, dy2 = -dx0, -dy0, -dx1, -dy1, -dx2, -dy2
+            b0 = 0 if _is_top_left(dx0, dy0) else -1
+            b1 = 0 if _is_top_left(dx1, dy1) else -1
+            b2 = 0 if _is_top_left(dx2, dy2) else -1
+            ax, ay, bx, by, cx, cy, det = _attribute_frame(i0, i1, i2, XY, SF)
+            z0 = SF[i0, 2]
+            dz1 = SF[i1, 2] - z0
+            dz2 = SF[i2, 2] - z0
+            zx = (dz1 * (cy - ay) - dz2 * (by - ay)) / det
+            zy = (dz2 * (bx - ax) - dz1 * (cx - ax)) / det
+            src = _source_face(t, n_faces, piece_src)
+            px = c0 * S + H
+            while k <= k1:
+                ra = max(r0, k * block_rows)
+                rb = min(r1, k * block_rows + block_rows - 1)
+                py = ra * S + H
+                e0_row = dx0 * (py - y1) - dy0 * (px - x1)
+                e1_row = dx1 * (py - y2) - dy1 * (px - x2)
+                e2_row = dx2 * (py - y0) - dy2 * (px - x0)
+                for r in range(ra, rb + 1):
+                    e0 = e0_row
+                    e1 = e1_row
+                    e2 = e2_row
+                    z_row = z0 + zy * ((r + 0.5) - ay)
+                    for c in range(c0, c1 + 1):
+                        # e + bias >= 0 is "e > 0, or e == 0 on a top or left edge".
+                        if ((e0 + b0) | (e1 + b1) | (e2 + b2)) >= 0:
+                            z = z_row + zx * ((c + 0.5) - ax)
+                            if z <= 1.0:
+                                if z < -1.0:  # just past the (clipped) near plane
+                                    z = -1.0
+                                if count_overdraw:
+                                    overdraw[r, c] += 1
+                                zb = zbuf[r, c]
+                                # Equal depths go to the lower original face id, so the
+                                # image does not depend on the processing order.
+                                if z < zb or (z == zb and src < _source_face(tbuf[r, c], n_faces, piece_src)):
+                                    zbuf[r, c] = z
+                                    tbuf[r, c] = t
+                        e0 -= dy0 * S
+                        e1 -= dy1 * S
+                        e2 -= dy2 * S
+                    e0_row += dx0 * S
+                    e1_row += dx1 * S
+                    e2_row += dx2 * S
+                k += n_workers
+        for k in range(worker, n_blocks, n_workers):
+            for r in range(k * block_rows, min(height, (k + 1) * block_rows)):
+                _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF)
+    return zbuf, tbuf, bary, overdraw
+
+
+@njit(cache=True, parallel=True)
+def interpolate_attribute(face_id, bary, faces, attr, fill):
+    """``sum_k bary_k * attr[faces[face_id, k]]`` per pixel, in float64, stored as float32.
+
+    Args:
+        face_id: ``(H, W) int32``, -1 where empty; every other value indexes ``faces``.
+        bary: ``(H, W, 3) float32``.  faces: ``(F, 3) int64``.  attr: ``(V, C) float64``.
+        fill: value of empty pixels.
+
+    Returns:
+        ``(H, W, C) float32``.
+    """
+    height, width = face_id.shape
+    n_chan = attr.shape[1]
+    out = np.empty((height, width, n_chan), dtype=np.float32)
+    for r in prange(height):
+        for c in range(width):
+            f = face_id[r, c]
+            if f < 0:
+                for k in range(n_chan):
+                    out[r, c, k] = fill
+                continue
+            i0 = faces[f, 0]
+            i1 = faces[f, 1]
+            i2 = faces[f, 2]
+            l0 = np.float64(bary[r, c, 0])
+            l1 = np.float64(bary[r, c, 1])
+            l2 = np.float64(bary[r, c, 2])
+            for k in range(n_chan):
+                out[r, c, k] = l0 * attr[i0, k] + l1 * attr[i1, k] + l2 * attr[i2, k]
+    return out
