@@ -4,11 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rendergraph import transforms
+
+if TYPE_CHECKING:
+    from rendergraph.scene.tangents import TangentFrames
 
 __all__ = ["SceneGeometry", "flatten"]
 
@@ -30,6 +35,12 @@ class SceneGeometry:
         face_has_uv: ``(F,) bool``, ``has_uv`` of the face's vertices.
         vertex_object: ``(V,) int32`` index into :attr:`Scene.objects` of each vertex.
         object_names: ``(n_objects,)`` names, so an id buffer can be labelled.
+
+    Computed on first use and cached (so untextured renders never pay for them):
+        tangents: ``(V, 4) float64`` world-space unit tangent and handedness w (MikkTSpace
+            conventions, :mod:`rendergraph.scene.tangents`).
+        corner_tangents: ``(F, 3, 4) float64``, the same per face corner, split where a
+            vertex's triangles disagree in handedness; what the G-buffer interpolates.
     """
 
     positions: NDArray[np.float64]
@@ -56,6 +67,22 @@ class SceneGeometry:
         if self.n_vertices == 0:
             return np.zeros((2, 3))
         return np.stack([self.positions.min(axis=0), self.positions.max(axis=0)])
+
+    @cached_property
+    def _tangent_frames(self) -> TangentFrames:
+        from rendergraph.scene.tangents import compute_tangents
+
+        return compute_tangents(self.positions, self.normals, self.uv, self.faces)
+
+    @property
+    def tangents(self) -> NDArray[np.float64]:
+        """``(V, 4) float64`` per-vertex tangent frames (see the class docstring)."""
+        return self._tangent_frames.vertex
+
+    @property
+    def corner_tangents(self) -> NDArray[np.float64]:
+        """``(F, 3, 4) float64`` per-corner tangent frames (see the class docstring)."""
+        return self._tangent_frames.corner
 
     def triangles(self) -> NDArray[np.float64]:
         """``(F, 3, 3) float64`` world-space corner positions per face."""

@@ -10,6 +10,7 @@ paths are relative to the scene file's folder.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import json
 import math
@@ -30,14 +31,16 @@ __all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_jso
 FORMAT = "rendergraph.scene"
 VERSION = 1
 
-_TOP_KEYS = ("format", "version", "name", "description", "camera", "lights", "materials", "objects", "gltf")
+_TOP_KEYS = ("format", "version", "name", "description", "camera", "lights", "materials", "objects", "gltf",
+             "missing_textures")
 _CAMERA_KEYS = ("position", "target", "up", "fov_y", "near", "far", "resolution")
 _LIGHT_KEYS = {
     "ambient": ("type", "name", "color", "intensity", "casts_shadows"),
     "directional": ("type", "name", "color", "intensity", "casts_shadows", "direction"),
     "point": ("type", "name", "color", "intensity", "casts_shadows", "position", "falloff"),
 }
-_MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess", "diffuse_texture", "normal_texture")
+_MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess", "diffuse_texture", "normal_texture",
+                  "normal_scale")
 _OBJECT_KEYS = ("name", "mesh", "primitive", "material", "transform")
 _TRANSFORM_KEYS = ("translate", "rotate", "scale", "matrix")
 #: primitive -> its parameters; "teapot" is the Bezier teapot (``resolution`` = patch subdivisions).
@@ -45,12 +48,16 @@ _PRIMITIVE_PARAMS = {name: params for name, (_, params) in PRIMITIVES.items()} |
 _MAX_RESOLUTION = 16384
 
 
-def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None) -> Scene:
+def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
+               missing_textures: str | None = None) -> Scene:
     """Load a scene from a JSON scene file, a glTF/GLB file, or ``builtin:NAME``.
 
     Args:
         source: ``"builtin:teapot"``, or a path ending in ``.json``, ``.gltf`` or ``.glb``.
         resolution: ``(width, height)`` overriding the scene's own.
+        missing_textures: ``"error"`` or ``"flat"`` (render the flat colour, with one
+            :class:`~rendergraph.texture.TextureFallbackWarning`); overrides the scene file's
+            ``missing_textures``, whose default is ``"error"``.
 
     Raises:
         SceneFileNotFoundError: the file, or a file it refers to, does not exist.
@@ -63,15 +70,15 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None)
         path = Path(text).expanduser()
         suffix = path.suffix.lower()
         if suffix == ".json":
-            scene = load_scene_file(path)
+            scene = load_scene_file(path, missing_textures=missing_textures)
         elif suffix in (".gltf", ".glb"):
             if not path.is_file():
                 raise SceneFileNotFoundError("scene file not found", file=text, hint="check the path")
             from rendergraph.scene.gltf import load_gltf_scene
 
-            scene = load_gltf_scene(path, display=text)
+            scene = load_gltf_scene(path, display=text, missing_textures=missing_textures or "error")
         elif suffix in _MESH_SCENE_SUFFIXES:
-            scene = _mesh_scene(path, text)
+            scene = _mesh_scene(path, text, missing_textures or "error")
         else:
             raise SceneError(f"unsupported scene format '{path.suffix or path.name}'", file=text,
                              hint="use a rendergraph scene .json, a .gltf/.glb file, a mesh file (.obj, .ply, "
@@ -84,16 +91,17 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None)
 _MESH_SCENE_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 
 
-def _mesh_scene(path: Path, shown: str) -> Scene:
+def _mesh_scene(path: Path, shown: str, missing_textures: str = "error") -> Scene:
     """One mesh file as a scene: its materials (or a default), a framing camera, default lights."""
     from rendergraph.scene.framing import default_lights, frame_bounds
     from rendergraph.scene.geometry import flatten
 
     if not path.is_file():
         raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
-    builder = _Builder(path.parent, None, None)
+    builder = _Builder(path.parent, None, None, missing_textures)
     materials: list[Material] = []
     objects = builder.objects([{"name": path.stem, "mesh": path.name}], materials, {})
+    builder.textures.warn(stacklevel=4)
     return Scene(frame_bounds(flatten(objects).bounds()), default_lights(), tuple(objects), tuple(materials),
                  tuple(builder.files), name=path.stem)
 
@@ -111,8 +119,11 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def load_scene_file(path: str | Path) -> Scene:
-    """Read a ``rendergraph.scene`` JSON file (see ``docs/scenes.md``)."""
+def load_scene_file(path: str | Path, *, missing_textures: str | None = None) -> Scene:
+    """Read a ``rendergraph.scene`` JSON file (see ``docs/scenes.md``).
+
+    ``missing_textures`` (``"error"`` / ``"flat"``) overrides the file's own setting.
+    """
     p = Path(path)
     shown = str(path)
     try:
@@ -132,11 +143,12 @@ def load_scene_file(path: str | Path) -> Scene:
     except _DuplicateKey as exc:
         raise SceneError(f"key '{exc.args[0]}' appears twice in one JSON object", file=shown,
                          hint="keep one of them") from None
-    return scene_from_json(data, base_dir=p.parent, source=shown, source_sha256=file_sha256(p))
+    return scene_from_json(data, base_dir=p.parent, source=shown, source_sha256=file_sha256(p),
+                           missing_textures=missing_textures)
 
 
 def scene_from_json(data: Any, *, base_dir: str | Path = ".", source: str | None = None,
-                    source_sha256: str | None = None) -> Scene:
+                    source_sha256: str | None = None, missing_textures: str | None = None) -> Scene:
     """Build a scene from parsed JSON.
 
     Args:
@@ -144,8 +156,9 @@ def scene_from_json(data: Any, *, base_dir: str | Path = ".", source: str | None
         base_dir: folder that relative paths are resolved against.
         source: the file name, for messages (``None`` for JSON built in code).
         source_sha256: the scene file's digest, recorded first in ``source_files``.
+        missing_textures: ``"error"`` / ``"flat"``, overriding ``data["missing_textures"]``.
     """
-    return _Builder(Path(base_dir), source, source_sha256).build(data)
+    return _Builder(Path(base_dir), source, source_sha256, missing_textures).build(data)
 
 
 # -- value checks --------------------------------------------------------------------------
@@ -157,9 +170,14 @@ def _type_name(value: Any) -> str:
 
 
 class _Builder:
-    def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None) -> None:
+    def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None,
+                 missing_textures: str | None = None) -> None:
+        from rendergraph.texture import TexturePolicy
+
         self.base_dir = base_dir
         self.source = source
+        self.missing_override = missing_textures
+        self.textures = TexturePolicy(missing_textures or "error")
         self.files: list[tuple[str, str]] = []
         if source is not None and source_sha256 is not None:
             self.files.append((source, source_sha256))
@@ -265,6 +283,15 @@ class _Builder:
         for key in ("name", "description"):
             if key in data and not isinstance(data[key], str):
                 raise self.error(key, f"must be a string, got {_type_name(data[key])}")
+        if self.missing_override is None and data.get("missing_textures") is not None:
+            from rendergraph.texture import MISSING_TEXTURE_MODES, TexturePolicy
+
+            mode = data["missing_textures"]
+            if mode not in MISSING_TEXTURE_MODES:
+                raise self.error("missing_textures", f"must be \"error\" or \"flat\", got {json.dumps(mode)}",
+                                 hint="\"flat\" renders a material whose texture is missing or unreadable with its "
+                                      "flat colour (one warning)")
+            self.textures = TexturePolicy(mode)
 
         materials, by_name = self.materials(data.get("materials", []))
         camera = self.camera(data["camera"]) if data.get("camera") is not None else None
@@ -279,6 +306,7 @@ class _Builder:
 
             bounds = flatten(objects).bounds()
             camera = gltf_camera(bounds, 512, None) if gltf_camera is not None else frame_bounds(bounds)
+        self.textures.warn(stacklevel=5)
         return Scene(camera, tuple(lights), tuple(objects), tuple(materials), tuple(self.files),
                      name=data.get("name") or (Path(self.source).stem if self.source else ""))
 
@@ -370,10 +398,27 @@ class _Builder:
             args["shininess"] = self.number(obj["shininess"], f"{where}.shininess", low=0.0, low_open=True)
         for key in ("diffuse_texture", "normal_texture"):
             if obj.get(key) is not None:
-                path = self.file(obj[key], f"{where}.{key}", "texture")
-                self.record([path])
-                args[key] = path
+                path = self.texture_file(obj[key], f"{where}.{key}", normal_map=key == "normal_texture")
+                if path is not None:
+                    args[key] = path
+        if obj.get("normal_scale") is not None:
+            args["normal_scale"] = self.number(obj["normal_scale"], f"{where}.normal_scale")
         return Material(name, **args)  # type: ignore[arg-type]
+
+    def texture_file(self, value: Any, where: str, *, normal_map: bool) -> Path | None:
+        """A material's texture: it must exist and decode, else error (or ``None`` in flat mode)."""
+        rel = self.string(value, where)
+        path = Path(rel).expanduser()
+        path = path if path.is_absolute() else self.base_dir / path
+        if not path.is_file():
+            self.textures.report(f"{where}: texture '{rel}' not found (looked for {path})", file=self.source,
+                                 missing=True, hint="check the path; relative paths are relative to the scene file's "
+                                                    "folder", where=where)
+            return None
+        self.record([path])
+        ok = self.textures.usable(path, srgb=not normal_map, normal_map=normal_map, message=f"{where}: ",
+                                  file=self.source, where=where)
+        return path if ok else None
 
     def materials(self, items: Any) -> tuple[list[Material], dict[str, int]]:
         if not isinstance(items, list):
@@ -514,7 +559,7 @@ class _Builder:
 
             path = self.file(obj["mesh"], f"{where}.mesh", "mesh file")
             shown = str(path)
-            mesh_file = read_mesh_file(path, display=shown)
+            mesh_file = read_mesh_file(path, display=shown, textures=self.textures)
             self.record(mesh_file.files)
             multi = len(mesh_file.parts) > 1
             for part in mesh_file.parts:
@@ -526,8 +571,7 @@ class _Builder:
                     if key not in by_name:
                         src = mesh_file.materials[part.material]
                         by_name[key] = len(materials)
-                        materials.append(Material(key, src.ambient, src.diffuse, src.specular, src.shininess,
-                                                  src.diffuse_texture, src.normal_texture))
+                        materials.append(dataclasses.replace(src, name=key))
                     index = by_name[key]
                 else:
                     index = default()
@@ -544,15 +588,14 @@ class _Builder:
         if path.suffix.lower() not in (".gltf", ".glb"):
             raise self.error("gltf", f"'{value}' is not a .gltf or .glb file",
                              hint="other mesh files go in \"objects\" as {\"mesh\": ...}")
-        content = read_gltf(path, display=str(path), material_offset=len(materials))
+        content = read_gltf(path, display=str(path), material_offset=len(materials), textures=self.textures)
         self.record(content.files)
         taken = {o.name for o in objects}
         names = {m.name for m in materials}
         for m in content.materials:
             new = _fresh(m.name, names)
             names.add(new)
-            materials.append(Material(new, m.ambient, m.diffuse, m.specular, m.shininess, m.diffuse_texture,
-                                      m.normal_texture))
+            materials.append(dataclasses.replace(m, name=new))
         for o in content.objects:
             new = _fresh(o.name, taken)
             taken.add(new)

@@ -8,7 +8,9 @@ node transform.
 
 Nothing here repairs anything: :func:`read_mesh_file` returns raw arrays and
 :func:`rendergraph.scene.validate.prepare_mesh` checks them.  Every file referred to must
-exist: a missing MTL or texture is an error naming the file that refers to it.
+exist: a missing MTL is an error naming the file that refers to it; a missing or unreadable
+texture is an error naming the file and the material, unless the load's
+:class:`~rendergraph.texture.TexturePolicy` says ``"flat"``.
 """
 
 from __future__ import annotations
@@ -17,13 +19,16 @@ import logging
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.scene.model import Material
+
+if TYPE_CHECKING:
+    from rendergraph.texture import TexturePolicy
 
 __all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "read_mesh_file", "read_mtl"]
 
@@ -83,17 +88,23 @@ def _trimesh() -> Any:
     return trimesh
 
 
-def read_mesh_file(path: str | Path, *, display: str | None = None) -> MeshFile:
+def read_mesh_file(path: str | Path, *, display: str | None = None,
+                   textures: TexturePolicy | None = None) -> MeshFile:
     """Read every triangle mesh in ``path``.
 
     Args:
         path: the mesh file; its suffix picks the format (:data:`MESH_FORMATS`).
         display: how to name the file in messages (defaults to ``str(path)``).
+        textures: what to do with missing or unreadable textures (default: error).
 
     Raises:
         SceneFileNotFoundError: the file, an MTL it names, or a texture is missing.
-        SceneError: unsupported format, a file trimesh cannot parse, or no triangles in it.
+        SceneError: unsupported format, a file trimesh cannot parse, no triangles in it, or a
+            texture that cannot be decoded.
     """
+    from rendergraph.texture import TexturePolicy
+
+    textures = textures or TexturePolicy()
     p = Path(path)
     shown = display or str(path)
     suffix = p.suffix.lower()
@@ -107,15 +118,17 @@ def read_mesh_file(path: str | Path, *, display: str | None = None) -> MeshFile:
     if suffix == ".obj":
         for mtl in _mtllibs(p, shown):
             files.append(mtl)
-            mats, textures = read_mtl(mtl)
+            mats, images = read_mtl(mtl, textures=textures)
             materials.update(mats)
-            files.extend(textures)
+            files.extend(images)
     node_order: dict[str, int] = {}
+    gltf_doc = None
     if suffix in (".gltf", ".glb"):
         from rendergraph.scene.gltf import gltf_dependencies, read_gltf_json
 
         files.extend(gltf_dependencies(p, shown))
-        nodes = read_gltf_json(p, shown).get("nodes", []) or []
+        gltf_doc = read_gltf_json(p, shown)
+        nodes = gltf_doc.get("nodes", []) or []
         node_order = {n.get("name"): i for i, n in reversed(list(enumerate(nodes))) if isinstance(n, dict)}
 
     tm = _trimesh()
@@ -148,6 +161,10 @@ def read_mesh_file(path: str | Path, *, display: str | None = None) -> MeshFile:
                          hint="check that it holds a triangle mesh, not only points or lines")
     if len(parts) == 1:
         parts[0].name = p.stem
+    if gltf_doc is not None:
+        from rendergraph.scene.gltf import gltf_materials
+
+        gltf_materials(gltf_doc, p, shown, materials, textures)
     return MeshFile(p, parts, materials, files, scene)
 
 
@@ -174,10 +191,15 @@ def _part(geom: Any, node: str, transform: NDArray[np.float64], materials: dict[
 
 
 def _from_trimesh_material(name: str, mat: Any) -> Material | None:
-    """A glTF PBR material approximated as Phong (base colour -> diffuse; roughness -> shininess)."""
+    """A glTF PBR material approximated as Phong (base colour -> diffuse; roughness -> shininess).
+
+    glTF files then refine it from the file's own JSON (:func:`rendergraph.scene.gltf.gltf_materials`).
+    """
     base = getattr(mat, "baseColorFactor", None)
     if base is None:
-        return None
+        if type(mat).__name__ != "PBRMaterial":
+            return None  # e.g. trimesh's placeholder for an OBJ without MTL
+        base = [1.0, 1.0, 1.0, 1.0]  # glTF's default base colour (a texture-only material)
     rgb = np.asarray(base, dtype=np.float64)[:3]
     if rgb.max() > 1.0:  # trimesh stores uint8 factors
         rgb = rgb / 255.0
@@ -202,15 +224,21 @@ def _mtllibs(obj: Path, shown: str) -> list[Path]:
     return out
 
 
-def read_mtl(path: Path) -> tuple[dict[str, Material], list[Path]]:
+def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict[str, Material], list[Path]]:
     """Phong materials of an MTL file, and the texture files they use.
 
-    Reads ``newmtl``, ``Ka``, ``Kd``, ``Ks``, ``Ns``, ``map_Kd`` and ``map_Bump`` / ``bump`` /
-    ``norm`` (taken as a tangent-space normal map); other statements are ignored.
+    Reads ``newmtl``, ``Ka``, ``Kd``, ``Ks``, ``Ns``, ``map_Kd`` (sRGB base colour) and
+    ``map_Bump`` / ``bump`` / ``norm`` (a tangent-space normal map, or a height map when the
+    image has one channel; ``-bm s`` sets ``normal_scale``); other statements and options
+    are ignored.  Each texture is decoded once here, so an unreadable image fails the load.
 
     Raises:
-        SceneFileNotFoundError: a texture it names does not exist.
+        SceneFileNotFoundError: a texture it names does not exist (unless ``textures`` is flat).
+        SceneError: a texture cannot be decoded (unless ``textures`` is flat).
     """
+    from rendergraph.texture import TexturePolicy
+
+    policy = textures or TexturePolicy()
     materials: dict[str, Material] = {}
     textures: list[Path] = []
     current: dict[str, Any] | None = None
@@ -246,12 +274,22 @@ def read_mtl(path: Path) -> tuple[dict[str, Material], list[Path]]:
                     values if len(values) == 3 else values[0])
         elif key in ("map_kd", "map_bump", "bump", "norm") and args:
             texture = path.parent / args[-1]  # options such as "-bm 1.0" come first
+            label = f"line {lineno}: material '{current['name']}': "
             if not texture.is_file():
-                raise SceneFileNotFoundError(
-                    f"line {lineno}: material '{current['name']}': texture '{args[-1]}' not found "
-                    f"(looked in {path.parent})", file=str(path), hint="add the image or remove the line")
+                policy.report(f"{label}texture '{args[-1]}' not found (looked in {path.parent})", file=str(path),
+                              missing=True, hint="add the image or remove the line")
+                continue
             textures.append(texture)
-            current["diffuse_texture" if key == "map_kd" else "normal_texture"] = texture
+            is_normal = key != "map_kd"
+            if not policy.usable(texture, srgb=not is_normal, normal_map=is_normal, message=label, file=str(path)):
+                continue
+            current["normal_texture" if is_normal else "diffuse_texture"] = texture
+            if is_normal and "-bm" in args[:-1]:
+                try:
+                    current["normal_scale"] = float(args[args.index("-bm") + 1])
+                except (IndexError, ValueError):
+                    raise SceneError(f"line {lineno}: cannot read the -bm value in {raw.strip()!r}", file=str(path),
+                                     hint="write -bm 1.0") from None
     close()
     return materials, textures
 

@@ -264,10 +264,16 @@ class Material:
             texture where there is one.
         specular: ``(3,) float64`` specular reflectance.
         shininess: Phong exponent, ``> 0`` (about 1 = rough, 100+ = glossy).
-        diffuse_texture: image file, or ``None``.
-        normal_texture: tangent-space normal map file, or ``None``.
+        diffuse_texture: base-colour image (sRGB-encoded) that multiplies ``diffuse`` and
+            ``ambient``: a file (decoded when rendered, wrap ``repeat``), a decoded
+            :class:`rendergraph.texture.Texture` (glTF images, with their sampler's wrap), or
+            ``None``.
+        normal_texture: tangent-space normal map (linear; file or ``Texture``), or ``None``.
+        normal_scale: multiplies the normal map's x and y (glTF ``normalTexture.scale``,
+            MTL ``-bm``); 0 leaves the surface flat.
 
     A colour may be given as a scalar factor (grey): ``diffuse=0.8`` is ``(0.8, 0.8, 0.8)``.
+    See ``docs/materials.md``.
     """
 
     name: str
@@ -275,8 +281,9 @@ class Material:
     diffuse: NDArray[np.float64] = field(default_factory=lambda: np.full(3, 0.8))
     specular: NDArray[np.float64] = field(default_factory=lambda: np.full(3, 0.2))
     shininess: float = 32.0
-    diffuse_texture: Path | None = None
-    normal_texture: Path | None = None
+    diffuse_texture: Path | Any | None = None
+    normal_texture: Path | Any | None = None
+    normal_scale: float = 1.0
 
     def __post_init__(self) -> None:
         label = f"material '{self.name}'"
@@ -290,14 +297,26 @@ class Material:
         _set(self, "shininess", shininess)
         for name in ("diffuse_texture", "normal_texture"):
             v = getattr(self, name)
-            if v is not None:
+            if v is not None and not hasattr(v, "levels"):  # a decoded Texture stays as it is
                 _set(self, name, Path(v))
+        scale = float(self.normal_scale)
+        if not math.isfinite(scale):
+            raise SceneError(f"{label}: normal_scale must be a finite number, got {self.normal_scale!r}")
+        _set(self, "normal_scale", scale)
+
+    @property
+    def has_textures(self) -> bool:
+        """Whether a base-colour or normal texture is set."""
+        return self.diffuse_texture is not None or self.normal_texture is not None
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "ambient": self.ambient.tolist(), "diffuse": self.diffuse.tolist(),
-                "specular": self.specular.tolist(), "shininess": self.shininess,
-                "diffuse_texture": _file_token(self.diffuse_texture),
-                "normal_texture": _file_token(self.normal_texture)}
+        d = {"name": self.name, "ambient": self.ambient.tolist(), "diffuse": self.diffuse.tolist(),
+             "specular": self.specular.tolist(), "shininess": self.shininess,
+             "diffuse_texture": _file_token(self.diffuse_texture),
+             "normal_texture": _file_token(self.normal_texture)}
+        if self.normal_scale != 1.0:
+            d["normal_scale"] = self.normal_scale
+        return d
 
 
 @dataclass(frozen=True, eq=False)
@@ -533,10 +552,12 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def _file_token(path: Path | None) -> str | None:
+def _file_token(path: Path | Any | None) -> str | None:
     """A texture by content where it exists (so keys survive moving the files), else by path."""
     if path is None:
         return None
+    if hasattr(path, "content_key"):  # a decoded rendergraph.texture.Texture
+        return "texture:" + path.content_key
     try:
         return "sha256:" + file_sha256(path)
     except OSError:
