@@ -132,7 +132,13 @@ def validate_params(cls: type[Pass], raw: Mapping[str, Any], *, file: str | None
         v = values.get(name, info.default)
         v, _ = info.check(v)
         canonical[name] = list(v) if isinstance(v, tuple) else v
-    return cls.Params(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in canonical.items()}), canonical
+    try:
+        params = cls.Params(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in canonical.items()})
+    except RenderGraphError as exc:  # a Params.__post_init__ cross-check (e.g. lengths that must agree)
+        raise ParameterError(str(exc), file=file, node=node, param=exc.param, pass_name=cls.name) from None
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"invalid parameters: {exc}", file=file, node=node, pass_name=cls.name) from None
+    return params, canonical
 
 
 def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,

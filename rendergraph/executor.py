@@ -145,6 +145,7 @@ class Executor:
         dump_dir: str | Path | None = None,
         dump_nodes: Iterable[str] | None = None,
         progress: ProgressFn | None = None,
+        force: Iterable[str] = (),
     ) -> RunResult:
         """Validate, prune, schedule and run ``graph``.
 
@@ -155,7 +156,9 @@ class Executor:
             dump_dir: write each executed node's outputs to ``dump_dir/<node>.exr``.
             dump_nodes: restrict dumping to these node ids.
             progress: called after each node with ``(i, n, node, pass, status, seconds)``.
+            force: node ids to run even when their outputs are cached (for timing them).
         """
+        force = set(force)
         t0 = time.perf_counter()
         if overrides:
             graph = apply_overrides(graph, overrides)
@@ -177,9 +180,14 @@ class Executor:
         # 1. Forward: keys.
         out_keys: dict[PortRef, str] = {}
         node_keys: dict[str, str] = {}
+        token_seconds: dict[str, float] = {}
         for n in plan.order:
             inst = instances[n.id]
+            t_token = time.perf_counter()
             token = self._token(n, inst)
+            # A source reads its files to key them (and keeps what it read for run()): that
+            # time is the node's, so the report counts it.
+            token_seconds[n.id] = time.perf_counter() - t_token
             in_keys = {port: out_keys[ref] for port, ref in sorted(n.inputs.items())}
             k = node_key(n.pass_cls.name, n.pass_cls.code_version(), n.canonical_params, in_keys, token)
             node_keys[n.id] = k
@@ -204,7 +212,7 @@ class Executor:
                 if v is None:
                     break
                 hits[ref] = v
-            if len(hits) == len(want):
+            if len(hits) == len(want) and n.id not in force:
                 cached_values.update(hits)
             else:
                 must_run.add(n.id)
@@ -220,10 +228,12 @@ class Executor:
             tracing_here = True
         try:
             for i, n in enumerate(plan.order):
-                rep = NodeReport(n.id, n.pass_cls.name, "skipped", key=node_keys[n.id])
+                rep = NodeReport(n.id, n.pass_cls.name, "skipped", key=node_keys[n.id],
+                                 seconds=token_seconds[n.id])
                 if n.id in must_run:
                     inputs = {port: values[ref] for port, ref in n.inputs.items()}
-                    result, rep.seconds, rep.peak_bytes = self._run_node(n, instances[n.id], inputs)
+                    result, run_seconds, rep.peak_bytes = self._run_node(n, instances[n.id], inputs)
+                    rep.seconds += run_seconds
                     rep.status = "ran"
                     for port, value in result.items():
                         ref = PortRef(n.id, port)

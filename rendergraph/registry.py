@@ -31,7 +31,13 @@ ENTRY_POINT_GROUP = "rendergraph.passes"
 #: name -> module that defines it.  Keep sorted; one line per built-in pass.
 BUILTIN_PASSES: dict[str, str] = {
     "constant": "rendergraph.passes.constant",
+    "depth_to_normal": "rendergraph.passes.depth_to_normal",
     "exr": "rendergraph.passes.exr_source",
+    "gbuffer": "rendergraph.passes.gbuffer",
+    "phong": "rendergraph.passes.phong",
+    "resolve": "rendergraph.passes.resolve",
+    "scene": "rendergraph.passes.scene",
+    "tonemap": "rendergraph.passes.tonemap",
 }
 
 _registry: dict[str, type[Pass]] = {}

@@ -1,0 +1,276 @@
+"""``gbuffer``: rasterize the scene once into per-pixel geometry and material buffers.
+
+The pure function :func:`render_gbuffer` does the work; :class:`GBufferPass` adapts it.
+Every buffer is ``(H, W, C)``, row 0 at the top, pixel centres at +0.5; empty pixels hold
+the documented background value (see docs/conventions.md).
+
+Textured materials (``docs/materials.md``): the base-colour texture multiplies ``albedo``
+and ``ambient``; the tangent-space normal map perturbs ``normal``, so every lighting and
+stylized pass downstream sees it.  A scene without textures takes none of that path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..buffers import (
+    ALBEDO,
+    DEPTH,
+    MASK,
+    NORMAL_VIEW,
+    OBJECT_ID,
+    POSITION_VIEW,
+    SHININESS,
+    SPECULAR,
+    UV,
+    BufferSpec,
+)
+from ..passdef import Input, Output, Pass, param
+from ..raster import rasterize
+from ..errors import SceneError, SceneFileNotFoundError
+from ..raster.gather import gather_per_face, interpolate_fast, shading_normals
+from ..registry import register_pass
+from ..scene.model import Material, Scene
+from ..transforms import transform_points
+from .scene import SCENE
+
+GBUFFER_PORTS = ("position", "normal", "depth", "albedo", "ambient", "specular", "shininess", "object_id",
+                 "material_id", "mask", "uv")
+#: Outputs computed only when asked for by name (not part of the default set).
+OPTIONAL_PORTS = ("tangent",)
+TANGENT_VIEW = BufferSpec("float32", 4, "tangent", "view")
+
+
+def material_table(scene: Scene) -> dict[str, np.ndarray]:
+    """Per-material Phong parameters: ``(M, 3)`` ambient/diffuse/specular, ``(M,)`` shininess."""
+    mats = scene.materials
+    diffuse = np.array([m.diffuse for m in mats], dtype=np.float64).reshape(-1, 3)
+    ambient = np.array([m.diffuse if m.ambient is None else m.ambient for m in mats], dtype=np.float64).reshape(-1, 3)
+    return {
+        "diffuse": diffuse,
+        "ambient": ambient,
+        "specular": np.array([m.specular for m in mats], dtype=np.float64).reshape(-1, 3),
+        "shininess": np.array([m.shininess for m in mats], dtype=np.float64),
+    }
+
+
+@dataclass(frozen=True)
+class MaterialTextures:
+    """The decoded textures of a scene's materials (see :func:`material_textures`).
+
+    Attributes:
+        textures: the distinct textures, each once.
+        base: ``(M,) int64`` index into ``textures`` of each material's base colour, -1 if none.
+        normal: ``(M,) int64`` likewise for the normal map.
+        normal_scale: ``(M,) float64``.
+    """
+
+    textures: tuple[Any, ...]
+    base: np.ndarray
+    normal: np.ndarray
+    normal_scale: np.ndarray
+
+
+def _resolve_texture(m: Material, slot: str, value: Any, *, normal_map: bool) -> Any:
+    from ..texture import TextureDecodeError, load_texture
+
+    if hasattr(value, "levels"):
+        return value
+    try:
+        return load_texture(value, srgb=not normal_map, normal_map=normal_map)
+    except SceneFileNotFoundError:
+        raise SceneFileNotFoundError(f"material '{m.name}': {slot} '{value}' not found", file=str(value),
+                                     hint="restore the file, or reload the scene with missing_textures=\"flat\"") \
+            from None
+    except TextureDecodeError as exc:
+        raise SceneError(f"material '{m.name}': cannot read {slot} '{value}' ({exc.reason})", file=str(value),
+                         hint="re-save it as PNG or JPEG") from None
+
+
+def material_textures(scene: Scene) -> MaterialTextures | None:
+    """Every material's textures, decoded (files through a cache); ``None`` when no material has one."""
+    if not any(m.has_textures for m in scene.materials):
+        return None
+    textures: list[Any] = []
+    index: dict[int, int] = {}
+
+    def add(tex: Any) -> int:
+        if id(tex) not in index:
+            index[id(tex)] = len(textures)
+            textures.append(tex)
+        return index[id(tex)]
+
+    base, normal = [], []
+    for m in scene.materials:
+        base.append(-1 if m.diffuse_texture is None else
+                    add(_resolve_texture(m, "diffuse_texture", m.diffuse_texture, normal_map=False)))
+        normal.append(-1 if m.normal_texture is None else
+                      add(_resolve_texture(m, "normal_texture", m.normal_texture, normal_map=True)))
+    return MaterialTextures(tuple(textures), np.array(base, dtype=np.int64), np.array(normal, dtype=np.int64),
+                            np.array([m.normal_scale for m in scene.materials], dtype=np.float64))
+
+
+def _sample_per_pixel(textures: tuple[Any, ...], face_texture: np.ndarray, fid: np.ndarray, uv: np.ndarray,
+                      duv: np.ndarray, fill: float) -> np.ndarray:
+    """``(H, W, 3) float32``: each pixel's face texture sampled trilinearly; ``fill`` where it has none."""
+    from ..texture import sample
+
+    h, w = fid.shape
+    select = gather_per_face(fid, np.arange(len(face_texture)), face_texture, fill=-1, dtype=np.int32)[..., 0]
+    out = np.full((h, w, 3), fill, dtype=np.float32)
+    for t in np.unique(face_texture[face_texture >= 0]):
+        sample(textures[int(t)], uv, duv=duv, select=select, which=int(t), out=out)
+    return out
+
+
+def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull: str = "back",
+                   two_sided: bool = True) -> dict[str, np.ndarray]:
+    """Rasterize ``scene`` from its camera into the requested G-buffer channels.
+
+    Args:
+        scene: the scene; its camera sets the view, projection and resolution.
+        outputs: which of :data:`GBUFFER_PORTS` to compute.
+        cull: ``"none"``, ``"back"`` or ``"front"`` (see :func:`rendergraph.raster.rasterize`).
+        two_sided: where a back face is visible (open meshes, ``cull="none"``), flip its
+            normal to face the camera so it is lit like the front side.
+
+    Returns:
+        A dict with the requested entries, each ``(H, W, C)``:
+
+        * ``position`` float32x3, view space; 0 where empty.
+        * ``normal`` float32x3, view space, unit length (interpolated vertex normals,
+          renormalized; the face's geometric normal where they cancel); 0 where empty.
+        * ``depth`` float32x1, linear view depth ``-z_view`` > 0; ``+inf`` where empty.
+        * ``albedo``, ``ambient``, ``specular`` float32x3 linear reflectances; 0 where empty.
+        * ``shininess`` float32x1 Phong exponent; 0 where empty.
+        * ``object_id``, ``material_id`` int32x1 indices into the scene; -1 where empty.
+        * ``mask`` float32x1, 1 where covered, 0 where empty.
+        * ``uv`` float32x2 texture coordinates; 0 where empty or the object has none.
+        * ``tangent`` (only when asked for) float32x4, view space: unit tangent of the
+          interpolated (unperturbed) frame, perpendicular to the shading normal, and the
+          handedness w = +-1 (MikkTSpace, :mod:`rendergraph.scene.tangents`); 0 where empty.
+
+        Where a material has a base-colour texture (and the object has uv), ``albedo`` and
+        ``ambient`` are multiplied by its trilinear sample; where it has a normal map,
+        ``normal`` is perturbed by it (``docs/materials.md``).
+    """
+    want = set(outputs)
+    unknown = want - set(GBUFFER_PORTS) - set(OPTIONAL_PORTS)
+    if unknown:
+        raise ValueError(f"unknown G-buffer outputs {sorted(unknown)}")
+    cam = scene.camera
+    geo = scene.geometry()
+    h, w = cam.height, cam.width
+    view = cam.view_matrix()
+    pos_view = transform_points(view, geo.positions)[:, :3]
+    clip = transform_points(cam.projection_matrix(), pos_view)
+    frags = rasterize(clip, geo.faces, w, h, cull=cull)
+    fid, bary, faces = frags.face_id, frags.bary, geo.faces
+    out: dict[str, np.ndarray] = {}
+
+    tex = material_textures(scene) if want & {"albedo", "ambient", "normal"} else None
+    base_on = tex is not None and bool(want & {"albedo", "ambient"}) and bool((tex.base >= 0).any())
+    nmap_on = tex is not None and "normal" in want and bool((tex.normal >= 0).any())
+    uvp = duv = None
+    if base_on or nmap_on:
+        from ..texture import uv_footprint
+
+        textured = geo.face_has_uv & ((tex.base >= 0) | (tex.normal >= 0))[geo.face_material]
+        uvp, duv = uv_footprint(fid, bary, faces, geo.uv, clip, w, h, face_select=textured)
+
+    position = None
+    if "normal" in want or "tangent" in want:
+        # The view matrix is rigid, so normals transform by its rotation (its own inverse
+        # transpose).
+        normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view,
+                                           two_sided=two_sided)
+        if nmap_on or "tangent" in want:
+            from ..texture import tangent_frames
+
+            kw: dict[str, Any] = {}
+            if nmap_on:
+                face_nmap = np.where(geo.face_has_uv, tex.normal[geo.face_material], -1)
+                kw = {"normal_map": _sample_per_pixel(tex.textures, face_nmap, fid, uvp, duv, 0.5),
+                      "face_normal_map": face_nmap >= 0, "face_scale": tex.normal_scale[geo.face_material]}
+            corner = geo.corner_tangents
+            corner_view = np.concatenate([corner[..., :3] @ view[:3, :3].T, corner[..., 3:]], axis=-1)
+            frames = tangent_frames(fid, bary, faces, corner_view, pos_view, normal, two_sided=two_sided,
+                                    outputs=tuple(k for k in ("normal", "tangent") if k in want and
+                                                  (k == "tangent" or nmap_on)), **kw)
+            normal = frames.get("normal", normal)
+            if "tangent" in want:
+                out["tangent"] = frames["tangent"]
+        if "normal" in want:
+            out["normal"] = normal
+    elif want & {"position", "depth"}:
+        position = interpolate_fast(pos_view, faces, fid, bary)
+    if "position" in want:
+        out["position"] = position
+    if "depth" in want:
+        # -z > 0 for every covered pixel (the near plane clips the rest); the floor guards
+        # the last float32 ulp of triangles lying on the near plane.
+        z = -position[..., 2:3]
+        out["depth"] = np.where(fid[..., None] >= 0, np.maximum(z, np.finfo(np.float32).tiny),
+                                np.float32(np.inf)).astype(np.float32)
+    if want & {"albedo", "ambient", "specular", "shininess"}:
+        table = material_table(scene)
+        for port, column in (("albedo", "diffuse"), ("ambient", "ambient"), ("specular", "specular"),
+                             ("shininess", "shininess")):
+            if port in want:
+                out[port] = gather_per_face(fid, geo.face_material, table[column])
+        if base_on:
+            face_base = np.where(geo.face_has_uv, tex.base[geo.face_material], -1)
+            factor = _sample_per_pixel(tex.textures, face_base, fid, uvp, duv, 1.0)
+            for port in ("albedo", "ambient"):
+                if port in out:
+                    out[port] *= factor
+    if "material_id" in want:
+        out["material_id"] = gather_per_face(fid, geo.face_material, np.arange(len(scene.materials)), fill=-1,
+                                             dtype=np.int32)
+    if "object_id" in want:
+        out["object_id"] = gather_per_face(fid, geo.face_object, np.arange(len(scene.objects)), fill=-1,
+                                           dtype=np.int32)
+    if "mask" in want:
+        out["mask"] = (fid >= 0)[..., None].astype(np.float32)
+    if "uv" in want:
+        out["uv"] = interpolate_fast(geo.uv, faces, fid, bary)
+    return out
+
+
+@register_pass("gbuffer")
+class GBufferPass(Pass):
+    """Deferred-shading geometry buffer: view-space position, normal and depth, materials, ids, uv.
+
+    Cost: one rasterization (numba) plus one gather per demanded output; only the outputs
+    the graph consumes are computed.
+    """
+
+    scene = Input(SCENE)
+    position = Output(POSITION_VIEW, doc="view-space position; 0 where empty")
+    normal = Output(NORMAL_VIEW, doc="view-space unit normal; 0 where empty")
+    depth = Output(DEPTH, doc="linear view depth (-z_view); +inf where empty")
+    albedo = Output(ALBEDO, doc="diffuse reflectance; 0 where empty")
+    ambient = Output(BufferSpec("float32", 3, "albedo"), doc="ambient reflectance (material ambient, else diffuse)")
+    specular = Output(SPECULAR, doc="specular reflectance; 0 where empty")
+    shininess = Output(SHININESS, doc="Phong exponent; 0 where empty")
+    object_id = Output(OBJECT_ID, doc="index into the scene's objects; -1 where empty")
+    material_id = Output(OBJECT_ID, doc="index into the scene's materials; -1 where empty")
+    mask = Output(MASK, doc="1 where a surface covers the pixel centre, else 0")
+    uv = Output(UV, doc="texture coordinates; 0 where empty")
+    tangent = Output(TANGENT_VIEW, doc="unit tangent xyz and handedness w (MikkTSpace); computed only when wired")
+
+    source_modules = ("rendergraph.raster.rasterize", "rendergraph.raster.kernels", "rendergraph.raster.clip",
+                      "rendergraph.raster.gather", "rendergraph.texture", "rendergraph.scene.tangents")
+
+    @dataclass(frozen=True)
+    class Params:
+        cull: str = param("back", choices=("none", "back", "front"), doc="which faces to discard")
+        two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
+
+    def run(self, scene: Scene) -> dict[str, np.ndarray]:
+        p = self.params
+        return render_gbuffer(scene, outputs=self.demanded, cull=p.cull, two_sided=p.two_sided)

@@ -1,0 +1,88 @@
+"""The G-buffer pass: every channel on scenes with closed-form answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rendergraph.passes.gbuffer import GBUFFER_PORTS, render_gbuffer
+from rendergraph.scene import builtin_scene
+from scenes import wall_scene
+
+
+def test_flat_wall_channels(errstate):
+    s = wall_scene(8, 6, z=-5.0)
+    g = render_gbuffer(s)
+    assert set(g) == set(GBUFFER_PORTS)
+    for name, buf in g.items():
+        assert buf.ndim == 3 and buf.shape[:2] == (6, 8), name
+    # Rule: linear depth of a wall facing the camera is its distance, everywhere.
+    np.testing.assert_allclose(g["depth"], 5.0, rtol=1e-6)
+    np.testing.assert_allclose(g["position"][..., 2], -5.0, rtol=1e-6)
+    np.testing.assert_allclose(g["normal"], np.broadcast_to([0, 0, 1], (6, 8, 3)), atol=1e-7)
+    np.testing.assert_allclose(g["albedo"], np.broadcast_to([0.8, 0.6, 0.4], (6, 8, 3)), rtol=1e-7)
+    np.testing.assert_allclose(g["ambient"], 0.5)
+    np.testing.assert_allclose(g["shininess"], 16.0)
+    assert (g["object_id"] == 0).all() and (g["material_id"] == 0).all() and (g["mask"] == 1).all()
+    assert g["object_id"].dtype == np.int32
+
+
+def test_position_matches_pixel_ray(errstate):
+    # Rule: the view-space position of pixel (i, j) lies on the ray through its centre.
+    s = wall_scene(8, 6, z=-5.0, fov=60.0)
+    p = render_gbuffer(s, outputs=["position"])["position"].astype(np.float64)
+    t = np.tan(np.radians(30.0))
+    jj, ii = np.meshgrid(np.arange(8) + 0.5, np.arange(6) + 0.5)
+    x_ndc, y_ndc = jj / 8 * 2 - 1, 1 - ii / 6 * 2
+    np.testing.assert_allclose(p[..., 0], x_ndc * t * (8 / 6) * 5.0, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(p[..., 1], y_ndc * t * 5.0, rtol=1e-5, atol=1e-5)
+
+
+def test_background_values(errstate):
+    s = wall_scene(16, 16, cover=False)
+    g = render_gbuffer(s)
+    empty = g["mask"][..., 0] == 0
+    assert empty.any() and (~empty).any()
+    assert np.isposinf(g["depth"][empty]).all()
+    assert (g["normal"][empty] == 0).all() and (g["object_id"][empty] == -1).all()
+    assert np.isfinite(g["depth"][~empty]).all()
+
+
+def test_computes_only_what_is_asked():
+    g = render_gbuffer(wall_scene(4, 4), outputs=["depth", "mask"])
+    assert set(g) == {"depth", "mask"}
+    with pytest.raises(ValueError, match="unknown G-buffer outputs"):
+        render_gbuffer(wall_scene(4, 4), outputs=["depht"])
+
+
+@pytest.mark.parametrize("w, h", [(1, 1), (7, 3), (3, 7)])
+def test_tiny_and_non_square(w, h, errstate):
+    g = render_gbuffer(wall_scene(w, h))
+    assert g["depth"].shape == (h, w, 1)
+    np.testing.assert_allclose(g["depth"], 5.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1.0, 1e4])
+def test_scale_invariance(scale, errstate):
+    # Rule: scaling scene, near and far together changes depth by the same factor only.
+    ref = render_gbuffer(wall_scene(8, 8, z=-5.0))
+    s = wall_scene(8, 8, z=-5.0 * scale, near=0.1 * scale, far=100.0 * scale)
+    g = render_gbuffer(s)
+    np.testing.assert_allclose(g["depth"] / scale, ref["depth"], rtol=1e-5)
+    np.testing.assert_array_equal(g["mask"], ref["mask"])
+    np.testing.assert_allclose(g["normal"], ref["normal"], atol=1e-6)
+
+
+def test_teapot_gbuffer_is_finite_and_unit(errstate):
+    s = builtin_scene("teapot").with_resolution(64, 64)
+    g = render_gbuffer(s)
+    covered = g["mask"][..., 0] > 0
+    assert 0.2 < covered.mean() < 0.95
+    for name, buf in g.items():
+        if name != "depth":
+            assert np.isfinite(buf).all(), name
+    n = np.linalg.norm(g["normal"][covered].astype(np.float64), axis=1)
+    np.testing.assert_allclose(n, 1.0, atol=1e-5)
+    # Every visible normal faces the camera (two-sided shading of open seams included).
+    facing = np.einsum("ij,ij->i", g["normal"][covered].astype(np.float64), -g["position"][covered])
+    assert (facing > -1e-3 * np.linalg.norm(g["position"][covered], axis=1)).mean() > 0.99
