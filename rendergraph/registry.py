@@ -30,13 +30,16 @@ ENTRY_POINT_GROUP = "rendergraph.passes"
 
 #: name -> module that defines it.  Keep sorted; one line per built-in pass.
 BUILTIN_PASSES: dict[str, str] = {
+    "blur": "rendergraph.passes.blur",
     "constant": "rendergraph.passes.constant",
     "depth_to_normal": "rendergraph.passes.depth_to_normal",
     "exr": "rendergraph.passes.exr_source",
     "gbuffer": "rendergraph.passes.gbuffer",
     "phong": "rendergraph.passes.phong",
+    "raytraced_ao": "rendergraph.passes.raytraced_ao",
     "resolve": "rendergraph.passes.resolve",
     "scene": "rendergraph.passes.scene",
+    "ssao": "rendergraph.passes.ssao",
     "tonemap": "rendergraph.passes.tonemap",
 }
 

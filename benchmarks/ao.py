@@ -1,0 +1,128 @@
+"""Ambient-occlusion benchmark: SSAO and blur timings, ray-casting throughput, and SSAO's error
+against ray-traced AO on the teapot.  Prints one JSON document.
+
+    PYTHONPATH=. python benchmarks/ao.py            # everything (~2 minutes on 2 cores)
+    PYTHONPATH=. python benchmarks/ao.py --quick    # smaller sizes, for a smoke run
+
+Timings are the best of ``--repeat`` runs after one warm-up run (numba compiles on first use).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from rendergraph import raytrace  # noqa: E402
+from rendergraph.metrics import compare_buffers  # noqa: E402
+from rendergraph.passes.blur import blur  # noqa: E402
+from rendergraph.passes.gbuffer import render_gbuffer  # noqa: E402
+from rendergraph.passes.raytraced_ao import raytraced_ao  # noqa: E402
+from rendergraph.passes.ssao import ssao  # noqa: E402
+from rendergraph.scene import builtin_scene  # noqa: E402
+
+
+def best_ms(fn, repeat):
+    fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return round(min(times) * 1e3, 2)
+
+
+def gbuffer(size):
+    s = builtin_scene("teapot").with_resolution(size, size)
+    return s, render_gbuffer(s, outputs=("position", "normal", "depth"))
+
+
+def bench_ssao(sizes, sample_counts, repeat):
+    out = {}
+    for size in sizes:
+        s, g = gbuffer(size)
+        proj = s.camera.projection_matrix()
+        row = {}
+        for n in sample_counts:
+            row[str(n)] = best_ms(lambda: ssao(g["position"], g["normal"], proj, samples=n, depth=g["depth"]), repeat)
+        out[f"{size}x{size}"] = row
+    return out
+
+
+def bench_blur(sizes, repeat):
+    out = {}
+    for size in sizes:
+        s, g = gbuffer(size)
+        ao = ssao(g["position"], g["normal"], s.camera.projection_matrix(), depth=g["depth"])
+        out[f"{size}x{size}"] = {
+            mode: best_ms(lambda: blur(ao, mode=mode, size=4, position=g["position"], normal=g["normal"],
+                                       depth=g["depth"]), repeat)
+            for mode in ("none", "box", "bilateral")
+        }
+    return out
+
+
+def bench_rays(size, samples, repeat):
+    s, g = gbuffer(size)
+    n_rays = int(np.isfinite(g["depth"]).sum()) * samples
+    out = {"image": f"{size}x{size}", "rays_per_pixel": samples, "rays": n_rays}
+    for engine in raytrace.available_engines():
+        ms = best_ms(lambda: raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(),
+                                          samples=samples, engine=engine, depth=g["depth"]), repeat)
+        out[engine] = {"ms": ms, "mrays_per_s": round(n_rays / (ms * 1e-3) / 1e6, 2)}
+    if "embree" not in out:
+        out["embree"] = "not installed (pip install 'rendergraph[embree]')"
+    return out
+
+
+def accuracy(size, ref_samples, ssao_samples):
+    s, g = gbuffer(size)
+    engine = "embree" if "embree" in raytrace.available_engines() else "numba"
+    ref = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), samples=ref_samples,
+                       engine=engine, depth=g["depth"])
+    mask = np.isfinite(g["depth"][..., 0])
+    rows = {}
+    for n in ssao_samples:
+        ao = ssao(g["position"], g["normal"], s.camera.projection_matrix(), samples=n, depth=g["depth"])
+        for mode in ("none", "box", "bilateral"):
+            b = blur(ao, mode=mode, size=4, position=g["position"], normal=g["normal"], depth=g["depth"])
+            m = compare_buffers(b, ref, kind="ao", mask=mask)
+            rows[f"ssao{n}+{mode}"] = {k: round(m[k], 4) for k in ("rmse", "mean_bias", "max_error")}
+    # The reference's own noise floor: two independent 256-ray estimates differ by sqrt(2) x it.
+    ref2 = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), samples=ref_samples,
+                        seed=1, engine=engine, depth=g["depth"])
+    noise = compare_buffers(ref2, ref, kind="ao", mask=mask)["rmse"] / np.sqrt(2)
+    return {"image": f"{size}x{size}", "reference": f"raytraced_ao, {ref_samples} rays, radius 0.5",
+            "reference_noise_rmse": round(float(noise), 4), "pixels": int(mask.sum()), "rows": rows}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes only")
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args()
+    sizes = (128, 256) if a.quick else (512, 1024)
+    report = {
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "engines": list(raytrace.available_engines()),
+                    # Other work on the machine inflates the timings; the load says how much.
+                    "load_average_before": [round(x, 2) for x in os.getloadavg()]},
+        "ssao_ms": bench_ssao(sizes, (4, 8, 16, 32, 64), a.repeat),
+        "blur_ms": bench_blur(sizes, a.repeat),
+        "raytraced_ao": bench_rays(128 if a.quick else 512, 16, a.repeat),
+        "accuracy_vs_raytraced": accuracy(64 if a.quick else 256, 256, (16,) if a.quick else (8, 16, 32, 64)),
+    }
+    report["machine"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()

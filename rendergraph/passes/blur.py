@@ -1,0 +1,270 @@
+"""``blur``: smooth an AO or visibility buffer (box, depth- and normal-aware bilateral, or none).
+
+**Why a centred box of width k.**  SSAO rotates its kernel with a noise tile that repeats
+every ``k = noise_size`` pixels, so its noise is k-periodic.  The seed (LearnOpenGL) averages
+the ``k x k`` pixels at offsets ``-k/2 .. k/2 - 1``: one full period, which cancels the
+pattern exactly, but for even k the window is off-centre by half a pixel, shifting the image
+by (0.5, 0.5) pixels.  Here the box is a width-``k`` window *centred on the pixel centre*,
+integrated over pixel cells: for even k the taps are ``-k/2 .. k/2`` with the two end taps
+half-weighted, e.g. k = 4 gives ``[0.5, 1, 1, 1, 0.5] / 4`` per axis; for odd k they are the
+k full taps ``-(k-1)/2 .. (k-1)/2``.  The end taps of the even case are one period apart, so
+every phase of the tile still gets weight exactly 1: the periodic noise still cancels
+exactly, and nothing shifts.  The 2-D kernel is the outer product, applied as two 1-D passes.
+
+**Empty pixels** (``+inf`` depth, or zero normal without depth) neither contribute nor change:
+the output is the normalized convolution ``conv(v * m) / conv(m)`` with coverage ``m``, which
+is still separable, and empty pixels keep their input value.  Taps past the image border
+count as empty.
+
+**Bilateral** multiplies each box tap by a plane weight and a normal weight, so the blur
+stays on the surface the pixel belongs to: ``exp(-d^2 / 2)`` with
+``d = |n_p . (P_q - P_p)| / (depth_sigma * |z_p|)`` (distance of the neighbour from the pixel's
+tangent plane, relative to its depth: scale-invariant, and zero along any plane however
+slanted), cut to 0 beyond ``d = 3``; times ``max(n_p . n_q, 0) ^ normal_power``.  A depth step
+therefore stays a step.  Such weights are not separable, so bilateral runs the full 2-D
+window (``(k + 1)^2`` taps for even k).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW, VISIBILITY
+from ..errors import ConnectionError_
+from ..passdef import Input, Output, Pass, param
+from ..registry import register_pass
+from .ssao import covered_pixels
+
+MODES = ("box", "bilateral", "none")
+_CUTOFF = 3.0  # plane-distance weights beyond 3 sigma are exactly 0
+
+
+def box_taps(size: int) -> NDArray[np.float64]:
+    """1-D weights of a width-``size`` box centred on the pixel, summing to 1.
+
+    ``size`` 4 -> ``[0.5, 1, 1, 1, 0.5] / 4``; ``size`` 3 -> ``[1, 1, 1] / 3``; ``size`` 1 -> ``[1]``.
+    Tap ``t`` sits at offset ``t - (len - 1) / 2``.
+    """
+    if size < 1:
+        raise ValueError(f"blur: size must be >= 1, got {size}")
+    if size % 2:
+        taps = np.ones(size)
+    else:
+        taps = np.ones(size + 1)
+        taps[0] = taps[-1] = 0.5
+    return taps / size
+
+
+def _coverage(values: NDArray, normal: NDArray | None, depth: NDArray | None) -> NDArray[np.bool_]:
+    if depth is None and normal is None:
+        return np.ones(values.shape[:2], dtype=bool)
+    return covered_pixels(normal if normal is not None else np.zeros(values.shape[:2] + (3,)), depth)
+
+
+def _convolve_axis(a: NDArray[np.float64], taps: NDArray[np.float64], axis: int) -> NDArray[np.float64]:
+    """Zero-padded 1-D correlation along ``axis`` (taps are symmetric); same shape out."""
+    r = (len(taps) - 1) // 2
+    pad = [(0, 0)] * a.ndim
+    pad[axis] = (r, r)
+    p = np.pad(a, pad)
+    out = np.zeros_like(a)
+    n = a.shape[axis]
+    for t, wt in enumerate(taps):
+        out += wt * np.take(p, np.arange(t, t + n), axis=axis)
+    return out
+
+
+def box_blur(values: NDArray[np.float32], *, size: int = 4, normal: NDArray[np.float32] | None = None,
+             depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+    """Centred, coverage-normalized box blur, as two 1-D passes (numpy, float64 inside).
+
+    Args:
+        values: ``(H, W, 1) float32`` buffer to blur (AO, visibility, ...).
+        size: box width in pixels (see :func:`box_taps`), ``>= 1``.
+        normal: optional ``(H, W, 3)`` view normals; zero marks empty pixels (without ``depth``).
+        depth: optional ``(H, W, 1)`` linear depth; ``+inf`` marks empty pixels.
+
+    Returns:
+        ``(H, W, 1) float32``; empty pixels keep their input value.
+    """
+    taps = box_taps(size)
+    cov = _coverage(values, normal, depth).astype(np.float64)
+    v = values[..., 0].astype(np.float64) * cov
+    num = _convolve_axis(_convolve_axis(v, taps, 0), taps, 1)
+    den = _convolve_axis(_convolve_axis(cov, taps, 0), taps, 1)
+    ok = (cov > 0) & (den > 0)
+    out = np.where(ok, num / np.where(ok, den, 1.0), values[..., 0])
+    return out[..., None].astype(np.float32)
+
+
+def bilateral_blur_reference(values, position, normal, *, size=4, depth=None, depth_sigma=0.05, normal_power=8.0):
+    """numpy twin of :func:`bilateral_blur` (same arithmetic, one tap at a time)."""
+    taps = box_taps(size)
+    r = (len(taps) - 1) // 2
+    h, w = values.shape[:2]
+    cov = _coverage(values, normal, depth)
+    v = values[..., 0].astype(np.float64)
+    p = position.astype(np.float64)
+    nl = np.linalg.norm(normal.astype(np.float64), axis=-1, keepdims=True)
+    n = normal.astype(np.float64) / np.where(nl > 0, nl, 1.0)
+    num = np.zeros((h, w))
+    den = np.zeros((h, w))
+    scale = depth_sigma * np.abs(p[..., 2])
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            wt = taps[dy + r] * taps[dx + r]
+            ys, xs = np.arange(h) + dy, np.arange(w) + dx
+            iy, ix = (ys >= 0) & (ys < h), (xs >= 0) & (xs < w)
+            ysc, xsc = np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1)
+            q_ok = cov[np.ix_(ysc, xsc)] & iy[:, None] & ix[None, :]
+            pq, nq, vq = p[np.ix_(ysc, xsc)], n[np.ix_(ysc, xsc)], v[np.ix_(ysc, xsc)]
+            dist = np.abs(n[..., 0] * (pq[..., 0] - p[..., 0]) + n[..., 1] * (pq[..., 1] - p[..., 1])
+                          + n[..., 2] * (pq[..., 2] - p[..., 2]))
+            near = dist < _CUTOFF * scale
+            d = dist / np.where(near, scale, 1.0)
+            cosn = np.maximum(n[..., 0] * nq[..., 0] + n[..., 1] * nq[..., 1] + n[..., 2] * nq[..., 2], 0.0)
+            with np.errstate(under="ignore"):
+                wq = np.where(q_ok & near, wt * np.exp(-0.5 * d * d) * cosn ** normal_power, 0.0)
+            num += wq * vq
+            den += wq
+    ok = cov & (den > 0)
+    out = np.where(ok, num / np.where(ok, den, 1.0), v)
+    return out[..., None].astype(np.float32)
+
+
+@njit(cache=True, parallel=True)
+def _bilateral_kernel(values, position, normal, cov, taps, depth_sigma, normal_power, cutoff, out):  # pragma: no cover
+    h, w = values.shape[0], values.shape[1]
+    r = (taps.shape[0] - 1) // 2
+    for i in prange(h):
+        for j in range(w):
+            if not cov[i, j]:
+                out[i, j, 0] = values[i, j, 0]
+                continue
+            px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
+            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
+            nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if nl > 0.0:
+                nx, ny, nz = nx / nl, ny / nl, nz / nl
+            scale = depth_sigma * abs(pz)
+            num, den = 0.0, 0.0
+            for dy in range(-r, r + 1):
+                y = i + dy
+                if y < 0 or y >= h:
+                    continue
+                for dx in range(-r, r + 1):
+                    x = j + dx
+                    if x < 0 or x >= w or not cov[y, x]:
+                        continue
+                    dist = abs(nx * (np.float64(position[y, x, 0]) - px) + ny * (np.float64(position[y, x, 1]) - py)
+                               + nz * (np.float64(position[y, x, 2]) - pz))
+                    if not dist < cutoff * scale:
+                        continue
+                    d = dist / scale
+                    mx, my, mz = np.float64(normal[y, x, 0]), np.float64(normal[y, x, 1]), np.float64(normal[y, x, 2])
+                    ml = np.sqrt(mx * mx + my * my + mz * mz)
+                    if ml > 0.0:
+                        mx, my, mz = mx / ml, my / ml, mz / ml
+                    cosn = max(nx * mx + ny * my + nz * mz, 0.0)
+                    wq = taps[dy + r] * taps[dx + r] * np.exp(-0.5 * d * d) * cosn ** normal_power
+                    num += wq * np.float64(values[y, x, 0])
+                    den += wq
+            out[i, j, 0] = num / den if den > 0.0 else values[i, j, 0]
+
+
+def bilateral_blur(values: NDArray[np.float32], position: NDArray[np.float32], normal: NDArray[np.float32], *,
+                   size: int = 4, depth: NDArray[np.float32] | None = None, depth_sigma: float = 0.05,
+                   normal_power: float = 8.0) -> NDArray[np.float32]:
+    """Depth- and normal-aware blur over a centred width-``size`` window (numba).
+
+    Args:
+        values: ``(H, W, 1) float32`` buffer to blur.
+        position: ``(H, W, 3) float32`` view-space positions.
+        normal: ``(H, W, 3) float32`` view-space unit normals; zero marks empty pixels.
+        size: window width in pixels (taps as :func:`box_taps`).
+        depth: optional ``(H, W, 1)`` linear depth; ``+inf`` marks empty pixels.
+        depth_sigma: plane-distance tolerance as a fraction of the pixel's view depth, ``> 0``.
+        normal_power: exponent on ``max(n_p . n_q, 0)``, ``>= 0``.
+
+    Returns:
+        ``(H, W, 1) float32``; empty pixels keep their input value.  Equals :func:`box_blur`
+        wherever the window lies on one plane (every weight 1).
+    """
+    if not depth_sigma > 0:
+        raise ValueError(f"blur: depth_sigma must be > 0, got {depth_sigma}")
+    taps = box_taps(size)
+    cov = np.ascontiguousarray(_coverage(values, normal, depth))
+    out = np.empty(values.shape, dtype=np.float32)
+    _bilateral_kernel(np.ascontiguousarray(values), np.ascontiguousarray(position), np.ascontiguousarray(normal), cov,
+                      taps, float(depth_sigma), float(normal_power), _CUTOFF, out)
+    return out
+
+
+def blur(values: NDArray[np.float32], *, mode: str = "box", size: int = 4, position: NDArray | None = None,
+         normal: NDArray | None = None, depth: NDArray | None = None, depth_sigma: float = 0.05,
+         normal_power: float = 8.0) -> NDArray[np.float32]:
+    """Dispatch on ``mode`` (``"box"``, ``"bilateral"``, ``"none"``); see the module docstring.
+
+    ``"bilateral"`` needs ``position`` and ``normal``; ``"none"`` returns a copy of ``values``.
+    """
+    if mode == "none":
+        return np.array(values, dtype=np.float32)
+    if mode == "box":
+        return box_blur(values, size=size, normal=normal, depth=depth)
+    if mode == "bilateral":
+        if position is None or normal is None:
+            raise ValueError("blur: mode 'bilateral' needs the position and normal buffers")
+        return bilateral_blur(values, position, normal, size=size, depth=depth, depth_sigma=depth_sigma,
+                              normal_power=normal_power)
+    raise ValueError(f"blur: mode must be one of {', '.join(MODES)}, got {mode!r}")
+
+
+@register_pass("blur")
+class BlurPass(Pass):
+    """Blur an AO and/or a visibility buffer: centred box, bilateral (depth + normal aware), or none.
+
+    Wire ``ao_in`` to get ``ao``, ``visibility_in`` to get ``visibility`` (float32x1; types
+    are kept, so a blurred AO still feeds ``phong.ao``).  ``size`` should equal the SSAO
+    ``noise_size`` so the box spans one noise period.  Empty pixels (``depth`` +inf, else zero
+    ``normal``) neither contribute nor change.  Cost: box, 2 x (size + 1) taps per pixel (numpy,
+    separable); bilateral, (size + 1)^2 taps per pixel (numba).
+    """
+
+    ao_in = Input(AO, optional=True, default="not blurred", doc="AO to blur (gives output ao)")
+    visibility_in = Input(VISIBILITY, optional=True, default="not blurred",
+                          doc="visibility to blur (gives output visibility)")
+    position = Input(POSITION_VIEW, optional=True, default="none (box only)", doc="view positions, for bilateral")
+    normal = Input(NORMAL_VIEW, optional=True, default="none (box only)", doc="view normals, for bilateral")
+    depth = Input(DEPTH, optional=True, default="empty where normal is 0 (or none)", doc="marks empty pixels")
+    ao = Output(AO, doc="blurred ao_in")
+    visibility = Output(VISIBILITY, doc="blurred visibility_in")
+
+    @dataclass(frozen=True)
+    class Params:
+        mode: str = param("box", choices=MODES, doc="box, bilateral (needs position and normal) or none")
+        size: int = param(4, range=(1, 32), doc="window width in pixels; match the SSAO noise_size")
+        depth_sigma: float = param(0.05, range=(0.0, None), open_range=True,
+                                   doc="bilateral: plane-distance tolerance, fraction of view depth")
+        normal_power: float = param(8.0, range=(0.0, 256.0), doc="bilateral: exponent on max(n_p . n_q, 0)")
+
+    def run(self, ao_in, visibility_in, position, normal, depth) -> dict[str, Any]:
+        p = self.params
+        out: dict[str, Any] = {}
+        for port, src in (("ao", ao_in), ("visibility", visibility_in)):
+            if port not in self.demanded:
+                continue
+            if src is None:
+                raise ConnectionError_(f"output '{port}' is used but input '{port}_in' is not connected",
+                                     node=self.node_id, port=f"{port}_in",
+                                     hint=f"wire the buffer to blur into '{port}_in'")
+            if p.mode == "bilateral" and (position is None or normal is None):
+                raise ConnectionError_("mode 'bilateral' needs the position and normal inputs", node=self.node_id,
+                                     param="mode", hint="wire gbuffer.position and gbuffer.normal, or use mode 'box'")
+            out[port] = blur(src, mode=p.mode, size=p.size, position=position, normal=normal, depth=depth,
+                             depth_sigma=p.depth_sigma, normal_power=p.normal_power)
+        return out

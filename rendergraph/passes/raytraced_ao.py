@@ -1,0 +1,237 @@
+"""``raytraced_ao``: ground-truth ambient occlusion by casting rays against the scene's triangles.
+
+Same inputs and output as ``ssao`` (so a graph swaps one for the other by the pass name):
+from every covered pixel's surface point, ``samples`` cosine-weighted rays of length
+``radius`` are cast over the hemisphere of its normal, and ``ao`` is the fraction that meet
+no triangle.  For a point whose whole hemisphere is open this is exactly 1; in general it
+estimates the cosine-weighted visible fraction of the hemisphere within ``radius`` (the
+quantity ambient occlusion approximates), with standard error at most
+``sqrt(ao (1 - ao) / samples)``.
+
+Sampling: a Hammersley point set ``((k + 0.5) / N, radical_inverse_2(k))``, Cranley-Patterson
+rotated by a per-pixel random offset (from ``seed``), mapped to the cosine-weighted hemisphere
+by Malley's method (uniform on the disk, lifted).  Each pixel's estimate is unbiased, and the
+stratification makes it less noisy than independent rays.  Rays start at the surface point
+offset along the normal by ``bias`` plus :data:`RAY_EPSILON` times the scene's size (so they
+do not hit the surface they start on, at any scene scale).
+
+Rays are cast with :mod:`rendergraph.raytrace` (``engine="numba"``, a float64 BVH, or
+``"embree"`` through the optional ``embreex`` package).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from .. import raytrace
+from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW
+from ..passdef import Input, Output, Pass, param
+from ..registry import register_pass
+from ..scene.model import Scene
+from .scene import SCENE
+from .ssao import DEFAULT_RADIUS, covered_pixels
+
+#: Ray start offset along the normal, as a fraction of the scene's bounding-box diagonal.
+RAY_EPSILON = 1e-4
+#: Extra offset per unit of view distance: ~16 float32 ulps of the G-buffer position.
+POSITION_ULPS = 1e-6
+MAX_SAMPLES = 4096
+_RAYS_PER_CHUNK = 1 << 20  # bounds the memory of one batch of rays (~50 MB)
+
+
+def hammersley(samples: int) -> NDArray[np.float64]:
+    """``(N, 2) float64`` Hammersley points ``((k + 0.5) / N, radical_inverse_2(k))`` in ``[0, 1)^2``."""
+    k = np.arange(samples, dtype=np.uint64)
+    bits = np.zeros(samples)
+    scale = 0.5
+    for _ in range(32):  # samples <= 4096 needs 12 bits; 32 is the radical inverse's full width
+        bits += (k & np.uint64(1)).astype(np.float64) * scale
+        k >>= np.uint64(1)
+        scale *= 0.5
+    return np.stack([(np.arange(samples) + 0.5) / samples, bits], axis=1)
+
+
+def pixel_shifts(height: int, width: int, seed: int) -> NDArray[np.float64]:
+    """``(H, W, 2) float64`` per-pixel Cranley-Patterson offsets in ``[0, 1)``, from ``seed``."""
+    return np.random.default_rng([int(seed), 2]).random((height, width, 2))
+
+
+def ray_offset(geometry: Any, position_scale: float) -> float:
+    """Scene-scaled ray start offset: ``RAY_EPSILON * diagonal + POSITION_ULPS * position_scale``."""
+    b = geometry.bounds()
+    return RAY_EPSILON * float(np.linalg.norm(b[1] - b[0])) + POSITION_ULPS * position_scale
+
+
+@njit(cache=True, parallel=True)
+def _make_rays(points, normals, shifts, pattern, offset, origins, dirs):  # pragma: no cover - compiled
+    n_pix = points.shape[0]
+    n = pattern.shape[0]
+    for p in prange(n_pix):
+        nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
+        # Branchless orthonormal basis (Duff et al. 2017): exact at n = -z as well.
+        sign = 1.0 if nz >= 0.0 else -1.0
+        a = -1.0 / (sign + nz)
+        b = nx * ny * a
+        tx, ty, tz = 1.0 + sign * nx * nx * a, sign * b, -sign * nx
+        bx, by, bz = b, sign + ny * ny * a, -ny
+        ox = points[p, 0] + nx * offset
+        oy = points[p, 1] + ny * offset
+        oz = points[p, 2] + nz * offset
+        for k in range(n):
+            u = pattern[k, 0] + shifts[p, 0]
+            v = pattern[k, 1] + shifts[p, 1]
+            u = u - 1.0 if u >= 1.0 else u
+            v = v - 1.0 if v >= 1.0 else v
+            r = np.sqrt(u)
+            phi = 2.0 * np.pi * v
+            lx, ly, lz = r * np.cos(phi), r * np.sin(phi), np.sqrt(max(0.0, 1.0 - u))
+            q = p * n + k
+            origins[q, 0], origins[q, 1], origins[q, 2] = ox, oy, oz
+            dirs[q, 0] = tx * lx + bx * ly + nx * lz
+            dirs[q, 1] = ty * lx + by * ly + ny * lz
+            dirs[q, 2] = tz * lx + bz * ly + nz * lz
+
+
+def ao_rays(points: NDArray[np.float64], normals: NDArray[np.float64], shifts: NDArray[np.float64], samples: int,
+            offset: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The AO rays of ``P`` surface points (numba).
+
+    Args:
+        points: ``(P, 3) float64`` world-space surface points.
+        normals: ``(P, 3) float64`` unit world-space normals.
+        shifts: ``(P, 2) float64`` Cranley-Patterson offsets in ``[0, 1)``.
+        samples: rays per point, ``N``.
+        offset: start offset along the normal, world units.
+
+    Returns:
+        ``origins, directions``, each ``(P * N, 3) float64``; ray ``p * N + k`` is point
+        ``p``'s ``k``-th; directions are unit and in the closed hemisphere of the normal.
+    """
+    n_pix = points.shape[0]
+    origins = np.empty((n_pix * samples, 3))
+    dirs = np.empty((n_pix * samples, 3))
+    _make_rays(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(normals, dtype=np.float64),
+               np.ascontiguousarray(shifts, dtype=np.float64), hammersley(samples), float(offset), origins, dirs)
+    return origins, dirs
+
+
+def ao_rays_reference(points, normals, shifts, samples, offset):
+    """numpy twin of :func:`ao_rays` (agrees to a few ulps: numpy and LLVM round sin/cos differently)."""
+    pat = hammersley(samples)
+    n = np.asarray(normals, dtype=np.float64)
+    nx, ny, nz = n[:, 0:1], n[:, 1:2], n[:, 2:3]
+    sign = np.where(nz >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + nz)
+    b = nx * ny * a
+    t = np.concatenate([1.0 + sign * nx * nx * a, sign * b, -sign * nx], axis=1)
+    bb = np.concatenate([b, sign + ny * ny * a, -ny], axis=1)
+    uv = pat[None, :, :] + shifts[:, None, :]
+    uv = np.where(uv >= 1.0, uv - 1.0, uv)
+    u, v = uv[..., 0], uv[..., 1]
+    r, phi = np.sqrt(u), 2.0 * np.pi * v
+    lx, ly, lz = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u))
+    d = t[:, None, :] * lx[..., None] + bb[:, None, :] * ly[..., None] + n[:, None, :] * lz[..., None]
+    o = np.broadcast_to((np.asarray(points, dtype=np.float64) + n * offset)[:, None, :], d.shape)
+    return o.reshape(-1, 3), d.reshape(-1, 3)
+
+
+def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], view: NDArray[np.float64],
+                 geometry: Any, *, samples: int = 64, radius: float = DEFAULT_RADIUS, bias: float = 0.0,
+                 seed: int = 0, engine: str = "numba",
+                 depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+    """Ambient occlusion by ray casting from the G-buffer's surface points.
+
+    Args:
+        position: ``(H, W, 3) float32`` view-space positions, 0 where empty.
+        normal: ``(H, W, 3) float32`` view-space unit normals, 0 where empty.
+        view: ``(4, 4)`` rigid world-to-view matrix of the camera that made the buffers.
+        geometry: the scene's :class:`~rendergraph.scene.geometry.SceneGeometry` (world space).
+        samples: rays per pixel, in ``[1, 4096]``.
+        radius: ray length in scene units, ``> 0``: occluders farther away do not count.
+        bias: extra ray start offset along the normal, scene units, ``>= 0`` (occluders
+            closer to the surface than this are ignored, as with ``ssao``'s ``bias``).
+        seed: seed of the per-pixel sample rotation.
+        engine: ``"numba"`` or ``"embree"`` (:mod:`rendergraph.raytrace`).
+        depth: optional ``(H, W, 1)`` linear depth marking empty pixels (``+inf``); without
+            it, empty pixels are where the normal is zero.
+
+    Returns:
+        ``(H, W, 1) float32`` AO in ``[0, 1]``, a multiple of ``1 / samples``; 1 on empty
+        pixels.
+    """
+    if position.ndim != 3 or position.shape[2] != 3 or normal.shape != position.shape:
+        raise ValueError(f"raytraced_ao: position and normal must both be (H, W, 3), got {position.shape} "
+                         f"and {normal.shape}")
+    if not 1 <= samples <= MAX_SAMPLES:
+        raise ValueError(f"raytraced_ao: samples must be in [1, {MAX_SAMPLES}], got {samples}")
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"raytraced_ao: radius must be a finite number > 0, got {radius}")
+    if not (np.isfinite(bias) and bias >= 0):
+        raise ValueError(f"raytraced_ao: bias must be a finite number >= 0, got {bias}")
+    h, w = position.shape[:2]
+    out = np.ones((h, w, 1), dtype=np.float32)
+    cov = covered_pixels(normal, depth)
+    ii, jj = np.nonzero(cov)
+    if len(ii) == 0:
+        return out
+    v = np.asarray(view, dtype=np.float64)
+    rot, shift = v[:3, :3], v[:3, 3]
+    p_view = position[ii, jj].astype(np.float64)
+    n_view = normal[ii, jj].astype(np.float64)
+    n_view /= np.linalg.norm(n_view, axis=1, keepdims=True)
+    # The view matrix is rigid: its inverse is the transpose of the rotation.
+    points = (p_view - shift) @ rot
+    normals = n_view @ rot
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offset = ray_offset(geometry, float(np.abs(p_view).max())) + bias
+    shifts = pixel_shifts(h, w, seed)[ii, jj]
+    visible = np.empty(len(ii))
+    chunk = max(1, _RAYS_PER_CHUNK // samples)
+    for s in range(0, len(ii), chunk):
+        e = min(len(ii), s + chunk)
+        origins, dirs = ao_rays(points[s:e], normals[s:e], shifts[s:e], samples, offset)
+        hit = raytrace.cast_any_hit(geometry, origins, dirs, radius, engine=engine)
+        visible[s:e] = samples - hit.reshape(e - s, samples).sum(axis=1)
+    out[ii, jj, 0] = visible / samples
+    return out
+
+
+@register_pass("raytraced_ao")
+class RaytracedAOPass(Pass):
+    """Ground-truth ambient occlusion: cosine-weighted rays of length ``radius`` per pixel.
+
+    Same inputs and output as ``ssao``; shares ``samples``, ``radius``, ``bias`` and ``seed``.
+    Cost: ``H * W * samples`` rays; about 2-3 Mrays/s with the numba BVH and 6-7 Mrays/s with
+    Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).
+    """
+
+    scene = Input(SCENE, doc="geometry to cast rays against, and the camera")
+    position = Input(POSITION_VIEW, doc="view-space positions")
+    normal = Input(NORMAL_VIEW, doc="view-space unit normals")
+    depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")
+    ao = Output(AO, doc="fraction of unoccluded rays, 1 = unoccluded; 1 on empty pixels")
+
+    source_modules = ("rendergraph.raytrace", "rendergraph.passes.ssao")
+
+    @dataclass(frozen=True)
+    class Params:
+        samples: int = param(64, range=(1, MAX_SAMPLES), doc="rays per pixel; std error <= sqrt(ao(1-ao)/samples)")
+        radius: float = param(DEFAULT_RADIUS, range=(0.0, None), open_range=True,
+                              doc="ray length in scene units (= view units)")
+        bias: float = param(0.0, range=(0.0, None),
+                            doc="extra ray start offset along the normal, scene units (a scene-scaled epsilon "
+                                "is always added)")
+        seed: int = param(0, range=(0, None), doc="seed of the per-pixel sample rotation")
+        engine: str = param("numba", choices=raytrace.ENGINES,
+                            doc="numba BVH (float64, always there) or embree (pip install rendergraph[embree])")
+
+    def run(self, scene: Scene, position, normal, depth) -> dict[str, Any]:
+        p = self.params
+        return {"ao": raytraced_ao(position, normal, scene.camera.view_matrix(), scene.geometry(),
+                                   samples=p.samples, radius=p.radius, bias=p.bias, seed=p.seed, engine=p.engine,
+                                   depth=depth)}

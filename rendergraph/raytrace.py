@@ -1,0 +1,551 @@
+"""Ray casting against a scene's triangles: any-hit and first-hit queries for ray-traced passes.
+
+Two engines answer the same two questions:
+
+* ``"numba"`` (default, always available): a bounding-volume hierarchy built once per
+  geometry (binned SAH, leaves of at most 4 triangles) and traversed in float64 with a
+  division-free, two-sided Moller-Trumbore test.  Deterministic and exact to float64
+  rounding; :func:`ray_triangle_reference` is the brute-force numpy version it is tested
+  against, hit for hit.
+* ``"embree"``: Intel Embree through the optional ``embreex`` package
+  (``pip install rendergraph[embree]``), float32, several times faster.  Geometry is
+  translated and scaled to a ~100-unit box first (as trimesh does) so float32 keeps its
+  precision at any scene scale.
+
+trimesh's own pure-numpy engine (``trimesh.ray.ray_triangle``) needs ``rtree`` and runs at
+about 0.001 Mrays/s on the teapot, too slow for per-pixel ray tracing, so it is not used;
+see ``docs/ao.md`` for the measurements.
+
+Conventions: rays are ``origin + t * unit(direction)``; a ray hits when some triangle is met
+at ``0 < t <= max_distance`` (distances are Euclidean, in scene units, because directions
+are normalized here).  Triangles are hit from either side.  Accelerators are cached per
+geometry object (``scene.geometry()`` returns the same object on every call), so repeated
+queries pay for the build once.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ENGINES", "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
+           "ray_triangle_reference"]
+
+ENGINES = ("numba", "embree")
+LEAF_SIZE = 4
+_BINS = 16
+_CHUNK = 4096  # rays per parallel work item (each item allocates one traversal stack)
+
+
+@dataclass(frozen=True, eq=False)
+class TriangleBVH:
+    """A bounding-volume hierarchy over a triangle soup (numba engine).
+
+    Attributes:
+        node_lo, node_hi: ``(M, 3) float64`` node boxes, padded outward by a few ulps so
+            rounding in the slab test never drops a triangle touching a box face.
+        node_first: ``(M,) int64``: for leaves, the first triangle (into ``triangles``); for
+            inner nodes, the left child (the right child is ``node_first + 1``).
+        node_count: ``(M,) int64`` triangles in a leaf; 0 for inner nodes.
+        triangles: ``(F, 3, 3) float64`` corners, in leaf order.
+        face_index: ``(F,) int64`` original face index of each entry of ``triangles``.
+        depth: depth of the deepest leaf (sizes the traversal stack).
+    """
+
+    node_lo: NDArray[np.float64]
+    node_hi: NDArray[np.float64]
+    node_first: NDArray[np.int64]
+    node_count: NDArray[np.int64]
+    triangles: NDArray[np.float64]
+    face_index: NDArray[np.int64]
+    depth: int
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.node_first.shape[0])
+
+
+# -- build -------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _area(lo, hi):  # pragma: no cover - compiled
+    dx, dy, dz = hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
+    if dx < 0.0:
+        return 0.0
+    return dx * dy + dy * dz + dz * dx
+
+
+@njit(cache=True)
+def _build_kernel(tlo, thi, cen, leaf_size, n_bins):  # pragma: no cover - compiled
+    n = tlo.shape[0]
+    order = np.arange(n)
+    cap = max(2 * n - 1, 1)
+    node_lo = np.empty((cap, 3))
+    node_hi = np.empty((cap, 3))
+    node_first = np.zeros(cap, np.int64)
+    node_count = np.zeros(cap, np.int64)
+    st_node = np.empty(cap, np.int64)
+    st_s = np.empty(cap, np.int64)
+    st_e = np.empty(cap, np.int64)
+    st_d = np.empty(cap, np.int64)
+    top = 0
+    st_node[0], st_s[0], st_e[0], st_d[0] = 0, 0, n, 0
+    top = 1
+    n_nodes = 1
+    max_depth = 0
+    bin_lo = np.empty((n_bins, 3))
+    bin_hi = np.empty((n_bins, 3))
+    bin_n = np.zeros(n_bins, np.int64)
+    acc_lo = np.empty(3)
+    acc_hi = np.empty(3)
+    right_cost = np.empty(n_bins)
+    keys = np.empty(n)
+    while top > 0:
+        top -= 1
+        node, s, e, d = st_node[top], st_s[top], st_e[top], st_d[top]
+        max_depth = max(max_depth, d)
+        clo = np.full(3, np.inf)
+        chi = np.full(3, -np.inf)
+        for k in range(3):
+            node_lo[node, k] = np.inf
+            node_hi[node, k] = -np.inf
+        for i in range(s, e):
+            t = order[i]
+            for k in range(3):
+                node_lo[node, k] = min(node_lo[node, k], tlo[t, k])
+                node_hi[node, k] = max(node_hi[node, k], thi[t, k])
+                clo[k] = min(clo[k], cen[t, k])
+                chi[k] = max(chi[k], cen[t, k])
+        count = e - s
+        axis = 0
+        for k in range(1, 3):
+            if chi[k] - clo[k] > chi[axis] - clo[axis]:
+                axis = k
+        extent = chi[axis] - clo[axis]
+        if count <= leaf_size or not extent > 0.0:
+            node_first[node] = s
+            node_count[node] = count
+            continue
+        # Binned SAH along the widest centroid axis.
+        for b in range(n_bins):
+            bin_n[b] = 0
+            for k in range(3):
+                bin_lo[b, k] = np.inf
+                bin_hi[b, k] = -np.inf
+        scale = n_bins / extent
+        for i in range(s, e):
+            t = order[i]
+            b = min(int((cen[t, axis] - clo[axis]) * scale), n_bins - 1)
+            bin_n[b] += 1
+            for k in range(3):
+                bin_lo[b, k] = min(bin_lo[b, k], tlo[t, k])
+                bin_hi[b, k] = max(bin_hi[b, k], thi[t, k])
+        for k in range(3):
+            acc_lo[k] = np.inf
+            acc_hi[k] = -np.inf
+        cnt = 0
+        for b in range(n_bins - 1, 0, -1):
+            cnt += bin_n[b]
+            for k in range(3):
+                acc_lo[k] = min(acc_lo[k], bin_lo[b, k])
+                acc_hi[k] = max(acc_hi[k], bin_hi[b, k])
+            right_cost[b] = cnt * _area(acc_lo, acc_hi)
+        for k in range(3):
+            acc_lo[k] = np.inf
+            acc_hi[k] = -np.inf
+        cnt = 0
+        best, best_cost = -1, np.inf
+        for b in range(n_bins - 1):
+            cnt += bin_n[b]
+            for k in range(3):
+                acc_lo[k] = min(acc_lo[k], bin_lo[b, k])
+                acc_hi[k] = max(acc_hi[k], bin_hi[b, k])
+            if cnt == 0 or cnt == count:
+                continue
+            c = cnt * _area(acc_lo, acc_hi) + right_cost[b + 1]
+            if c < best_cost:
+                best, best_cost = b, c
+        mid = s
+        if best >= 0:
+            # Partition order[s:e] so that triangles in bins <= best come first.
+            j = e - 1
+            i = s
+            while i <= j:
+                t = order[i]
+                b = min(int((cen[t, axis] - clo[axis]) * scale), n_bins - 1)
+                if b <= best:
+                    i += 1
+                else:
+                    order[i] = order[j]
+                    order[j] = t
+                    j -= 1
+            mid = i
+        if mid == s or mid == e:
+            # Every centroid fell into one bin: split at the median instead.
+            for i in range(s, e):
+                keys[i - s] = cen[order[i], axis]
+            perm = np.argsort(keys[:count], kind="mergesort")
+            seg = order[s:e].copy()
+            for i in range(count):
+                order[s + i] = seg[perm[i]]
+            mid = s + count // 2
+        left = n_nodes
+        n_nodes += 2
+        node_first[node] = left
+        node_count[node] = 0
+        st_node[top], st_s[top], st_e[top], st_d[top] = left + 1, mid, e, d + 1
+        top += 1
+        st_node[top], st_s[top], st_e[top], st_d[top] = left, s, mid, d + 1
+        top += 1
+    return node_lo[:n_nodes], node_hi[:n_nodes], node_first[:n_nodes], node_count[:n_nodes], order, max_depth
+
+
+def build_bvh(positions: ArrayLike, faces: ArrayLike) -> TriangleBVH:
+    """Build the numba engine's BVH.
+
+    Args:
+        positions: ``(V, 3)`` finite vertex positions (any space; rays must use the same).
+        faces: ``(F, 3)`` integer vertex indices.
+
+    Returns:
+        A :class:`TriangleBVH`; with ``F == 0`` every ray misses.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    tris = np.ascontiguousarray(pos[f]) if len(f) else np.zeros((0, 3, 3))
+    if not np.isfinite(tris).all():
+        raise ValueError("build_bvh: triangle corners must be finite")
+    if len(tris) == 0:
+        empty = np.zeros((0, 3))
+        return TriangleBVH(empty, empty, np.zeros(0, np.int64), np.zeros(0, np.int64), tris,
+                           np.zeros(0, np.int64), 0)
+    tlo, thi = tris.min(axis=1), tris.max(axis=1)
+    cen = (tlo + thi) * 0.5
+    lo, hi, first, count, order, depth = _build_kernel(tlo, thi, cen, LEAF_SIZE, _BINS)
+    # Pad boxes outward so a triangle lying in a box face survives the rounding of the slab test.
+    pad = (hi - lo) * 1e-9 + np.maximum(np.abs(lo), np.abs(hi)) * 1e-12 + 1e-300
+    return TriangleBVH(lo - pad, hi + pad, first, count, np.ascontiguousarray(tris[order]), order, int(depth))
+
+
+# -- traversal ---------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _box_entry(lo, hi, node, ox, oy, oz, dx, dy, dz, ix, iy, iz, tmax):  # pragma: no cover - compiled
+    """Entry distance of the ray into box ``node`` within ``[0, tmax]``, or ``inf`` on a miss.
+
+    Axes with a zero direction component are tested by containment, never by ``0 * inf``.
+    """
+    t0, t1 = 0.0, tmax
+    if dx == 0.0:
+        if ox < lo[node, 0] or ox > hi[node, 0]:
+            return np.inf
+    else:
+        a, b = (lo[node, 0] - ox) * ix, (hi[node, 0] - ox) * ix
+        if a > b:
+            a, b = b, a
+        t0, t1 = max(t0, a), min(t1, b)
+    if dy == 0.0:
+        if oy < lo[node, 1] or oy > hi[node, 1]:
+            return np.inf
+    else:
+        a, b = (lo[node, 1] - oy) * iy, (hi[node, 1] - oy) * iy
+        if a > b:
+            a, b = b, a
+        t0, t1 = max(t0, a), min(t1, b)
+    if dz == 0.0:
+        if oz < lo[node, 2] or oz > hi[node, 2]:
+            return np.inf
+    else:
+        a, b = (lo[node, 2] - oz) * iz, (hi[node, 2] - oz) * iz
+        if a > b:
+            a, b = b, a
+        t0, t1 = max(t0, a), min(t1, b)
+    return t0 if t0 <= t1 else np.inf
+
+
+@njit(cache=True)
+def _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmax):  # pragma: no cover - compiled
+    """Two-sided Moller-Trumbore without division until a hit is certain: ``t`` or ``inf``."""
+    ax, ay, az = tri[k, 0, 0], tri[k, 0, 1], tri[k, 0, 2]
+    e1x, e1y, e1z = tri[k, 1, 0] - ax, tri[k, 1, 1] - ay, tri[k, 1, 2] - az
+    e2x, e2y, e2z = tri[k, 2, 0] - ax, tri[k, 2, 1] - ay, tri[k, 2, 2] - az
+    px, py, pz = dy * e2z - dz * e2y, dz * e2x - dx * e2z, dx * e2y - dy * e2x
+    det = e1x * px + e1y * py + e1z * pz
+    if det == 0.0:
+        return np.inf  # the ray is parallel to the triangle's plane (or the triangle is degenerate)
+    sx, sy, sz = ox - ax, oy - ay, oz - az
+    u = sx * px + sy * py + sz * pz
+    qx, qy, qz = sy * e1z - sz * e1y, sz * e1x - sx * e1z, sx * e1y - sy * e1x
+    v = dx * qx + dy * qy + dz * qz
+    t = e2x * qx + e2y * qy + e2z * qz
+    if det < 0.0:
+        det, u, v, t = -det, -u, -v, -t
+    # Barycentric bounds inclusive, so rays through a shared edge hit one of its triangles.
+    if u < 0.0 or v < 0.0 or u + v > det or not t > 0.0 or t > tmax * det:
+        return np.inf
+    return t / det
+
+
+@njit(cache=True)
+def _trace(lo, hi, first, count, tri, stack, ox, oy, oz, dx, dy, dz, tmax, any_hit):  # pragma: no cover
+    ix = 1.0 / dx if dx != 0.0 else 0.0
+    iy = 1.0 / dy if dy != 0.0 else 0.0
+    iz = 1.0 / dz if dz != 0.0 else 0.0
+    best = np.inf
+    limit = tmax
+    if _box_entry(lo, hi, 0, ox, oy, oz, dx, dy, dz, ix, iy, iz, limit) == np.inf:
+        return best
+    top = 1
+    stack[0] = 0
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        c = count[node]
+        if c > 0:
+            f0 = first[node]
+            for k in range(f0, f0 + c):
+                t = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, limit)
+                if t < best:
+                    best = t
+                    limit = t
+                    if any_hit:
+                        return best
+            continue
+        left = first[node]
+        tl = _box_entry(lo, hi, left, ox, oy, oz, dx, dy, dz, ix, iy, iz, limit)
+        tr = _box_entry(lo, hi, left + 1, ox, oy, oz, dx, dy, dz, ix, iy, iz, limit)
+        # Push the farther child first so the nearer one is visited first.
+        if tl <= tr:
+            if tr != np.inf:
+                stack[top] = left + 1
+                top += 1
+            if tl != np.inf:
+                stack[top] = left
+                top += 1
+        else:
+            if tl != np.inf:
+                stack[top] = left
+                top += 1
+            stack[top] = left + 1
+            top += 1
+    return best
+
+
+@njit(cache=True, parallel=True)
+def _trace_kernel(lo, hi, first, count, tri, depth, origins, dirs, tmax, any_hit, out):  # pragma: no cover
+    n = origins.shape[0]
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    for c in prange(n_chunks):
+        stack = np.empty(depth + 2, np.int64)
+        for r in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            out[r] = _trace(lo, hi, first, count, tri, stack, origins[r, 0], origins[r, 1], origins[r, 2],
+                            dirs[r, 0], dirs[r, 1], dirs[r, 2], tmax[r], any_hit)
+
+
+# -- engines and caching -----------------------------------------------------------------------
+
+_bvh_cache: weakref.WeakKeyDictionary[Any, TriangleBVH] = weakref.WeakKeyDictionary()
+_embree_cache: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
+
+
+def _triangles_of(geometry: Any) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    if hasattr(geometry, "geometry") and callable(geometry.geometry):  # a Scene
+        geometry = geometry.geometry()
+    return np.asarray(geometry.positions, dtype=np.float64), np.asarray(geometry.faces, dtype=np.int64)
+
+
+def _geometry_key(geometry: Any) -> Any:
+    return geometry.geometry() if hasattr(geometry, "geometry") and callable(geometry.geometry) else geometry
+
+
+def bvh_for(geometry: Any) -> TriangleBVH:
+    """The cached :class:`TriangleBVH` of ``geometry`` (a ``SceneGeometry``, a ``Scene`` or a BVH)."""
+    if isinstance(geometry, TriangleBVH):
+        return geometry
+    key = _geometry_key(geometry)
+    try:
+        return _bvh_cache[key]
+    except (KeyError, TypeError):
+        pass
+    bvh = build_bvh(*_triangles_of(key))
+    try:
+        _bvh_cache[key] = bvh
+    except TypeError:  # not weak-referenceable: just do not cache
+        pass
+    return bvh
+
+
+def available_engines() -> tuple[str, ...]:
+    """The engines usable here: ``("numba",)`` plus ``"embree"`` when ``embreex`` imports."""
+    try:
+        import embreex.rtcore_scene  # noqa: F401
+    except ImportError:
+        return ("numba",)
+    return ENGINES
+
+
+class _Embree:
+    """An embreex scene over the geometry, translated and scaled to a ~100-unit box (float32)."""
+
+    def __init__(self, positions: NDArray[np.float64], faces: NDArray[np.int64]) -> None:
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        self.origin = positions.min(axis=0) if len(positions) else np.zeros(3)
+        extent = float(np.max(positions.max(axis=0) - self.origin)) if len(positions) else 0.0
+        self.scale = 100.0 / extent if extent > 0 else 1.0
+        self.empty = len(faces) == 0
+        self.scene = rtcore_scene.EmbreeScene()
+        if not self.empty:
+            TriangleMesh(scene=self.scene, vertices=((positions - self.origin) * self.scale).astype(np.float32),
+                         indices=faces.astype(np.int32))
+
+    def occluded(self, origins: NDArray[np.float64], dirs: NDArray[np.float64],
+                 tmax: NDArray[np.float64]) -> NDArray[np.bool_]:
+        if self.empty:
+            return np.zeros(len(origins), bool)
+        o = ((origins - self.origin) * self.scale).astype(np.float32)
+        t = np.minimum(tmax * self.scale, np.finfo(np.float32).max).astype(np.float32)
+        return self.scene.run(o, dirs.astype(np.float32), dists=t, query="OCCLUDED") >= 0
+
+    def first(self, origins: NDArray[np.float64], dirs: NDArray[np.float64],
+              tmax: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.empty:
+            return np.full(len(origins), np.inf)
+        o = ((origins - self.origin) * self.scale).astype(np.float32)
+        t = np.minimum(tmax * self.scale, np.finfo(np.float32).max).astype(np.float32)
+        res = self.scene.run(o, dirs.astype(np.float32), dists=t, output=1)
+        hit = res["geomID"] >= 0
+        return np.where(hit, res["tfar"].astype(np.float64) / self.scale, np.inf)
+
+
+def _embree_for(geometry: Any) -> _Embree:
+    if "embree" not in available_engines():
+        raise ImportError("the 'embree' ray engine needs the embreex package: pip install 'rendergraph[embree]'")
+    key = _geometry_key(geometry)
+    try:
+        return _embree_cache[key]
+    except (KeyError, TypeError):
+        pass
+    eng = _Embree(*_triangles_of(key))
+    try:
+        _embree_cache[key] = eng
+    except TypeError:
+        pass
+    return eng
+
+
+def _rays(origins: ArrayLike, directions: ArrayLike, max_distance: ArrayLike):
+    o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).reshape(-1, 3))
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    if d.shape != o.shape:
+        raise ValueError(f"origins {o.shape} and directions {d.shape} must both be (N, 3)")
+    if not (np.isfinite(o).all() and np.isfinite(d).all()):
+        raise ValueError("ray origins and directions must be finite")
+    length = np.linalg.norm(d, axis=1, keepdims=True)
+    if (length == 0).any():
+        raise ValueError(f"{int((length == 0).sum())} ray direction(s) are zero vectors")
+    d = np.ascontiguousarray(d / length)
+    t = np.ascontiguousarray(np.broadcast_to(np.asarray(max_distance, dtype=np.float64), (len(o),)))
+    if np.isnan(t).any() or (t < 0).any():
+        raise ValueError("max_distance must be >= 0 (inf allowed), never NaN")
+    return o, d, t
+
+
+def _check_engine(engine: str) -> None:
+    if engine not in ENGINES:
+        raise ValueError(f"unknown ray engine {engine!r}; use one of {', '.join(ENGINES)}")
+
+
+def first_hit_distance(scene_geometry: Any, origins: ArrayLike, directions: ArrayLike,
+                       max_distance: ArrayLike = np.inf, *, engine: str = "numba") -> NDArray[np.float64]:
+    """Distance to the nearest triangle along each ray.
+
+    Args:
+        scene_geometry: a :class:`~rendergraph.scene.geometry.SceneGeometry` (or a ``Scene``,
+            or a :class:`TriangleBVH` for the numba engine); rays are in its space (world).
+        origins: ``(N, 3)`` ray origins.
+        directions: ``(N, 3)`` non-zero directions (normalized here).
+        max_distance: ``(N,)`` or scalar, ``>= 0``; ``inf`` for unbounded rays.
+        engine: ``"numba"`` or ``"embree"``.
+
+    Returns:
+        ``(N,) float64``: the smallest ``t`` with ``0 < t <= max_distance`` where the ray meets a
+        triangle, ``inf`` where it meets none.
+    """
+    _check_engine(engine)
+    o, d, t = _rays(origins, directions, max_distance)
+    if engine == "embree":
+        return _embree_for(scene_geometry).first(o, d, t)
+    bvh = bvh_for(scene_geometry)
+    out = np.full(len(o), np.inf)
+    if bvh.n_nodes and len(o):
+        _trace_kernel(bvh.node_lo, bvh.node_hi, bvh.node_first, bvh.node_count, bvh.triangles, bvh.depth,
+                      o, d, t, False, out)
+    return out
+
+
+def cast_any_hit(scene_geometry: Any, origins: ArrayLike, directions: ArrayLike, max_distance: ArrayLike,
+                 *, engine: str = "numba") -> NDArray[np.bool_]:
+    """Whether each ray meets any triangle at ``0 < t <= max_distance`` (shadow / AO rays).
+
+    Arguments as :func:`first_hit_distance`; stops at the first triangle found, so it is
+    cheaper.  Returns ``(N,) bool``.
+    """
+    _check_engine(engine)
+    o, d, t = _rays(origins, directions, max_distance)
+    if engine == "embree":
+        return _embree_for(scene_geometry).occluded(o, d, t)
+    bvh = bvh_for(scene_geometry)
+    out = np.full(len(o), np.inf)
+    if bvh.n_nodes and len(o):
+        _trace_kernel(bvh.node_lo, bvh.node_hi, bvh.node_first, bvh.node_count, bvh.triangles, bvh.depth,
+                      o, d, t, True, out)
+    return out < np.inf
+
+
+def ray_triangle_reference(triangles: ArrayLike, origins: ArrayLike, directions: ArrayLike,
+                           max_distance: ArrayLike = np.inf) -> NDArray[np.float64]:
+    """Brute force, every ray against every triangle, in numpy: the numba engine's reference.
+
+    Args:
+        triangles: ``(F, 3, 3)`` corners.
+        origins, directions, max_distance: as :func:`first_hit_distance`.
+
+    Returns:
+        ``(N,) float64`` nearest hit distance or ``inf``, by the same arithmetic as the numba
+        kernel, so the two agree exactly.  Memory is ``O(N * F)``: small inputs only.
+    """
+    o, d, tmax = _rays(origins, directions, max_distance)
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    if len(tri) == 0 or len(o) == 0:
+        return np.full(len(o), np.inf)
+    a = tri[None, :, 0, :]
+    e1 = tri[None, :, 1, :] - a
+    e2 = tri[None, :, 2, :] - a
+    dx, dy, dz = (d[:, None, k] for k in range(3))
+    px = dy * e2[..., 2] - dz * e2[..., 1]
+    py = dz * e2[..., 0] - dx * e2[..., 2]
+    pz = dx * e2[..., 1] - dy * e2[..., 0]
+    det = e1[..., 0] * px + e1[..., 1] * py + e1[..., 2] * pz
+    s = o[:, None, :] - a
+    sx, sy, sz = s[..., 0], s[..., 1], s[..., 2]
+    u = sx * px + sy * py + sz * pz
+    qx = sy * e1[..., 2] - sz * e1[..., 1]
+    qy = sz * e1[..., 0] - sx * e1[..., 2]
+    qz = sx * e1[..., 1] - sy * e1[..., 0]
+    v = dx * qx + dy * qy + dz * qz
+    t = e2[..., 0] * qx + e2[..., 1] * qy + e2[..., 2] * qz
+    sign = np.where(det < 0, -1.0, 1.0)
+    det, u, v, t = det * sign, u * sign, v * sign, t * sign
+    with np.errstate(over="ignore", invalid="ignore"):
+        ok = (det != 0) & (u >= 0) & (v >= 0) & (u + v <= det) & (t > 0) & (t <= tmax[:, None] * det)
+        dist = np.where(ok, t / np.where(ok, det, 1.0), np.inf)
+    return dist.min(axis=1)

@@ -1,0 +1,252 @@
+"""The ray caster (rendergraph.raytrace) and the ray-traced AO pass: exact reference tests,
+degenerate rays, closed forms (open plane, 90-degree V-groove) and degenerate inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rendergraph import Executor, Graph, raytrace
+from rendergraph.errors import ParameterError
+from rendergraph.passes.gbuffer import render_gbuffer
+from rendergraph.passes.raytraced_ao import ao_rays, ao_rays_reference, hammersley, raytraced_ao
+from rendergraph.scene import builtin_scene
+from rendergraph.scene.geometry import flatten
+from test_ssao import SQRT_HALF, crease_buffers, gbuf, groove_scene, plane_scene
+
+
+def random_soup(n_tri=300, seed=0):
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-2, 2, (n_tri, 1, 3))
+    return centres + rng.normal(scale=0.3, size=(n_tri, 3, 3))
+
+
+class Soup:
+    """The two attributes the ray caster reads from a SceneGeometry."""
+
+    def __init__(self, tris):
+        self.positions = tris.reshape(-1, 3)
+        self.faces = np.arange(len(self.positions)).reshape(-1, 3)
+
+
+def random_rays(n, seed=1, spread=3.0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-spread, spread, (n, 3)), rng.normal(size=(n, 3))
+
+
+def run_rt(scene, g=None, **kw):
+    g = g if g is not None else gbuf(scene)
+    return raytraced_ao(g["position"], g["normal"], scene.camera.view_matrix(), scene.geometry(), depth=g["depth"],
+                        **kw)
+
+
+# -- the ray caster --------------------------------------------------------------------------
+
+
+def test_bvh_first_hit_equals_brute_force_exactly(errstate):
+    # Rule: the BVH only prunes; every distance equals the brute-force Moller-Trumbore one.
+    tris = random_soup()
+    soup = Soup(tris)
+    o, d = random_rays(2000)
+    ref = raytrace.ray_triangle_reference(tris, o, d)
+    np.testing.assert_array_equal(raytrace.first_hit_distance(soup, o, d), ref)
+    assert 0.2 < np.isfinite(ref).mean() < 0.95
+    for tmax in (0.0, 0.5, np.inf):
+        np.testing.assert_array_equal(raytrace.cast_any_hit(soup, o, d, tmax), np.isfinite(ref) & (ref <= tmax))
+    limits = np.random.default_rng(2).uniform(0, 3, len(o))
+    np.testing.assert_array_equal(raytrace.cast_any_hit(soup, o, d, limits), ref <= limits)
+
+
+def test_bvh_on_the_teapot_equals_brute_force(errstate):
+    s = builtin_scene("teapot", resolution=4)
+    g = s.geometry()
+    o, d = random_rays(60, seed=3)
+    o[:, 1] = np.abs(o[:, 1])
+    np.testing.assert_array_equal(raytrace.first_hit_distance(g, o, d),
+                                  raytrace.ray_triangle_reference(g.triangles(), o, d))
+
+
+def test_axis_aligned_rays_and_rays_in_box_faces(errstate):
+    # Rule: zero direction components never produce 0 * inf; a ray lying in the plane of an
+    # axis-aligned floor still hits the wall standing on it.
+    floor = np.array([[[-1, 0, -1], [1, 0, -1], [1, 0, 1]], [[-1, 0, -1], [1, 0, 1], [-1, 0, 1]]], float)
+    wall = np.array([[[3, -1, -1], [3, 1, -1], [3, 1, 1]], [[3, -1, -1], [3, 1, 1], [3, -1, 1]]], float)
+    soup = Soup(np.concatenate([floor, wall]))
+    o = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [-5.0, 0.0, 0.5], [0.0, 0.5, 0.0], [0.0, 0.0, 0.0]])
+    d = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    t = raytrace.first_hit_distance(soup, o, d)
+    np.testing.assert_array_equal(t, raytrace.ray_triangle_reference(soup.positions[soup.faces], o, d))
+    assert t[0] == 1.0 and t[1] == 3.0 and t[2] == 8.0 and t[3] == np.inf and t[4] == np.inf
+
+
+def test_shared_edge_and_origin_on_surface(errstate):
+    # Rule: a ray through the diagonal shared by two triangles hits; one starting on a triangle
+    # does not hit it at t = 0 (hits need t > 0).
+    quad = np.array([[[-1, -1, 0], [1, -1, 0], [1, 1, 0]], [[-1, -1, 0], [1, 1, 0], [-1, 1, 0]]], float)
+    soup = Soup(quad)
+    o = np.array([[0.25, 0.25, 1.0], [0.3, -0.2, 0.0]])
+    d = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
+    t = raytrace.first_hit_distance(soup, o, d)
+    assert t[0] == 1.0 and t[1] == np.inf
+
+
+def test_degenerate_geometry_and_bad_rays(errstate):
+    sliver = np.array([[[0, 0, 0], [1, 1, 1], [2, 2, 2]]], float)  # zero area
+    assert not raytrace.cast_any_hit(Soup(sliver), [[0.0, 1.0, 0.0]], [[1.0, -0.5, 1.0]], 10.0).any()
+    empty = flatten([])
+    assert raytrace.first_hit_distance(empty, [[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]]).tolist() == [np.inf]
+    soup = Soup(random_soup(10))
+    with pytest.raises(ValueError, match="zero"):
+        raytrace.cast_any_hit(soup, [[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]], 1.0)
+    with pytest.raises(ValueError, match="max_distance"):
+        raytrace.cast_any_hit(soup, [[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]], -1.0)
+    with pytest.raises(ValueError, match="engine"):
+        raytrace.cast_any_hit(soup, [[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]], 1.0, engine="optix")
+
+
+def test_embree_engine_agrees():
+    pytest.importorskip("embreex")
+    g = builtin_scene("teapot").geometry()
+    o, d = random_rays(20000, seed=4)
+    o[:, 1] = np.abs(o[:, 1])
+    ours = raytrace.first_hit_distance(g, o, d)
+    theirs = raytrace.first_hit_distance(g, o, d, engine="embree")
+    same = np.isfinite(ours) == np.isfinite(theirs)
+    assert same.mean() > 0.999  # float32 may flip a ray grazing an edge
+    both = np.isfinite(ours) & np.isfinite(theirs)
+    np.testing.assert_allclose(theirs[both], ours[both], rtol=1e-4, atol=1e-4)
+    any_ours = raytrace.cast_any_hit(g, o, d, 0.5)
+    assert (any_ours == raytrace.cast_any_hit(g, o, d, 0.5, engine="embree")).mean() > 0.999
+
+
+def test_trimesh_engine_agrees():
+    # trimesh's pure-numpy engine needs rtree; it is far too slow to use, but a fine witness.
+    pytest.importorskip("rtree")
+    import trimesh
+
+    g = builtin_scene("teapot", resolution=4).geometry()
+    mesh = trimesh.Trimesh(g.positions, g.faces, process=False)
+    o, d = random_rays(200, seed=5)
+    o[:, 1] = np.abs(o[:, 1])
+    hit = trimesh.ray.ray_triangle.RayMeshIntersector(mesh).intersects_any(o, d)
+    assert (hit == np.isfinite(raytrace.first_hit_distance(g, o, d))).mean() > 0.99
+
+
+# -- ray generation ------------------------------------------------------------------------------
+
+
+def test_rays_are_cosine_weighted_and_match_reference(errstate):
+    rng = np.random.default_rng(0)
+    n = rng.normal(size=(50, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n[0] = [0.0, 0.0, -1.0]  # the basis' singular direction in the naive formula
+    p = rng.normal(size=(50, 3))
+    shifts = rng.random((50, 2))
+    o, d = ao_rays(p, n, shifts, 256, 0.01)
+    o_ref, d_ref = ao_rays_reference(p, n, shifts, 256, 0.01)
+    np.testing.assert_allclose(d, d_ref, atol=1e-13)
+    np.testing.assert_array_equal(o, o_ref)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-12)
+    cos = np.sum(d.reshape(50, 256, 3) * n[:, None], axis=-1)
+    assert cos.min() >= -1e-12
+    # Rule: under cosine weighting E[cos] = 2/3 and E[cos^2] = 1/2 (stratified: tight).
+    np.testing.assert_allclose(cos.mean(axis=1), 2 / 3, atol=0.01)
+    np.testing.assert_allclose((cos ** 2).mean(axis=1), 1 / 2, atol=0.01)
+    h = hammersley(8)
+    assert h[:, 0].tolist() == [(k + 0.5) / 8 for k in range(8)] and sorted(h[:, 1] * 8) == list(range(8))
+
+
+# -- closed forms ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("angle", [0, 45, 85])
+def test_open_plane_is_unoccluded(angle, errstate):
+    # Rule: no ray from an open plane meets anything: AO is exactly 1.
+    s = plane_scene(angle, 32)
+    ao = run_rt(s, samples=32, radius=2.0)
+    assert (ao == 1.0).all()
+
+
+def test_groove_crease_is_sin45(errstate):
+    # Rule: at the crease of a 90-degree V-groove, with the normal along the bisector, the
+    # cosine-weighted visible fraction of the hemisphere is sin(45 deg) = 0.7071 for a long
+    # groove and a radius much larger than the ray offset.  Tolerance: 4 standard errors of
+    # K pixels x N rays, 4 sqrt(p (1 - p) / (N K)) = 0.009 at N = 1024, K = 41 (the
+    # stratified estimate is far tighter), plus the offset's bias (measured +0.002).
+    s = groove_scene(65)
+    g, c = crease_buffers(s)
+    cols = slice(12, 53)
+    ao = raytraced_ao(g["position"][c:c + 1, cols], g["normal"][c:c + 1, cols], s.camera.view_matrix(),
+                      s.geometry(), samples=1024, radius=4.0)[0, :, 0]
+    p = SQRT_HALF
+    assert abs(ao.mean() - p) < 4 * np.sqrt(p * (1 - p) / (1024 * ao.size)) + 0.003
+    # Each pixel alone: 4 standard errors of N rays.
+    assert np.abs(ao - p).max() < 4 * np.sqrt(p * (1 - p) / 1024)
+
+
+# -- degenerate inputs --------------------------------------------------------------------------
+
+
+def test_empty_pixels_one_sample_tiny_images(errstate):
+    s = builtin_scene("teapot").with_resolution(24, 20)
+    g = gbuf(s)
+    empty = ~np.isfinite(g["depth"][..., 0])
+    ao = run_rt(s, g, samples=1)
+    assert (ao[empty] == 1).all() and np.isin(ao, [0.0, 1.0]).all()
+    z = np.zeros((3, 2, 3), np.float32)
+    assert (raytraced_ao(z, z, s.camera.view_matrix(), s.geometry()) == 1).all()
+    for size in [(1, 1), (3, 1)]:
+        t = builtin_scene("teapot").with_resolution(*size)
+        out = run_rt(t, samples=4)
+        assert out.shape == (size[1], size[0], 1) and np.isfinite(out).all()
+
+
+def test_parameter_errors(errstate):
+    s = plane_scene(0, 4)
+    for kw in (dict(radius=0.0), dict(radius=np.nan), dict(samples=0), dict(samples=5000), dict(bias=-1.0)):
+        with pytest.raises(ValueError):
+            run_rt(s, **kw)
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1e4])
+def test_scale_invariance(scale, errstate):
+    # Rule: scaling the scene and radius alike gives the same AO (rays are the same rays,
+    # scaled; float32 positions may flip a ray grazing an edge).
+    a = run_rt(groove_scene(17), samples=64, radius=1.5)
+    b = run_rt(groove_scene(17, scale=scale), samples=64, radius=1.5 * scale)
+    assert np.isfinite(b).all() and np.abs(a - b).max() <= 2 / 64 and (a != b).mean() < 0.05
+    assert a.min() < 0.8  # the groove is occluded somewhere
+
+
+def test_determinism_and_seed(errstate):
+    s = builtin_scene("teapot").with_resolution(24, 20)
+    g = gbuf(s)
+    a = run_rt(s, g, samples=16, seed=3)
+    np.testing.assert_array_equal(a, run_rt(s, g, samples=16, seed=3))
+    assert not np.array_equal(a, run_rt(s, g, samples=16, seed=4))
+
+
+def _graph(pass_name, **params):
+    graph = Graph(pass_name)
+    graph.add("scene", "scene", path="builtin:teapot", width=24, height=20)
+    graph.add("gb", "gbuffer", {"scene": "scene.scene"})
+    graph.add("ao", pass_name, {"scene": "scene.scene", "position": "gb.position", "normal": "gb.normal",
+                                "depth": "gb.depth"}, **params)
+    graph.request("ao.ao")
+    return graph
+
+
+def test_swaps_with_ssao_in_a_graph(errstate):
+    # Rule: same inputs and output; the shared parameters mean the same in both.
+    shared = dict(samples=16, radius=0.5, bias=0.0, seed=2)
+    ex = Executor()
+    rt = ex.run(_graph("raytraced_ao", **shared))["ao.ao"]
+    ss = ex.run(_graph("ssao", **shared))["ao.ao"]
+    assert rt.shape == ss.shape == (20, 24, 1) and rt.dtype == ss.dtype == np.float32
+    s = builtin_scene("teapot").with_resolution(24, 20)
+    g = render_gbuffer(s, outputs=("position", "normal", "depth"))
+    np.testing.assert_array_equal(rt, run_rt(s, g, **shared))
+    with pytest.raises(ParameterError, match="noise_size"):
+        ex.run(_graph("raytraced_ao", noise_size=4))
+    with pytest.raises(ParameterError, match="radius"):
+        ex.run(_graph("raytraced_ao", radius=0.0))
