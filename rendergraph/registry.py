@@ -37,9 +37,13 @@ BUILTIN_PASSES: dict[str, str] = {
     "gbuffer": "rendergraph.passes.gbuffer",
     "phong": "rendergraph.passes.phong",
     "raytraced_ao": "rendergraph.passes.raytraced_ao",
+    "raytraced_shadow": "rendergraph.passes.raytraced_shadow",
     "resolve": "rendergraph.passes.resolve",
     "scene": "rendergraph.passes.scene",
+    "shadow": "rendergraph.passes.shadow",
+    "shadow_map": "rendergraph.passes.shadow_map",
     "ssao": "rendergraph.passes.ssao",
+    "stack_visibility": "rendergraph.passes.stack",
     "tonemap": "rendergraph.passes.tonemap",
 }
 

@@ -1,0 +1,118 @@
+"""``raytraced_shadow``: ground-truth visibility of one light, one shadow ray per G-buffer pixel.
+
+Same inputs as ``shadow`` minus the map, same output (``float32x1 visibility``), same rules:
+1 where empty, 0 where the shading normal faces away from the light (``N.L <= 0``), else 0 or
+1 as the ray from the receiver toward the light is blocked or not.  The ray starts at the
+receiver moved along its normal by ``offset`` times the scene's bounding radius (so the
+default holds at any scene scale); a directional light's ray is unbounded along
+``-direction``, a point light's stops at the light.
+
+Rays are cast by :func:`rendergraph.raytrace.cast_any_hit`, the caster ray-traced AO shares:
+``engine="numba"`` (default: a float64 BVH, numpy and numba only) or ``"embree"`` (float32,
+needs the optional ``embreex`` package).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, VISIBILITY
+from ..errors import ParameterError
+from ..passdef import Input, Output, Pass, param
+from ..raytrace import ENGINES, cast_any_hit
+from ..registry import register_pass
+from ..scene.model import Scene
+from ..shadowmap import shadow_light
+from .scene import SCENE
+
+
+def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray, light: int = 0, *,
+                         mask: np.ndarray | None = None, offset: float = 1e-4, engine: str = "numba"
+                         ) -> np.ndarray:
+    """Ray-traced visibility of the ``light``-th shadow-casting light at every G-buffer pixel.
+
+    Args:
+        scene: the scene; its camera made the G-buffer and all of its objects occlude.
+        position: ``(H, W, 3) float32`` view-space positions.
+        normal: ``(H, W, 3) float32`` view-space normals, unit where covered, 0 where empty.
+        light: index among the scene's shadow-casting lights.
+        mask: ``(H, W, 1)`` coverage; 0 marks empty pixels.  Default: zero normals are empty.
+        offset: ray origins move along the normal by this fraction of the scene's bounding
+            radius (half the diagonal of ``scene.bounds()``).
+        engine: a :data:`rendergraph.raytrace.ENGINES` name, ``"numba"`` or ``"embree"``.
+
+    Returns:
+        ``(H, W, 1) float32`` of 0 and 1; 1 where empty, 0 where ``N.L <= 0``.
+    """
+    if engine not in ENGINES:
+        raise ParameterError(f"engine must be one of {ENGINES}, got {engine!r}", param="engine")
+    lt = shadow_light(scene, light)
+    view = scene.camera.view_matrix()
+    rot_t = view[:3, :3].T  # view -> world rotation (the view matrix is rigid)
+    h, w = normal.shape[:2]
+    n = normal.reshape(-1, 3).astype(np.float64)
+    nl = np.linalg.norm(n, axis=1)
+    covered = nl > 0.0
+    if mask is not None:
+        covered &= mask.reshape(-1) > 0.0
+    vis = np.ones(h * w, dtype=np.float32)
+    idx = np.flatnonzero(covered)
+    n_w = (n[idx] / nl[idx, None]) @ rot_t.T
+    p_w = (position.reshape(-1, 3)[idx].astype(np.float64) - view[:3, 3]) @ rot_t.T
+    if lt.kind == "directional":
+        to_light = np.broadcast_to(-np.asarray(lt.direction, dtype=np.float64), p_w.shape)
+        dist = np.full(len(idx), np.inf)
+    else:
+        to_light = np.asarray(lt.position, dtype=np.float64) - p_w
+        dist = np.linalg.norm(to_light, axis=1)
+        ok = dist > 0.0
+        to_light = np.divide(to_light, dist[:, None], out=np.zeros_like(to_light), where=ok[:, None])
+        idx, n_w, p_w, to_light, dist = idx[ok], n_w[ok], p_w[ok], to_light[ok], dist[ok]  # on the light: lit
+    ndotl = np.sum(n_w * to_light, axis=1)
+    facing = ndotl > 0.0
+    vis[idx[~facing]] = 0.0
+    idx, n_w, p_w, to_light, dist = idx[facing], n_w[facing], p_w[facing], to_light[facing], dist[facing]
+    bounds = scene.bounds()
+    radius = 0.5 * float(np.linalg.norm(bounds[1] - bounds[0]))
+    eps = offset * (radius if radius > 0.0 else 1.0)
+    origins = p_w + eps * n_w
+    if lt.kind == "point":
+        dist = np.linalg.norm(np.asarray(lt.position, dtype=np.float64) - origins, axis=1)
+    blocked = cast_any_hit(scene.geometry(), origins, to_light, dist, engine=engine)
+    vis[idx[blocked]] = 0.0
+    return vis.reshape(h, w, 1)
+
+
+@register_pass("raytraced_shadow")
+class RaytracedShadowPass(Pass):
+    """Ground-truth visibility of one light: a shadow ray per pixel (same output as ``shadow``).
+
+    Swapping ``shadow`` for it: rename the pass, drop the ``shadow_map`` input and the bias
+    and PCF parameters, and set ``light`` to the shadow map's ``light``.  Cost: one ray per
+    covered pixel facing the light (:func:`rendergraph.raytrace.cast_any_hit`: a BVH built
+    once per scene geometry, rays split across threads).
+    """
+
+    scene = Input(SCENE, doc="camera, lights and the occluding geometry")
+    position = Input(POSITION_VIEW)
+    normal = Input(NORMAL_VIEW)
+    mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
+    visibility = Output(VISIBILITY, doc="1 = lit, 0 = shadowed; 1 where empty")
+
+    source_modules = ("rendergraph.shadowmap", "rendergraph.raytrace")
+
+    @dataclass(frozen=True)
+    class Params:
+        light: int = param(0, range=(0, 255), doc="index among the scene's shadow-casting lights (phong's channel)")
+        offset: float = param(1e-4, range=(0.0, 0.1),
+                              doc="ray origin offset along the normal, as a fraction of the scene's bounding radius")
+        engine: str = param("numba", choices=ENGINES,
+                            doc="ray caster: numba (float64 BVH) or embree (float32, needs embreex)")
+
+    def run(self, scene: Scene, position, normal, mask) -> dict[str, Any]:
+        p = self.params
+        return {"visibility": raytraced_visibility(scene, position, normal, p.light, mask=mask, offset=p.offset,
+                                                   engine=p.engine)}

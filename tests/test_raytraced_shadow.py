@@ -1,0 +1,161 @@
+"""Ray-traced shadows: against brute force, the analytic footprint, edge cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rendergraph.compile import validate_params
+from rendergraph.errors import ParameterError, RenderGraphError
+from rendergraph.passes.gbuffer import render_gbuffer
+from rendergraph.passes.raytraced_shadow import RaytracedShadowPass, raytraced_visibility
+from rendergraph.raytrace import ray_triangle_reference
+from rendergraph.shadowmap import shadow_light
+from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
+from rendergraph.scene.primitives import plane
+from test_shadow import (
+    box_on_plane,
+    convex_hull,
+    cube_corners,
+    gbuffer,
+    ground_classification,
+    ground_xz,
+    inside_and_distance,
+    world_positions,
+)
+
+
+def traced(scene: Scene, g: dict, **kw) -> np.ndarray:
+    return raytraced_visibility(scene, g["position"], g["normal"], 0, mask=g["mask"], **kw)
+
+
+# -- against brute force --------------------------------------------------------------------------
+
+def brute_force(scene: Scene, g: dict, offset: float = 1e-4) -> np.ndarray:
+    """The rule written out directly: a ray per facing pixel, every triangle tested (numpy)."""
+    view = scene.camera.view_matrix()
+    n = g["normal"].reshape(-1, 3).astype(np.float64) @ view[:3, :3]
+    p = world_positions(scene, g["position"])
+    covered = g["mask"].reshape(-1) > 0
+    to_light = np.broadcast_to(-shadow_light(scene, 0).direction, p.shape)
+    facing = covered & (np.sum(n * to_light, axis=1) > 0)
+    radius = 0.5 * np.linalg.norm(np.subtract(*scene.bounds()[::-1]))
+    t = ray_triangle_reference(scene.geometry().triangles(), p[facing] + offset * radius * n[facing],
+                               to_light[facing])
+    vis = np.where(covered, 0.0, 1.0)
+    vis[facing] = np.isinf(t)
+    return vis.reshape(g["mask"].shape).astype(np.float32)
+
+
+def test_matches_brute_force(errstate):
+    s = builtin_scene("teapot", resolution=3).with_resolution(40, 32)
+    g = render_gbuffer(s, outputs=("position", "normal", "mask"))
+    vis = traced(s, g)
+    np.testing.assert_array_equal(vis, brute_force(s, g))
+    assert (vis == 0).any() and (vis == 1).any()
+
+
+def test_embree_engine_agrees(errstate):
+    pytest.importorskip("embreex")
+    s = box_on_plane(48)
+    g = gbuffer(s)
+    np.testing.assert_array_equal(traced(s, g, engine="embree"), traced(s, g))
+
+
+# -- closed forms -------------------------------------------------------------------------------
+
+def test_box_shadow_footprint_matches_analytic(errstate):
+    # Rule: as for the shadow map, but exact: every ground pixel farther than 1e-3 from the
+    # polygon's edge is classified right, and the area agrees within 2 % (the pixel sampling).
+    s = box_on_plane(128)
+    g = gbuffer(s)
+    wrong, checked, measured, expected = ground_classification(s, traced(s, g), g, margin=1e-3)
+    assert wrong == 0 and checked > 0.99 * np.count_nonzero(g["object_id"] == 0)
+    assert measured == pytest.approx(expected, rel=0.02)
+
+
+def test_point_light_footprint_and_max_distance(errstate):
+    lp = np.array([2.0, 4.0, 1.0])
+    s = box_on_plane(64, lights=(Light("point", position=lp, casts_shadows=True),))
+    g = gbuffer(s)
+    vis = traced(s, g)
+    c = cube_corners()
+    poly = convex_hull(ground_xz(lp + (lp[1] / (lp[1] - c[:, 1:2])) * (c - lp)))
+    ground = g["object_id"].reshape(-1) == 0
+    inside, dist = inside_and_distance(poly, ground_xz(world_positions(s, g["position"])[ground]))
+    v = vis.reshape(-1)[ground]
+    assert np.count_nonzero((dist > 1e-3) & (inside != (v < 0.5))) == 0 and inside.any()
+    # Rule: a point light's ray stops at the light: under a lamp hung below a ceiling the
+    # ground is lit, although every ray continued past the lamp would meet the ceiling.
+    flip = np.diag([1.0, -1.0, -1.0, 1.0])
+    flip[1, 3] = 3.0
+    room = Scene(Camera(position=(0.0, 2.5, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y_deg=60.0,
+                        width=24, height=24),
+                 (Light("point", position=(1.0, 2.0, 0.0), casts_shadows=True),),
+                 (MeshObject("ground", *plane(10.0)), MeshObject("ceiling", *plane(10.0), transform=flip)),
+                 (Material("m"),))
+    g2 = gbuffer(room)
+    assert (g2["object_id"] == 0).all() and (traced(room, g2) == 1).all()
+
+
+def test_faces_turned_from_the_light_are_dark(errstate):
+    s = box_on_plane(48).with_camera(position=(4.0, 3.0, 4.0), target=(0.0, 0.5, 0.0), up=(0.0, 1.0, 0.0))
+    g = gbuffer(s)
+    vis = traced(s, g).reshape(-1)
+    n_world = g["normal"].reshape(-1, 3) @ s.camera.view_matrix()[:3, :3]
+    sun = s.lights[0].direction
+    away = (n_world @ -sun <= 0) & (g["mask"].reshape(-1) > 0)
+    assert away.any() and (vis[away] == 0).all()
+
+
+# -- degenerate inputs ------------------------------------------------------------------------------
+
+def test_empty_pixels_one_by_one_and_no_mask(errstate):
+    s = box_on_plane(1)
+    g = gbuffer(s)
+    v = traced(s, g)
+    assert v.shape == (1, 1, 1) and np.isfinite(v).all()
+    zeros = np.zeros((2, 3, 3), np.float32)
+    assert (raytraced_visibility(s, zeros, zeros, 0) == 1).all()
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1e4])
+def test_extreme_scene_scales(scale, errstate):
+    # Rule: the ray offset is relative to the scene's size, so scaling changes nothing but rounding.
+    ref_scene = box_on_plane(48)
+    ref = traced(ref_scene, gbuffer(ref_scene))
+    s = box_on_plane(48, scale=scale)
+    vis = traced(s, gbuffer(s))
+    assert np.isfinite(vis).all() and (vis != ref).mean() < 0.01
+
+
+@pytest.mark.parametrize("direction", [(0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)])
+def test_light_along_y_and_along_camera_up(direction, errstate):
+    s = box_on_plane(24, direction=direction)
+    g = gbuffer(s)
+    vis = traced(s, g)
+    assert np.isfinite(vis).all()
+    ground = g["object_id"][..., 0] == 0
+    assert (vis[ground] == (1.0 if direction[1] < 0 else 0.0)).all()
+
+
+def test_light_index_is_checked():
+    s = box_on_plane(4)
+    g = gbuffer(s)
+    with pytest.raises(ParameterError, match="light 2 does not exist"):
+        raytraced_visibility(s, g["position"], g["normal"], 2)
+    with pytest.raises(ParameterError, match="engine"):
+        raytraced_visibility(s, g["position"], g["normal"], 0, engine="optix")
+    with pytest.raises(RenderGraphError, match="light.*must be >= 0"):
+        validate_params(RaytracedShadowPass, {"light": -1}, file=None, node="rt")
+
+
+def test_teapot_casts_its_shadow_right_of_the_pot(errstate):
+    # The built-in scene's sun throws the teapot's shadow to the right, onto the ground.
+    s = builtin_scene("teapot", resolution=6).with_resolution(48, 48)
+    g = render_gbuffer(s, outputs=("position", "normal", "mask", "object_id"))
+    vis = traced(s, g)[..., 0]
+    ground_shadow = (g["object_id"][..., 0] == 1) & (vis == 0)
+    cols = np.nonzero(ground_shadow)[1]
+    pot_cols = np.nonzero(g["object_id"][..., 0] == 0)[1]
+    assert cols.size > 20 and np.median(cols) > np.median(pot_cols)

@@ -1,0 +1,271 @@
+"""Shadow maps: the fitted projections, the depth against a float64 ray cast, and the resource's
+round trips through the disk cache and EXR dumps."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rendergraph import Executor, Graph
+from rendergraph.cli import main
+from rendergraph.dump import read_dump
+from rendergraph.errors import ParameterError, RenderGraphError
+from rendergraph.passes.gbuffer import render_gbuffer
+from rendergraph.passes.shadow import shadow_visibility
+from rendergraph.resources import known_resources
+from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
+from rendergraph.scene.primitives import box, plane
+from rendergraph.shadowmap import EDGE_TEXELS, MAX_POINT_FOV_DEG, ShadowMap, render_shadow_map
+from rendergraph.transforms import transform_points
+from test_shadow import box_on_plane
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
+
+
+def tilted_scene(lights) -> Scene:
+    """A quad tilted 30 degrees about X over a small box: overlapping depths, no symmetry."""
+    quad = plane(4.0)
+    t = math.radians(30.0)
+    tilt = np.eye(4)
+    tilt[1:3, 1:3] = [[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]]
+    lift = np.eye(4)
+    lift[:3, 3] = [0.4, 0.3, -0.2]
+    objects = (MeshObject("quad", *quad, transform=tilt), MeshObject("box", *box((0.6, 0.6, 1.2)), transform=lift))
+    cam = Camera(position=(0.0, 3.0, 6.0), target=(0.0, 0.0, 0.0), width=16, height=16)
+    return Scene(cam, tuple(lights), objects, (Material("m"),))
+
+
+def raycast_depth(sm: ShadowMap, scene: Scene):
+    """Nearest light-space depth through every texel centre, by float64 ray casting, and the
+    texels whose ray passes within 1e-4 (in barycentrics) of some triangle's edge."""
+    r = sm.resolution
+    centres = (np.arange(r) + 0.5) / r * 2.0 - 1.0
+    xn, yn = np.meshgrid(centres, -centres)  # row 0 is the top (+y)
+    tri = transform_points(sm.view, scene.geometry().triangles().reshape(-1, 3))[:, :3].reshape(-1, 3, 3)
+    p = sm.projection
+    if sm.kind == "directional":
+        orig = np.stack([(xn - p[0, 3]) / p[0, 0], (yn - p[1, 3]) / p[1, 1], np.zeros_like(xn)], -1)
+        dirs = np.broadcast_to([0.0, 0.0, -1.0], orig.shape)
+    else:
+        dirs = np.stack([xn / p[0, 0], yn / p[1, 1], -np.ones_like(xn)], -1)
+        orig = np.zeros_like(dirs)
+    o, d = orig.reshape(-1, 1, 3), dirs.reshape(-1, 1, 3)
+    v0, e1, e2 = tri[None, :, 0], (tri[:, 1] - tri[:, 0])[None], (tri[:, 2] - tri[:, 0])[None]
+    pv = np.cross(d, e2)
+    det = np.sum(e1 * pv, axis=-1)
+    ok = np.abs(det) > 1e-12
+    inv = 1.0 / np.where(ok, det, 1.0)
+    s = o - v0
+    u = np.sum(s * pv, -1) * inv
+    q = np.cross(s, e1)
+    v = np.sum(d * q, -1) * inv
+    t = np.sum(e2 * q, -1) * inv  # the rays' z step is -1, so t is the linear depth gained
+    w = 1.0 - u - v
+    inside = ok & (u > 0) & (v > 0) & (w > 0)
+    near_edge = ok & (np.minimum(np.minimum(u, v), w) > -1e-4) & ~((u > 1e-4) & (v > 1e-4) & (w > 1e-4))
+    depth0 = -o[..., 2]  # depth of the ray origin (0 for the point light)
+    best = np.where(inside, depth0 + t, np.inf).min(axis=1)
+    return best.reshape(r, r), near_edge.any(axis=1).reshape(r, r)
+
+
+@pytest.mark.parametrize("light", [Light("directional", direction=(0.3, -1.0, -0.4), casts_shadows=True),
+                                   Light("point", position=(1.0, 3.0, 2.0), casts_shadows=True)])
+def test_map_matches_float64_ray_cast(light, errstate):
+    # Rule: each texel holds the light-space depth of the nearest surface through its centre.
+    s = tilted_scene([light])
+    sm = render_shadow_map(s, 0, resolution=64)
+    expected, ambiguous = raycast_depth(sm, s)
+    assert sm.depth.dtype == np.float32 and sm.depth.shape == (64, 64)
+    sure = ~ambiguous
+    assert sure.mean() > 0.9
+    np.testing.assert_array_equal(np.isinf(sm.depth[sure]), np.isinf(expected[sure]))
+    hit = sure & np.isfinite(expected)
+    assert hit.mean() > 0.3 and (~np.isfinite(expected[sure])).any()
+    np.testing.assert_allclose(sm.depth[hit], expected[hit], rtol=2e-6, atol=1e-6)
+
+
+def test_directional_fit_encloses_the_scene_with_square_texels(errstate):
+    s = builtin_scene("teapot", resolution=4)
+    sm = render_shadow_map(s, 0, resolution=128)
+    p = sm.projection
+    assert p[0, 0] == p[1, 1] and p[3].tolist() == [0, 0, 0, 1]  # orthographic, square texels
+    ndc = transform_points(p @ sm.view, s.geometry().positions)
+    # The widest PCF kernel centred on the outermost vertex reads only texels of the map.
+    margin_texels = (1.0 - np.abs(ndc[:, :2]).max()) * 128 / 2
+    assert margin_texels == pytest.approx(EDGE_TEXELS, rel=1e-9)
+    assert -1.0 < ndc[:, 2].min() and ndc[:, 2].max() < 1.0
+    np.testing.assert_allclose(sm.light_vector, s.lights[1].direction, atol=1e-12)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 30.0])
+def test_directional_fit_turns_the_map_to_the_smallest_square(yaw, errstate):
+    # Rule: a 16 x 16 square under a sun straight down fits a 16-wide box (plus the edge
+    # padding) however the square is turned about Y, not 16 (cos + sin) as the unturned fit would.
+    c, s_ = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+    turn = np.eye(4)
+    turn[:3, :3] = [[c, 0, s_], [0, 1, 0], [-s_, 0, c]]
+    scene = Scene(Camera(position=(0, 5, 5), target=(0, 0, 0)),
+                  (Light("directional", direction=(0, -1, 0), casts_shadows=True),),
+                  (MeshObject("ground", *plane(16.0), transform=turn),), (Material("m"),))
+    sm = render_shadow_map(scene, 0, resolution=256)
+    assert sm.tan_half == pytest.approx(8.0 * 256 / (256 - 2 * EDGE_TEXELS), rel=1e-9)
+    assert np.isfinite(sm.depth).mean() > 0.9
+
+
+@pytest.mark.parametrize("position", [(1.0, 3.0, 2.0), (0.0, 0.6, 0.0), (0.0, 1.575, 0.0)])
+def test_point_fit_encloses_what_is_in_front(position, errstate):
+    # (0, 0.6, 0) sits inside the scene's bounds; (0, 1.575, 0) at their centre (axis falls back to -Y).
+    lt = Light("point", position=position, casts_shadows=True)
+    s = box_on_plane(8, lights=(lt,))
+    sm = render_shadow_map(s, 0, resolution=64)
+    p = sm.projection
+    assert p[3, 2] == -1.0 and p[0, 0] == p[1, 1]
+    fov = 2.0 * math.degrees(math.atan(sm.tan_half))
+    assert 0.0 < fov <= MAX_POINT_FOV_DEG + 1e-9
+    light_view = transform_points(sm.view, s.geometry().positions)
+    front = -light_view[:, 2] > 0
+    clip = transform_points(p, light_view[:, :3])
+    if fov < MAX_POINT_FOV_DEG:
+        assert (np.abs(clip[front, :2]) <= clip[front, 3:4]).all()
+    np.testing.assert_allclose(sm.light_vector, position, atol=1e-12)
+    assert np.isfinite(sm.depth).any() and not np.isnan(sm.depth).any() and (sm.depth >= 0).all()
+
+
+@pytest.mark.parametrize("direction", [(0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (1e-9, -1.0, 0.0)])
+def test_light_parallel_to_y(direction, errstate):
+    s = box_on_plane(8, direction=direction)
+    sm = render_shadow_map(s, 0, resolution=64)
+    assert np.isfinite(sm.view).all() and np.isfinite(sm.projection).all()
+    assert np.isfinite(sm.depth).mean() > 0.5
+
+
+def test_empty_scene_and_flat_scene(errstate):
+    cam = Camera(position=(0, 0, 5), target=(0, 0, 0))
+    sun = Light("directional", direction=(0, -1, 0), casts_shadows=True)
+    empty = render_shadow_map(Scene(cam, (sun,)), 0, resolution=64)
+    assert np.isposinf(empty.depth).all()
+    lamp = Light("point", position=(0, 2, 0), casts_shadows=True)
+    assert np.isposinf(render_shadow_map(Scene(cam, (lamp,)), 0, resolution=64).depth).all()
+    # A plane seen edge-on by its sun has no extent across the light: the box stays finite.
+    edge_on = Scene(cam, (Light("directional", direction=(1, 0, 0), casts_shadows=True),),
+                    (MeshObject("ground", *plane(4.0)),), (Material("m"),))
+    sm = render_shadow_map(edge_on, 0, resolution=64)
+    assert np.isfinite(sm.projection).all()
+
+
+def test_light_index_errors():
+    cam = Camera(position=(0, 0, 5), target=(0, 0, 0))
+    with pytest.raises(ParameterError, match=r"has 0 shadow-casting light\(s\).*casts_shadows"):
+        render_shadow_map(Scene(cam, (Light("directional", direction=(0, -1, 0)),)), 0)
+    s = box_on_plane(4)
+    with pytest.raises(ParameterError, match=r"light 1 does not exist.*use 0..0"):
+        render_shadow_map(s, 1)
+
+
+def test_resource_checks_its_arrays():
+    eye = np.eye(4)
+    with pytest.raises(ValueError, match=r"must be \(R, R\)"):
+        ShadowMap(np.zeros((4, 5), np.float32), eye, eye, "directional")
+    with pytest.raises(ValueError, match="NaN"):
+        ShadowMap(np.full((2, 2), np.nan, np.float32), eye, eye, "directional")
+    with pytest.raises(ValueError, match="kind"):
+        ShadowMap(np.zeros((2, 2), np.float32), eye, eye, "spot")
+    sm = ShadowMap(np.zeros((2, 2)), eye, eye, "point", light_index=np.int64(3))
+    assert sm.depth.dtype == np.float32 and sm.light_index == 3 and not sm.depth.flags.writeable
+
+
+def test_payload_round_trip_is_exact():
+    s = tilted_scene([Light("point", position=(1.0, 3.0, 2.0), casts_shadows=True)])
+    sm = render_shadow_map(s, 0, resolution=64)
+    arrays, meta = sm.to_payload()
+    json.dumps(meta)  # JSON-able as it stands
+    back = ShadowMap.from_payload({k: v.copy() for k, v in arrays.items()}, json.loads(json.dumps(meta)))
+    np.testing.assert_array_equal(back.depth, sm.depth)
+    np.testing.assert_array_equal(back.view, sm.view)
+    np.testing.assert_array_equal(back.projection, sm.projection)
+    assert (back.kind, back.light_index) == (sm.kind, sm.light_index)
+    assert "shadow_map" in known_resources()
+
+
+def map_graph(scene: str = "builtin:teapot") -> Graph:
+    g = Graph("maps")
+    g.scene = scene
+    g.add("scene", "scene", width=24, height=24)
+    g.add("sm", "shadow_map", {"scene": "scene.scene"}, resolution=128, params={"light": 0})
+    g.request("sm.map")
+    return g
+
+
+def test_disk_cache_round_trip(tmp_path):
+    first = Executor(cache_dir=tmp_path).run(map_graph())
+    again = Executor(cache_dir=tmp_path).run(map_graph())
+    assert first.status("sm") == "ran" and again.status("sm") == "cached"
+    a, b = first["sm.map"], again["sm.map"]
+    assert isinstance(b, ShadowMap)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    np.testing.assert_array_equal(a.view, b.view)
+    np.testing.assert_array_equal(a.projection, b.projection)
+
+
+def replay_graph(path) -> dict:
+    return {"format": "rendergraph.graph", "version": 1, "scene": "builtin:teapot",
+            "nodes": [{"id": "rec", "pass": "exr", "params": {"path": str(path)}},
+                      {"id": "scene", "pass": "scene", "params": {"width": 24, "height": 24}},
+                      {"id": "gb", "pass": "gbuffer", "inputs": {"scene": "scene.scene"}},
+                      {"id": "sh", "pass": "shadow",
+                       "inputs": {"scene": "scene.scene", "shadow_map": "rec.map", "position": "gb.position",
+                                  "normal": "gb.normal", "mask": "gb.mask"}}],
+            "outputs": ["sh.visibility"]}
+
+
+def test_exr_dump_and_replay(tmp_path):
+    # --dump writes the map to sm.map.exr; the exr source pass loads it back whole, and a
+    # shadow pass on the replayed map gives exactly the visibility of the original.
+    graph_file = tmp_path / "maps.json"
+    map_graph().save(graph_file)
+    assert main(["run", str(graph_file), "--dump", str(tmp_path / "dump"), "-q"]) == 0
+    path = tmp_path / "dump" / "sm.map.exr"
+    specs, values, header = read_dump(path, known_resources())
+    original = Executor().run(map_graph())["sm.map"]
+    back = values["map"]
+    assert isinstance(back, ShadowMap) and specs["map"].name == "shadow_map" and header["pass"] == "shadow_map"
+    np.testing.assert_array_equal(back.depth, original.depth)  # float32 channels: bit-exact, +inf included
+    np.testing.assert_array_equal(back.view, original.view)
+    np.testing.assert_array_equal(back.projection, original.projection)
+
+    replay = tmp_path / "replay.json"
+    replay.write_text(json.dumps(replay_graph(path)))
+    replayed = Executor().run(Graph.load(replay))["sh.visibility"]
+    s = builtin_scene("teapot").with_resolution(24, 24)
+    g = render_gbuffer(s, outputs=("position", "normal", "mask"))
+    direct = shadow_visibility(g["position"], g["normal"], original, s.camera.view_matrix(), mask=g["mask"], pcf=3)
+    np.testing.assert_array_equal(replayed, direct)
+
+
+def test_exr_replay_in_a_fresh_process(tmp_path):
+    # The exr node comes first, before any pass that imports rendergraph.shadowmap: the
+    # resource kind is found through rendergraph.resources.BUILTIN_RESOURCES.
+    graph_file = tmp_path / "maps.json"
+    map_graph().save(graph_file)
+    assert main(["run", str(graph_file), "--dump", str(tmp_path / "dump"), "-q"]) == 0
+    replay = tmp_path / "replay.json"
+    replay.write_text(json.dumps(replay_graph(tmp_path / "dump" / "sm.map.exr")))
+    r = subprocess.run([sys.executable, "-m", "rendergraph", "run", str(replay), "-q"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+
+
+def test_pass_parameters_are_checked():
+    g = map_graph()
+    g.nodes["sm"].params["resolution"] = 32
+    with pytest.raises(RenderGraphError, match="resolution.*must be >= 64"):
+        Executor().run(g)
+    g.nodes["sm"].params["resolution"] = 128
+    g.nodes["sm"].params["cull"] = "sideways"
+    with pytest.raises(RenderGraphError, match="cull"):
+        Executor().run(g)
