@@ -31,10 +31,12 @@ ENTRY_POINT_GROUP = "rendergraph.passes"
 #: name -> module that defines it.  Keep sorted; one line per built-in pass.
 BUILTIN_PASSES: dict[str, str] = {
     "blur": "rendergraph.passes.blur",
+    "composite": "rendergraph.passes.composite",
     "constant": "rendergraph.passes.constant",
     "depth_to_normal": "rendergraph.passes.depth_to_normal",
     "exr": "rendergraph.passes.exr_source",
     "gbuffer": "rendergraph.passes.gbuffer",
+    "halftone": "rendergraph.passes.halftone",
     "phong": "rendergraph.passes.phong",
     "raytraced_ao": "rendergraph.passes.raytraced_ao",
     "raytraced_shadow": "rendergraph.passes.raytraced_shadow",
@@ -45,6 +47,7 @@ BUILTIN_PASSES: dict[str, str] = {
     "ssao": "rendergraph.passes.ssao",
     "stack_visibility": "rendergraph.passes.stack",
     "tonemap": "rendergraph.passes.tonemap",
+    "toon": "rendergraph.passes.toon",
 }
 
 _registry: dict[str, type[Pass]] = {}

@@ -1,0 +1,276 @@
+"""``toon``: cel shading of a G-buffer -- each light's ``N.L`` quantized to a few flat bands.
+
+Seed report section 6.2: ``N.L`` is quantized to three values (dark, light, bright) and
+the quantized value replaces ``N.L`` in the diffuse term, so every pixel is one of a few
+shades of its base colour.  Here, per pixel and per direct light ``k``::
+
+    v_k    = max(N.L_k, 0) * visibility_k                      (in [0, 1])
+    band_k = #{ i : thresholds[i] <= v_k }                     (0 .. n-1)
+    colour = albedo * (ambient * Q(ao) + sum_k shades[band_k] * radiance_k * atten_k)
+
+``thresholds`` are the ``n - 1`` increasing band edges and ``shades`` the ``n`` band values;
+a value exactly on an edge belongs to the band **above** it (bands are ``[t_i, t_{i+1})``),
+so the pixels with ``v >= t`` are exactly those in the bands above ``t``.  ``Q(ao)`` is the
+ambient occlusion quantized with the same edges and values (``shades[band(ao)]``), or the
+raw AO when ``quantize_ao`` is off, or 1 when no AO is connected.  ``atten_k`` is a point
+light's distance falloff (1 for directional lights): it scales the light's radiance, it
+does not pick the band.  Pixels where ``mask`` is 0 get ``background``.
+
+:func:`shade_toon_reference` is the float64 numpy reference; :func:`shade_toon` is the fused
+parallel numba kernel tested against it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from ..buffers import ALBEDO, AO, COLOR, MASK, NORMAL_VIEW, POSITION_VIEW, BufferSpec
+from ..errors import ParameterError
+from ..lighting import DIRECTIONAL, MIN_LIGHT_DISTANCE, direct_terms_reference, pack_lights
+from ..passdef import Input, Output, Pass, param
+from ..registry import register_pass
+from ..scene.model import Light, Scene
+from .scene import SCENE
+
+#: Default band edges on ``max(N.L, 0) * visibility`` and the three band values (dark,
+#: light, bright).
+DEFAULT_THRESHOLDS = (0.2, 0.6)
+DEFAULT_SHADES = (0.15, 0.6, 1.0)
+
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def check_bands(thresholds: Sequence[float], shades: Sequence[float]) -> str | None:
+    """Why ``(thresholds, shades)`` is not a valid band table, or ``None`` if it is.
+
+    Valid: ``len(shades) == len(thresholds) + 1 >= 1``, thresholds strictly increasing and
+    finite, shades finite and ``>= 0``.
+    """
+    if len(shades) != len(thresholds) + 1:
+        return (f"needs one more shade than thresholds (n bands have n - 1 edges), got {len(thresholds)} "
+                f"threshold(s) and {len(shades)} shade(s)")
+    if not all(np.isfinite(thresholds)) or not all(np.isfinite(shades)):
+        return "thresholds and shades must be finite"
+    if any(b <= a for a, b in zip(thresholds, thresholds[1:])):
+        return f"thresholds must be strictly increasing, got {tuple(thresholds)}"
+    if any(s < 0 for s in shades):
+        return f"shades must be >= 0, got {tuple(shades)}"
+    return None
+
+
+def check_sizes(height: int, width: int, **buffers: np.ndarray | None) -> None:
+    """Raise ``ValueError`` unless every given buffer is ``(height, width, C)``.
+
+    The kernels index all their inputs with the same pixel coordinates and numba does not
+    bounds-check, so a mismatched buffer must be refused before it reaches them.
+    """
+    for name, buf in buffers.items():
+        if buf is not None and (buf.ndim != 3 or buf.shape[:2] != (height, width)):
+            raise ValueError(f"{name} is {tuple(buf.shape)} but the G-buffer is {height}x{width} (H x W); "
+                             "feed buffers rendered from the same camera")
+
+
+def band_index(value: np.ndarray, thresholds: Sequence[float]) -> np.ndarray:
+    """Band of each value: the number of thresholds ``<= value`` (an edge goes up).
+
+    Args:
+        value: any-shape float array.
+        thresholds: increasing band edges.
+
+    Returns:
+        ``int64`` array of ``value``'s shape, in ``0 .. len(thresholds)``.
+    """
+    return np.searchsorted(np.asarray(thresholds, dtype=np.float64), value, side="right")
+
+
+def shade_toon_reference(
+    position: np.ndarray,
+    normal: np.ndarray,
+    albedo: np.ndarray,
+    lights: Sequence[Light],
+    view: np.ndarray,
+    *,
+    mask: np.ndarray | None = None,
+    ao: np.ndarray | None = None,
+    visibility: np.ndarray | None = None,
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+    shades: Sequence[float] = DEFAULT_SHADES,
+    quantize_ao: bool = True,
+    background: Sequence[float] = (0.0, 0.0, 0.0),
+) -> np.ndarray:
+    """Toon shading as whole-buffer float64 numpy (the reference of :func:`shade_toon`).
+
+    Args:
+        position: ``(H, W, 3)`` view-space positions.
+        normal: ``(H, W, 3)`` view-space unit normals (0 where empty).
+        albedo: ``(H, W, 3)`` linear base colour; it also reflects the ambient light.
+        lights: the scene's lights (ambient lights add ``radiance * albedo * Q(ao)``).
+        view: ``(4, 4)`` world-to-view matrix.
+        mask: ``(H, W, 1)``; where 0 the output is ``background``. Default: all covered.
+        ao: ``(H, W, 1)`` ambient accessibility in [0, 1]; default 1 (no AO term at all).
+        visibility: ``(H, W, K)``: channel k is the visibility of the k-th shadow-casting
+            direct light; lights beyond K are unshadowed. Default: all lit.
+        thresholds: ``n - 1`` strictly increasing band edges on ``max(N.L, 0) * vis``.
+        shades: ``n`` band values (multipliers of ``albedo * radiance``), ``>= 0``.
+        quantize_ao: band the AO with the same table (else the ambient term is times AO).
+        background: linear RGB where ``mask`` is 0.
+
+    Returns:
+        ``(H, W, 3) float32`` linear radiance, finite (clamped to the float32 range).
+
+    Raises:
+        ValueError: the band table is invalid (:func:`check_bands`).
+    """
+    why = check_bands(thresholds, shades)
+    if why:
+        raise ValueError(f"toon: {why}")
+    packed = pack_lights(lights, view)
+    ndotl, atten, vis = direct_terms_reference(position, normal, packed, visibility)
+    table = np.asarray(shades, dtype=np.float64)
+    h, w = normal.shape[:2]
+    direct = np.zeros((h, w, 3))
+    for k in range(packed.count):
+        s = table[band_index(np.maximum(ndotl[..., k], 0.0) * vis[..., k], thresholds)] * atten[..., k]
+        direct += packed.radiance[k] * s[..., None]
+    a = np.ones((h, w, 1))
+    if ao is not None:
+        a = np.clip(ao.astype(np.float64), 0.0, 1.0)
+        if quantize_ao:
+            a = table[band_index(a, thresholds)]
+    color = albedo.astype(np.float64) * (packed.ambient * a + direct)
+    if mask is not None:
+        color = np.where(mask.astype(np.float64) > 0.0, color, np.asarray(background, dtype=np.float64))
+    return np.minimum(color, _F32_MAX).astype(np.float32)
+
+
+@njit(cache=True, parallel=True)
+def _toon_kernel(position, normal, albedo, mask, ao, visibility, ambient, kinds, vecs, radiance, falloff,
+                 shadow_channel, thresholds, shades, quantize_ao, background, has_mask, has_ao, has_vis,
+                 out):  # pragma: no cover - compiled
+    h, w = normal.shape[0], normal.shape[1]
+    n_lights = kinds.shape[0]
+    n_vis = visibility.shape[2]
+    n_edges = thresholds.shape[0]
+    for i in prange(h):
+        for j in range(w):
+            if has_mask and not mask[i, j, 0] > 0.0:
+                for c in range(3):
+                    out[i, j, c] = background[c]
+                continue
+            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
+            px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
+            dr, dg, db = 0.0, 0.0, 0.0
+            for li in range(n_lights):
+                att = 1.0
+                if kinds[li] == DIRECTIONAL:
+                    lx, ly, lz = vecs[li, 0], vecs[li, 1], vecs[li, 2]
+                else:
+                    lx, ly, lz = vecs[li, 0] - px, vecs[li, 1] - py, vecs[li, 2] - pz
+                    d = np.sqrt(lx * lx + ly * ly + lz * lz)
+                    if d > 0.0:
+                        lx, ly, lz = lx / d, ly / d, lz / d
+                    d = max(d, MIN_LIGHT_DISTANCE)
+                    att = 1.0 / (falloff[li, 0] + falloff[li, 1] * d + falloff[li, 2] * d * d)
+                v = max(nx * lx + ny * ly + nz * lz, 0.0)
+                ch = shadow_channel[li]
+                if has_vis and ch >= 0 and ch < n_vis:
+                    v = v * min(max(np.float64(visibility[i, j, ch]), 0.0), 1.0)
+                band = 0
+                while band < n_edges and v >= thresholds[band]:
+                    band += 1
+                s = shades[band] * att
+                dr += radiance[li, 0] * s
+                dg += radiance[li, 1] * s
+                db += radiance[li, 2] * s
+            a = 1.0
+            if has_ao:
+                a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
+                if quantize_ao:
+                    band = 0
+                    while band < n_edges and a >= thresholds[band]:
+                        band += 1
+                    a = shades[band]
+            out[i, j, 0] = min(albedo[i, j, 0] * (ambient[0] * a + dr), 3.4028234663852886e38)
+            out[i, j, 1] = min(albedo[i, j, 1] * (ambient[1] * a + dg), 3.4028234663852886e38)
+            out[i, j, 2] = min(albedo[i, j, 2] * (ambient[2] * a + db), 3.4028234663852886e38)
+
+
+def shade_toon(position, normal, albedo, lights, view, *, mask=None, ao=None, visibility=None,
+               thresholds=DEFAULT_THRESHOLDS, shades=DEFAULT_SHADES, quantize_ao=True,
+               background=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Same contract as :func:`shade_toon_reference`, one fused parallel pass (numba)."""
+    why = check_bands(thresholds, shades)
+    if why:
+        raise ValueError(f"toon: {why}")
+    h, w = normal.shape[:2]
+    check_sizes(h, w, position=position, albedo=albedo, mask=mask, ao=ao, visibility=visibility)
+    packed = pack_lights(lights, view)
+    dummy = np.zeros((1, 1, 1), np.float32)
+    out = np.empty((h, w, 3), dtype=np.float32)
+    _toon_kernel(position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
+                 dummy if visibility is None else visibility, packed.ambient, packed.kinds, packed.vecs,
+                 packed.radiance, packed.falloff, packed.shadow_channel,
+                 np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
+                 bool(quantize_ao), np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
+                 visibility is not None, out)
+    return out
+
+
+def _params_check(params: Any, pass_name: str) -> None:
+    """Cross-field check of ``thresholds``/``shades`` for a ``Params.__post_init__``."""
+    why = check_bands(params.thresholds, params.shades)
+    if why:
+        raise ParameterError(f"{pass_name}: parameters 'thresholds' and 'shades' do not agree: {why}",
+                             param="shades", pass_name=pass_name,
+                             hint=f"e.g. thresholds {list(DEFAULT_THRESHOLDS)} with shades {list(DEFAULT_SHADES)}")
+
+
+#: Per-light visibility with any number of channels (the ``phong`` pass's ``visibility`` input).
+VISIBILITY_ANY = BufferSpec("float32", None, "visibility")
+
+
+@register_pass("toon")
+class ToonPass(Pass):
+    """Cel shading: each light's ``N.L`` (times its visibility) quantized to flat bands.
+
+    Cost: one fused pass over the pixels (numba, rows split across threads), linear in
+    pixels x lights x bands.
+    """
+
+    scene = Input(SCENE, doc="lights and camera")
+    position = Input(POSITION_VIEW)
+    normal = Input(NORMAL_VIEW)
+    albedo = Input(ALBEDO, doc="base colour; also reflects the ambient light")
+    mask = Input(MASK, optional=True, default="every pixel covered", doc="background where 0")
+    ao = Input(AO, optional=True, default="1 (no AO term)", doc="ambient occlusion, banded like N.L")
+    visibility = Input(VISIBILITY_ANY, optional=True, default="1 (fully lit)",
+                       doc="channel k: visibility of the k-th shadow-casting light")
+    color = Output(COLOR, doc="linear radiance, flat bands")
+
+    source_modules = ("rendergraph.lighting",)
+
+    @dataclass(frozen=True)
+    class Params:
+        thresholds: tuple[float, ...] = param(DEFAULT_THRESHOLDS, range=(0.0, 1.0),
+                                              doc="n-1 increasing band edges on max(N.L,0)*visibility "
+                                                  "(unitless); a value on an edge goes to the band above")
+        shades: tuple[float, ...] = param(DEFAULT_SHADES, range=(0.0, None),
+                                          doc="n band values multiplying albedo*radiance (unitless), dark to bright")
+        quantize_ao: bool = param(True, doc="band the AO with the same table before it scales the ambient term")
+        background: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
+                                                       doc="linear RGB where mask is 0")
+
+        def __post_init__(self) -> None:
+            _params_check(self, "toon")
+
+    def run(self, scene: Scene, position, normal, albedo, mask, ao, visibility) -> dict[str, Any]:
+        p = self.params
+        color = shade_toon(position, normal, albedo, scene.lights, scene.camera.view_matrix(), mask=mask, ao=ao,
+                           visibility=visibility, thresholds=p.thresholds, shades=p.shades,
+                           quantize_ao=p.quantize_ao, background=p.background)
+        return {"color": color}
