@@ -37,6 +37,8 @@ BUILTIN_PASSES: dict[str, str] = {
     "exr": "rendergraph.passes.exr_source",
     "gbuffer": "rendergraph.passes.gbuffer",
     "halftone": "rendergraph.passes.halftone",
+    "line_art": "rendergraph.passes.line_art",
+    "outline": "rendergraph.passes.outline",
     "phong": "rendergraph.passes.phong",
     "raytraced_ao": "rendergraph.passes.raytraced_ao",
     "raytraced_shadow": "rendergraph.passes.raytraced_shadow",
@@ -48,6 +50,7 @@ BUILTIN_PASSES: dict[str, str] = {
     "stack_visibility": "rendergraph.passes.stack",
     "tonemap": "rendergraph.passes.tonemap",
     "toon": "rendergraph.passes.toon",
+    "wireframe": "rendergraph.passes.wireframe",
 }
 
 _registry: dict[str, type[Pass]] = {}
