@@ -54,6 +54,31 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     p.add_argument("--png", metavar="OUT.png", help="write a preview of one channel")
     p.add_argument("--channel", help="the channel for --png (default: the first)")
+    p = sub.add_parser("compare", help="error metrics between two EXR files (e.g. SSAO vs ray-traced AO)")
+    p.add_argument("test", help="EXR under test")
+    p.add_argument("reference", help="reference EXR")
+    p.add_argument("--channel", action="append", default=[], metavar="PORT[.C]",
+                   help="compare this port (e.g. ao) or channel (e.g. ao.Y); default: the ports both files share")
+    p.add_argument("--mask", metavar="FILE.exr:CHANNEL", help="compare only where this channel is non-zero")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p = sub.add_parser("sweep", help="time a quality knob's settings and measure their error against a reference")
+    p.add_argument("graph")
+    p.add_argument("--vary", action="append", required=True, metavar="NODE.PARAM=V1,V2,...",
+                   help="values to sweep (repeat for a cartesian product)")
+    p.add_argument("--reference", required=True, metavar="REF_GRAPH", help="graph computing the reference")
+    p.add_argument("--compare", required=True, metavar="NODE.PORT", help="output of GRAPH to compare")
+    p.add_argument("--reference-port", metavar="NODE.PORT", help="output of REF_GRAPH (default: --compare)")
+    p.add_argument("--mask", metavar="NODE.PORT", help="compare only where this output of GRAPH is non-zero")
+    p.add_argument("--set", action="append", default=[], dest="overrides", metavar="NODE.PARAM=VALUE",
+                   help="fixed override for both graphs")
+    p.add_argument("--repeat", type=int, default=3, help="timed runs per setting (median)")
+    p.add_argument("-o", "--out", default="sweep", metavar="DIR", help="where sweep.csv/.md/.png go")
+    p = sub.add_parser("bake-normals", help="bake a normal-map PNG of a scene or mesh from its depth (seed method)")
+    p.add_argument("scene", help="scene .json, mesh file, .gltf/.glb or builtin:NAME")
+    p.add_argument("-o", "--out", required=True, metavar="OUT.png")
+    p.add_argument("--resolution", type=int, metavar="W", help="width in pixels (height keeps the aspect)")
+    p.add_argument("--mode", default="one_sided", choices=("central", "one_sided", "sobel"))
+    p.add_argument("--depth-png", metavar="DEPTH.png", help="also write the depth map")
     p = sub.add_parser("schema", help="print or write the JSON Schema of graph files")
     p.add_argument("-o", "--out", metavar="FILE")
     p.add_argument("--builtin", action="store_true", help="only the built-in passes (as in docs/graph.schema.json)")
@@ -99,6 +124,16 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_inspect(args)
     if args.command == "schema":
         return _cmd_schema(args)
+    if args.command == "bake-normals":
+        from .bake import bake_normal_map
+
+        bake_normal_map(args.scene, args.out, args.resolution, mode=args.mode, depth_png=args.depth_png)
+        print(f"wrote {args.out}", file=sys.stderr)
+        return 0
+    if args.command == "compare":
+        return _cmd_compare(args)
+    if args.command == "sweep":
+        return _cmd_sweep(args)
     raise AssertionError(args.command)
 
 
@@ -199,6 +234,71 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
                                    hint=f"did you mean '{close[0]}'?" if close else f"channels: {', '.join(names)}")
         write_png(args.png, preview_channel(image.channels[name]))
         print(f"wrote {args.png} ({name})", file=sys.stderr)
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .dump import read_dump
+    from .metrics import compare_buffers
+    from .resources import known_resources
+    from .sweep import kind_of
+
+    specs_a, values_a, _ = read_dump(args.test, known_resources())
+    specs_b, values_b, _ = read_dump(args.reference, known_resources())
+    wanted = args.channel or [p for p in values_a if p in values_b and isinstance(values_a[p], np.ndarray)]
+    if not wanted:
+        raise RenderGraphError(f"{args.test} and {args.reference} share no buffer", hint="name one with --channel")
+    mask = None
+    if args.mask:
+        mfile, _, mchan = args.mask.rpartition(":")
+        from .exr import read_exr
+
+        mimg = read_exr(mfile)
+        if mchan not in mimg.channels:
+            raise RenderGraphError(f"{mfile} has no channel '{mchan}'", hint=f"channels: {', '.join(mimg.channels)}")
+        mask = mimg.channels[mchan] != 0
+    rows = []
+    for item in wanted:
+        port, _, chan = item.partition(".")
+        for name, values in ((args.test, values_a), (args.reference, values_b)):
+            if port not in values:
+                raise RenderGraphError(f"{name} has no buffer '{port}'", hint=f"it has: {', '.join(values)}")
+        a, b = values_a[port], values_b[port]
+        if chan:
+            names = specs_a[port].channel_names(port)
+            if item not in names:
+                raise RenderGraphError(f"'{port}' has no channel '{item}'", hint=f"channels: {', '.join(names)}")
+            k = names.index(item)
+            a, b = a[..., k:k + 1], b[..., k:k + 1]
+        if a.shape != b.shape:
+            raise RenderGraphError(f"'{item}' is {a.shape[:2]} in {args.test} but {b.shape[:2]} in {args.reference}",
+                                   hint="compare buffers rendered at the same resolution")
+        m = compare_buffers(a, b, kind=kind_of(specs_a[port]), mask=mask)
+        rows.append({"buffer": item, **m})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for row in rows:
+        extra = ""
+        if row["kind"] == "visibility":
+            extra = (f"  misclassified {row['misclassified']:.4%} (false shadow/acne {row['false_shadow']:.4%}, "
+                     f"false lit/leaks {row['false_lit']:.4%})")
+        print(f"{row['buffer']:<16} n={row['n']:<8} rmse={row['rmse']:.6g}  bias={row['mean_bias']:+.6g}  "
+              f"max={row['max_error']:.6g}{extra}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .graph import Graph
+    from .sweep import sweep, write_outputs
+
+    result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
+                   reference_port=args.reference_port, mask=args.mask, overrides=args.overrides, repeat=args.repeat)
+    sys.stdout.write(result.to_markdown())
+    for path in write_outputs(result, args.out):
+        print(f"wrote {path}", file=sys.stderr)
     return 0
 
 

@@ -86,3 +86,23 @@ def test_schema_prints_json(capsys):
     assert main(["schema"]) == 0
     schema = json.loads(capsys.readouterr().out)
     assert "pass_toy_add" in schema["$defs"]
+
+
+def test_show_svg_with_graphviz(graph_file, tmp_path):
+    import shutil
+
+    if shutil.which("dot") is None:
+        pytest.skip("Graphviz `dot` is not installed (apt-get install graphviz)")
+    assert main(["show", str(graph_file), "-o", str(tmp_path / "g.svg")]) == 0
+    assert (tmp_path / "g.svg").read_text().lstrip().startswith("<?xml")
+    assert (tmp_path / "g.dot").exists()
+
+
+def test_bake_normals(tmp_path):
+    out = tmp_path / "n.png"
+    assert main(["bake-normals", "builtin:teapot", "-o", str(out), "--resolution", "32"]) == 0
+    from rendergraph.imageio import read_png
+
+    img = read_png(out)
+    assert img.shape == (32, 32, 3) and img.std() > 5
+    assert main(["bake-normals", str(tmp_path / "missing.obj"), "-o", str(out)]) == 2

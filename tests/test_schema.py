@@ -34,3 +34,11 @@ def test_schema_rejects_what_validation_rejects():
     assert list(validator.iter_errors(bad))
     good = {"version": 1, "nodes": [{"id": "c", "pass": "constant", "params": {"width": 3}}], "outputs": ["c.value"]}
     assert not list(validator.iter_errors(good))
+
+
+def test_passes_doc_is_current():
+    from rendergraph.describe import passes_markdown
+
+    shipped = (ROOT / "docs" / "passes.md").read_text()
+    assert shipped == passes_markdown(builtin_passes()), (
+        "docs/passes.md is stale: regenerate it with `rendergraph passes --markdown > docs/passes.md`")
