@@ -23,11 +23,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .passes.phong import _DIRECTIONAL, _POINT, MIN_LIGHT_DISTANCE
 from .scene.model import Light
 
-#: Light codes in :attr:`PackedLights.kinds` (the ``phong`` kernel's codes).
-DIRECTIONAL, POINT = _DIRECTIONAL, _POINT
+#: Light kinds in :attr:`PackedLights.kinds`, as every shading kernel sees them.
+DIRECTIONAL, POINT = 1, 2
+#: Point lights closer than this (view-space units) are treated as this far, so inverse-square
+#: falloff stays finite on a surface that touches the light.
+MIN_LIGHT_DISTANCE = 1e-6
 
 #: Rec. 709 / sRGB luminance weights of linear RGB, for scalar lighting values.
 LUMINANCE = (0.2126, 0.7152, 0.0722)

@@ -27,12 +27,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from .buffers import ResourceSpec
 from .errors import ParameterError
 from .raster import rasterize
-from .raster.gather import interpolate_fast
 from .resources import register_resource
 from .scene.model import Light, Scene
 from .transforms import look_at, orthographic, perspective, transform_points
@@ -76,7 +76,8 @@ class ShadowMap:
         depth = np.asarray(self.depth)
         if depth.ndim != 2 or depth.shape[0] != depth.shape[1] or depth.shape[0] < 1:
             raise ValueError(f"shadow map depth must be (R, R), got shape {depth.shape}")
-        if np.isnan(depth).any() or np.isneginf(depth).any():
+        lowest = depth.min()  # one pass: min propagates NaN, and -inf is the only value below every float
+        if np.isnan(lowest) or np.isneginf(lowest):
             raise ValueError("shadow map depth must not hold NaN or -inf")
         if self.kind not in KINDS:
             raise ValueError(f"shadow map kind must be 'directional' or 'point', got {self.kind!r}")
@@ -296,6 +297,35 @@ def fit_point(position: NDArray[np.float64], positions: NDArray[np.float64]
     return view, proj
 
 
+def linear_depth_from_ndc(ndc_z: np.ndarray, projection: np.ndarray) -> np.ndarray:
+    """Light-space linear depth ``-z`` from the rasterizer's float64 NDC z, ``(R, R) float32``.
+
+    Exact inversion of the projection's z row (orthographic: affine; perspective:
+    ``-z = P23 / (ndc + P22)``), in float64, which the rasterizer's precision study
+    (docs/rasterizer.md) shows is within 1e-10 relative even at near/far = 1e-6: far below
+    float32's resolution, so no per-pixel interpolation (and no barycentrics) is needed.
+    ``+inf`` stays ``+inf``.
+    """
+    out = np.empty(ndc_z.shape, dtype=np.float32)
+    _linear_depth(ndc_z, float(projection[2, 2]), float(projection[2, 3]), bool(projection[3, 2] == 0.0), out)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _linear_depth(ndc, p22, p23, ortho, out):  # pragma: no cover - compiled
+    h, w = ndc.shape
+    for i in prange(h):
+        for j in range(w):
+            z = ndc[i, j]
+            if z == np.inf:
+                out[i, j] = np.inf
+            elif ortho:  # ndc = p22 * z_view + p23
+                out[i, j] = max((z - p23) / -p22, 0.0)
+            else:  # ndc = (p22 * z_view + p23) / -z_view
+                # Near-plane clipping can leave a hair of negative depth; nothing sits behind the light.
+                out[i, j] = max(p23 / (z + p22), 0.0)
+
+
 def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = 2048, cull: str = "none") -> ShadowMap:
     """Rasterize ``scene`` from its ``light``-th shadow-casting light.
 
@@ -316,9 +346,8 @@ def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = 2048, c
     else:
         view, proj = fit_point(lt.position, geo.positions)
     light_view = transform_points(view, geo.positions)
-    frags = rasterize(transform_points(proj, light_view[:, :3]), geo.faces, resolution, resolution, cull=cull)
-    depth = interpolate_fast(-light_view[:, 2:3], geo.faces, frags.face_id, frags.bary, fill=np.inf)[..., 0]
-    # Near-plane clipping can leave a hair of negative depth on a point map; nothing sits behind the light.
-    np.maximum(depth, 0.0, out=depth)
+    frags = rasterize(transform_points(proj, light_view[:, :3]), geo.faces, resolution, resolution, cull=cull,
+                      barycentrics=False)
+    depth = linear_depth_from_ndc(frags.ndc_z, proj)
     depth.flags.writeable = False  # ours alone: the resource may keep it without a copy
     return ShadowMap(depth=depth, view=view, projection=proj, kind=lt.kind, light_index=light)

@@ -269,3 +269,20 @@ def test_pass_parameters_are_checked():
     g.nodes["sm"].params["cull"] = "sideways"
     with pytest.raises(RenderGraphError, match="cull"):
         Executor().run(g)
+
+
+@pytest.mark.parametrize("ortho", [True, False])
+def test_linear_depth_kernel_matches_numpy(ortho):
+    from rendergraph.shadowmap import linear_depth_from_ndc
+    from rendergraph.transforms import orthographic, perspective
+
+    proj = orthographic(-1, 1, -1, 1, 0.5, 40.0) if ortho else perspective(60.0, 1.0, 0.5, 40.0)
+    ndc = np.random.default_rng(0).uniform(-1, 1, (5, 7))
+    ndc[0, 0] = np.inf
+    p22, p23 = proj[2, 2], proj[2, 3]
+    expected = (ndc - p23) / -p22 if ortho else p23 / (ndc + p22)
+    expected = np.where(np.isinf(ndc), np.inf, np.maximum(expected, 0.0)).astype(np.float32)
+    np.testing.assert_array_equal(linear_depth_from_ndc(ndc, proj), expected)
+    # The ends of the depth range come back as near and far.
+    ends = linear_depth_from_ndc(np.array([[-1.0, 1.0]]), proj)
+    np.testing.assert_allclose(ends[0], [0.5, 40.0], rtol=1e-6)

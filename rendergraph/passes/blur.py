@@ -74,8 +74,10 @@ def _convolve_axis(a: NDArray[np.float64], taps: NDArray[np.float64], axis: int)
     p = np.pad(a, pad)
     out = np.zeros_like(a)
     n = a.shape[axis]
-    for t, wt in enumerate(taps):
-        out += wt * np.take(p, np.arange(t, t + n), axis=axis)
+    index = [slice(None)] * a.ndim
+    for t, wt in enumerate(taps):  # a handful of taps; each is one whole-buffer multiply-add on a view
+        index[axis] = slice(t, t + n)
+        out += wt * p[tuple(index)]
     return out
 
 

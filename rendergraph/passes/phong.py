@@ -11,14 +11,12 @@ from numba import njit, prange
 
 from ..buffers import ALBEDO, AO, COLOR, MASK, NORMAL_VIEW, POSITION_VIEW, SHININESS, SPECULAR, BufferSpec
 from ..passdef import Input, Output, Pass, param
+from ..lighting import DIRECTIONAL, MIN_LIGHT_DISTANCE, POINT, pack_lights
 from ..registry import register_pass
 from ..scene.model import Light, Scene
 from .scene import SCENE
 
 
-#: Point lights closer than this (view-space units) are treated as this far, so inverse-square
-#: falloff stays finite on a surface that touches the light.
-MIN_LIGHT_DISTANCE = 1e-6
 
 _F32_MAX = float(np.finfo(np.float32).max)
 
@@ -125,7 +123,7 @@ def shade_phong_reference(
     return np.minimum(np.nan_to_num(color, nan=0.0, posinf=_F32_MAX), _F32_MAX).astype(np.float32)
 
 
-_DIRECTIONAL, _POINT = 1, 2
+_DIRECTIONAL, _POINT = DIRECTIONAL, POINT  # module globals, so numba freezes them into the kernel
 
 
 @njit(cache=True, parallel=True)
@@ -200,33 +198,13 @@ def shade_phong(position, normal, albedo, specular, shininess, lights, view, *, 
                 ao=None, visibility=None, model="blinn", ao_mode="ambient", background=(0.0, 0.0, 0.0)):
     """Same contract as :func:`shade_phong_reference`, one fused parallel pass (numba)."""
     h, w = normal.shape[:2]
-    rot, shift = view[:3, :3], view[:3, 3]
-    ambient = np.zeros(3)
-    kinds, vecs, rad, fall, chan = [], [], [], [], []
-    shadow_index = 0
-    for light in lights:
-        if light.kind == "ambient":
-            ambient += light.radiance
-            continue
-        if light.kind == "directional":
-            d = -(rot @ np.asarray(light.direction, dtype=np.float64))
-            kinds.append(_DIRECTIONAL)
-            vecs.append(d / np.linalg.norm(d))
-        else:
-            kinds.append(_POINT)
-            vecs.append(rot @ np.asarray(light.position, dtype=np.float64) + shift)
-        rad.append(light.radiance)
-        fall.append(light.falloff)
-        chan.append(shadow_index if light.casts_shadows else -1)
-        shadow_index += bool(light.casts_shadows)
+    packed = pack_lights(lights, view)
     dummy = np.zeros((1, 1, 1), np.float32)
     out = np.empty((h, w, 3), dtype=np.float32)
     _phong_kernel(position, normal, albedo, specular, shininess, albedo if ambient_albedo is None else ambient_albedo,
                   dummy if mask is None else mask, dummy if ao is None else ao,
-                  dummy if visibility is None else visibility, ambient,
-                  np.array(kinds, dtype=np.int64), np.array(vecs, dtype=np.float64).reshape(-1, 3),
-                  np.array(rad, dtype=np.float64).reshape(-1, 3), np.array(fall, dtype=np.float64).reshape(-1, 3),
-                  np.array(chan, dtype=np.int64), model == "blinn", ao_mode == "all",
+                  dummy if visibility is None else visibility, packed.ambient, packed.kinds, packed.vecs,
+                  packed.radiance, packed.falloff, packed.shadow_channel, model == "blinn", ao_mode == "all",
                   np.asarray(background, dtype=np.float64), mask is not None, ao is not None, visibility is not None,
                   out)
     return out

@@ -14,27 +14,13 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
-
-@njit(cache=True, parallel=True)
-def _interp(face_id, bary, faces, attr, fill, out):  # pragma: no cover - compiled
-    h, w = face_id.shape
-    c = attr.shape[1]
-    for i in prange(h):
-        for j in range(w):
-            f = face_id[i, j]
-            if f < 0:
-                for k in range(c):
-                    out[i, j, k] = fill
-                continue
-            a, b, d = faces[f, 0], faces[f, 1], faces[f, 2]
-            b0, b1, b2 = np.float64(bary[i, j, 0]), np.float64(bary[i, j, 1]), np.float64(bary[i, j, 2])
-            for k in range(c):
-                out[i, j, k] = b0 * attr[a, k] + b1 * attr[b, k] + b2 * attr[d, k]
+from .kernels import interpolate_attribute  # the rasterizer's own gather: one kernel serves both
 
 
 def interpolate_fast(attr: ArrayLike, faces: NDArray, face_id: NDArray, bary: NDArray, *,
                      fill: float = 0.0) -> NDArray[np.float32]:
-    """``sum_k bary_k * attr[faces[face_id, k]]`` per pixel.
+    """``sum_k bary_k * attr[faces[face_id, k]]`` per pixel (:func:`rendergraph.raster.interpolate`
+    for callers that hold ``face_id`` and ``bary`` rather than a ``Fragments``).
 
     Args:
         attr: ``(V, C)`` per-vertex values (computed in float64).
@@ -46,11 +32,9 @@ def interpolate_fast(attr: ArrayLike, faces: NDArray, face_id: NDArray, bary: ND
     Returns:
         ``(H, W, C) float32``.
     """
-    a = np.ascontiguousarray(attr, dtype=np.float64)
-    h, w = face_id.shape
-    out = np.empty((h, w, a.shape[1]), dtype=np.float32)
-    _interp(face_id, bary, np.ascontiguousarray(faces, dtype=np.int64), a, float(fill), out)
-    return out
+    return interpolate_attribute(face_id, np.ascontiguousarray(bary, dtype=np.float32),
+                                 np.ascontiguousarray(faces, dtype=np.int64),
+                                 np.ascontiguousarray(attr, dtype=np.float64), float(fill))
 
 
 @njit(cache=True, parallel=True)

@@ -314,7 +314,7 @@ def _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF):
 
 @njit(cache=True, parallel=True)
 def raster(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width, height,
-           count_overdraw, n_workers, block_rows):
+           count_overdraw, n_workers, block_rows, want_bary=True):
     """Coverage, far-plane discard and depth test of the working triangles ``live``, then
     the resolve of the winners' barycentrics.
 
@@ -340,13 +340,16 @@ def raster(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width,
             original face's vertices, 0 where empty.
         overdraw: ``(H, W) int32`` fragments that passed the fill rule and the far plane
             (``(0, 0)`` unless ``count_overdraw``).
+
+    With ``want_bary`` false (depth-only passes such as shadow maps) ``bary`` is
+    ``(0, 0, 3)`` and only the face ids of clipped pieces are mapped back.
     """
     n_faces = faces.shape[0]
     S = SUBPIXEL
     H = _HALF
     zbuf = np.empty((height, width), dtype=np.float64)
     tbuf = np.empty((height, width), dtype=np.int32)
-    bary = np.empty((height, width, 3), dtype=np.float32)
+    bary = np.empty((height, width, 3) if want_bary else (0, 0, 3), dtype=np.float32)
     overdraw = np.empty((height, width) if count_overdraw else (0, 0), dtype=np.int32)
     n_blocks = (height + block_rows - 1) // block_rows
     for worker in prange(n_workers):
@@ -431,7 +434,12 @@ def raster(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width,
                 k += n_workers
         for k in range(worker, n_blocks, n_workers):
             for r in range(k * block_rows, min(height, (k + 1) * block_rows)):
-                _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF)
+                if want_bary:
+                    _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF)
+                else:
+                    for c in range(width):
+                        if tbuf[r, c] >= n_faces:
+                            tbuf[r, c] = piece_src[tbuf[r, c] - n_faces]
     return zbuf, tbuf, bary, overdraw
 
 

@@ -81,6 +81,7 @@ def rasterize(
     *,
     cull: str = "back",
     overdraw: bool = False,
+    barycentrics: bool = True,
 ) -> Fragments:
     """Rasterize a triangle list given in clip space.
 
@@ -91,6 +92,8 @@ def rasterize(
         cull: ``"none"``, ``"back"`` or ``"front"``.  Front faces are counter-clockwise in
             NDC (y up), as in OpenGL.
         overdraw: also count the fragments per pixel (see :class:`Fragments`).
+        barycentrics: resolve the winners' barycentrics; depth-only passes (shadow maps)
+            pass ``False`` and get a ``(0, 0, 3)`` ``bary``, saving its memory and time.
 
     Returns:
         :class:`Fragments` of shape ``(height, width)``.
@@ -145,7 +148,8 @@ def rasterize(
     n_workers = max(1, min(numba.get_num_threads(), -(-height // _BLOCK_ROWS)))
     live, live_rows = kernels.live_triangles(rows_f, rows_p)
     zbuf, face_id, bary, odraw = kernels.raster(
-        live, live_rows, faces_a, pieces, piece_src, piece_bary, XY, SF, width, height, overdraw, n_workers, _BLOCK_ROWS
+        live, live_rows, faces_a, pieces, piece_src, piece_bary, XY, SF, width, height, overdraw, n_workers, _BLOCK_ROWS,
+        barycentrics,
     )
     return Fragments(face_id=face_id, bary=bary, ndc_z=zbuf, overdraw=odraw if overdraw else None)
 
