@@ -1,0 +1,102 @@
+"""G-buffer and Phong graph timings and peak memory, per scene and resolution.
+
+Each case runs in its own process so its peak RSS is its own. Prints a JSON list.
+
+    python benchmarks/raster.py                   # all cases
+    python benchmarks/raster.py --case teapot:512 # one case (what the driver runs)
+    python benchmarks/raster.py --cli             # `rendergraph run` end to end, start-up included
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+
+from common import ROOT, machine, median_ms, peak_rss_mb, scene_path
+
+CASES = [f"{s}:{r}" for s in ("teapot", "bunny", "bunny1m") for r in (512, 1024)]
+PHONG_INPUTS = ("position", "normal", "albedo", "ambient", "specular", "shininess", "mask")
+
+
+def run_case(case: str, repeat: int) -> dict:
+    from rendergraph import Executor, Graph
+    from rendergraph.passes.gbuffer import render_gbuffer
+    from rendergraph.scene import load_scene
+
+    name, res = case.split(":")
+    size = int(res)
+    src = scene_path(name)
+    t = time.perf_counter()
+    scene = load_scene(src).with_resolution(size, size)
+    load_ms = (time.perf_counter() - t) * 1e3
+    geo = scene.geometry()
+    base_rss = peak_rss_mb()
+    render_gbuffer(scene, outputs=PHONG_INPUTS)  # JIT / cache load, not timed
+    gb_ms, _ = median_ms(lambda: render_gbuffer(scene, outputs=PHONG_INPUTS), repeat)
+
+    graph = Graph.load(ROOT / "graphs" / "phong.json")
+    overrides = [f"scene.width={size}", f"scene.height={size}"]
+    ex_kw = dict(scene=src, overrides=overrides)
+    Executor().run(graph, **ex_kw)
+    per_node: dict[str, list[float]] = {}
+
+    def graph_run():
+        r = Executor(memory_cache_bytes=0).run(graph, **ex_kw)  # cold: nothing cached
+        for n in r.nodes:
+            per_node.setdefault(n.node, []).append(n.seconds * 1e3)
+        return r
+
+    total_ms, _ = median_ms(graph_run, repeat)
+    import statistics
+
+    return {
+        "case": case, "triangles": geo.n_faces, "vertices": geo.n_vertices, "pixels": size * size,
+        "scene_load_ms": round(load_ms, 1),
+        "gbuffer_ms": round(gb_ms, 2),
+        "phong_graph_ms": round(total_ms, 2),
+        "graph_nodes_ms": {k: round(statistics.median(v), 2) for k, v in per_node.items()},
+        "peak_rss_mb": round(peak_rss_mb(), 1), "rss_before_render_mb": round(base_rss, 1),
+        "repeat": repeat,
+    }
+
+
+def run_cli(repeat: int) -> dict:
+    out = "/tmp/rendergraph-bench.png"
+    cmd = [sys.executable, "-m", "rendergraph", "run", str(ROOT / "graphs" / "phong.json"), "-o", out, "-q"]
+    subprocess.run(cmd, check=True)  # warm numba's on-disk cache
+    ms, _ = median_ms(lambda: subprocess.run(cmd, check=True), repeat)
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import rendergraph.passes.phong, rendergraph.passes.gbuffer"], check=True)
+    import_ms = (time.perf_counter() - t) * 1e3
+    return {"case": "cli teapot:512 (start-up + first frame, warm numba cache)", "ms": round(ms, 1),
+            "interpreter_and_imports_ms": round(import_ms, 1)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", help="scene:resolution, e.g. teapot:512")
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--cli", action="store_true")
+    args = ap.parse_args()
+    if args.case:
+        print(json.dumps(run_case(args.case, args.repeat)))
+        return
+    if args.cli:
+        print(json.dumps(run_cli(args.repeat), indent=2))
+        return
+    results = [{"machine": machine()}]
+    for case in CASES:
+        repeat = args.repeat if not case.startswith("bunny1m") else max(3, args.repeat // 2)
+        proc = subprocess.run([sys.executable, __file__, "--case", case, "--repeat", str(repeat)],
+                              capture_output=True, text=True, check=True)
+        results.append(json.loads(proc.stdout))
+        print(json.dumps(results[-1]), file=sys.stderr)
+    results.append(run_cli(max(3, args.repeat // 2)))
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
