@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import ndimage
 
 from rendergraph.lines import (
     bresenham_reference,
@@ -57,6 +56,20 @@ def test_pixel_count_is_max_extent_plus_one(a, b, errstate):
     assert m[a[1], a[0]] and m[b[1], b[0]]  # both endpoints are drawn
 
 
+def _eight_connected(ys, xs):
+    """Whether the pixel set is one 8-connected component (flood fill over a set)."""
+    todo = set(zip(ys.tolist(), xs.tolist()))
+    stack = [todo.pop()]
+    while stack:
+        y, x = stack.pop()
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                if (y + dy, x + dx) in todo:
+                    todo.remove((y + dy, x + dx))
+                    stack.append((y + dy, x + dx))
+    return not todo
+
+
 def test_random_segments_are_8_connected_and_close_to_the_ideal_line(errstate):
     # Rule: the pixels form one 8-connected component, and each is the rounding of the
     # ideal line at its major coordinate: |minor - ideal| <= 1/2.
@@ -64,9 +77,8 @@ def test_random_segments_are_8_connected_and_close_to_the_ideal_line(errstate):
     for _ in range(200):
         a, b = rng.integers(0, 40, 2), rng.integers(0, 40, 2)
         m = draw_one(a, b, 40, 40)
-        _, n_comp = ndimage.label(m, structure=np.ones((3, 3)))
-        assert n_comp == 1
         ys, xs = np.nonzero(m)
+        assert _eight_connected(ys, xs)
         dx, dy = int(b[0] - a[0]), int(b[1] - a[1])
         if dx == dy == 0:
             continue
