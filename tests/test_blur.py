@@ -187,3 +187,14 @@ def test_pass_keeps_types_and_reports_missing_inputs(errstate):
     bad.request("bl.visibility")
     with pytest.raises(ConnectionError_, match="visibility_in"):
         Executor().run(bad)
+
+
+@pytest.mark.parametrize("size", [1, 2, 4, 5])
+def test_box_kernel_matches_numpy_reference(size):
+    from rendergraph.passes.blur import box_blur_reference
+
+    rng = np.random.default_rng(size)
+    v = rng.random((9, 11, 1)).astype(np.float32)
+    depth = np.where(rng.random((9, 11, 1)) < 0.2, np.inf, 1.0).astype(np.float32)
+    np.testing.assert_array_equal(box_blur(v, size=size, depth=depth), box_blur_reference(v, size=size, depth=depth))
+    np.testing.assert_array_equal(box_blur(v, size=size), box_blur_reference(v, size=size))

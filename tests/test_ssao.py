@@ -294,3 +294,17 @@ def test_pass_in_a_graph(errstate):
     s = builtin_scene("teapot").with_resolution(32, 24)
     g = render_gbuffer(s, outputs=("position", "normal", "depth"))
     np.testing.assert_array_equal(r["ao.ao"], run_ssao(s, g, samples=8, radius=0.4))
+
+
+def test_tangent_plane_prepass_kernel_matches_numpy():
+    from rendergraph.passes.ssao import _tangent_planes_kernel, tangent_planes
+
+    rng = np.random.default_rng(5)
+    pos = rng.normal(size=(6, 5, 3)).astype(np.float32)
+    nrm = rng.normal(size=(6, 5, 3)).astype(np.float32)
+    nrm[0, 0] = 0.0  # empty pixel: zero unit normal
+    unit, offset = np.empty((6, 5, 3)), np.empty((6, 5))
+    _tangent_planes_kernel(pos, nrm, unit, offset)
+    ref_unit, ref_offset = tangent_planes(pos, nrm)
+    np.testing.assert_array_equal(unit, ref_unit)
+    np.testing.assert_array_equal(offset, ref_offset)

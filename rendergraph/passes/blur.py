@@ -81,9 +81,58 @@ def _convolve_axis(a: NDArray[np.float64], taps: NDArray[np.float64], axis: int)
     return out
 
 
+@njit(cache=True, parallel=True)
+def _correlate_rows(a, taps, out):  # pragma: no cover - compiled
+    """Along axis 0 (zero-padded), tap by tap in order: the same sums as :func:`_convolve_axis`."""
+    h, w = a.shape
+    r = (taps.shape[0] - 1) // 2
+    for i in prange(h):
+        for j in range(w):
+            acc = 0.0
+            for t in range(taps.shape[0]):
+                k = i + t - r
+                acc += taps[t] * (a[k, j] if 0 <= k < h else 0.0)
+            out[i, j] = acc
+
+
+@njit(cache=True, parallel=True)
+def _correlate_cols(a, taps, out):  # pragma: no cover - compiled
+    h, w = a.shape
+    r = (taps.shape[0] - 1) // 2
+    for i in prange(h):
+        for j in range(w):
+            acc = 0.0
+            for t in range(taps.shape[0]):
+                k = j + t - r
+                acc += taps[t] * (a[i, k] if 0 <= k < w else 0.0)
+            out[i, j] = acc
+
+
+def _separable(a: NDArray[np.float64], taps: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``_convolve_axis(_convolve_axis(a, taps, 0), taps, 1)`` as two parallel kernels."""
+    tmp = np.empty_like(a)
+    out = np.empty_like(a)
+    _correlate_rows(a, taps, tmp)
+    _correlate_cols(tmp, taps, out)
+    return out
+
+
+def box_blur_reference(values: NDArray[np.float32], *, size: int = 4, normal: NDArray[np.float32] | None = None,
+                       depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+    """numpy twin of :func:`box_blur` (whole-buffer shifted sums; same arithmetic, same bits)."""
+    taps = box_taps(size)
+    cov = _coverage(values, normal, depth).astype(np.float64)
+    v = values[..., 0].astype(np.float64) * cov
+    num = _convolve_axis(_convolve_axis(v, taps, 0), taps, 1)
+    den = _convolve_axis(_convolve_axis(cov, taps, 0), taps, 1)
+    ok = (cov > 0) & (den > 0)
+    out = np.where(ok, num / np.where(ok, den, 1.0), values[..., 0])
+    return out[..., None].astype(np.float32)
+
+
 def box_blur(values: NDArray[np.float32], *, size: int = 4, normal: NDArray[np.float32] | None = None,
              depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
-    """Centred, coverage-normalized box blur, as two 1-D passes (numpy, float64 inside).
+    """Centred, coverage-normalized box blur, as two 1-D passes (numba, float64 inside).
 
     Args:
         values: ``(H, W, 1) float32`` buffer to blur (AO, visibility, ...).
@@ -97,8 +146,8 @@ def box_blur(values: NDArray[np.float32], *, size: int = 4, normal: NDArray[np.f
     taps = box_taps(size)
     cov = _coverage(values, normal, depth).astype(np.float64)
     v = values[..., 0].astype(np.float64) * cov
-    num = _convolve_axis(_convolve_axis(v, taps, 0), taps, 1)
-    den = _convolve_axis(_convolve_axis(cov, taps, 0), taps, 1)
+    num = _separable(v, taps)
+    den = _separable(cov, taps)
     ok = (cov > 0) & (den > 0)
     out = np.where(ok, num / np.where(ok, den, 1.0), values[..., 0])
     return out[..., None].astype(np.float32)

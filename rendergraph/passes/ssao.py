@@ -156,23 +156,54 @@ def _check(position: NDArray, normal: NDArray, projection: NDArray, samples: int
     raise ValueError(f"ssao: projection must be an OpenGL perspective or orthographic matrix, last row {last.tolist()}")
 
 
-def _plane_z_reference(pq, nq, sx, sy, sz, fallback, ortho):
+def tangent_planes(position: NDArray[np.floating], normal: NDArray[np.floating]) -> tuple[NDArray, NDArray]:
+    """Per-pixel tangent planes for the ``"plane"`` lookup, computed once per call.
+
+    Returns:
+        ``(unit, offset)``: ``(H, W, 3) float64`` unit normals (0 where the normal is 0) and
+        ``(H, W) float64`` ``unit . position``, so the per-sample intersection costs a dot
+        product instead of a renormalization.
+    """
+    n = normal.astype(np.float64)
+    length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1] + n[..., 2] * n[..., 2])[..., None]
+    unit = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    q = position.astype(np.float64)
+    offset = unit[..., 0] * q[..., 0] + unit[..., 1] * q[..., 1] + unit[..., 2] * q[..., 2]
+    return np.ascontiguousarray(unit), np.ascontiguousarray(offset)
+
+
+@njit(cache=True, parallel=True)
+def _tangent_planes_kernel(position, normal, unit, offset):  # pragma: no cover - compiled
+    """numba twin of :func:`tangent_planes` (same operations, same order, same bits)."""
+    h, w = normal.shape[0], normal.shape[1]
+    for i in prange(h):
+        for j in range(w):
+            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
+            length = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if length > 0:
+                nx, ny, nz = nx / length, ny / length, nz / length
+            else:
+                nx, ny, nz = 0.0, 0.0, 0.0
+            unit[i, j, 0] = nx
+            unit[i, j, 1] = ny
+            unit[i, j, 2] = nz
+            offset[i, j] = (nx * np.float64(position[i, j, 0]) + ny * np.float64(position[i, j, 1])
+                            + nz * np.float64(position[i, j, 2]))
+
+
+def _plane_z_reference(unit_q, offset_q, sx, sy, sz, fallback, ortho):
     """numpy twin of :func:`_plane_z`, vectorized over samples."""
-    nx, ny, nz = (nq[:, k].astype(np.float64) for k in range(3))
-    nl = np.sqrt(nx * nx + ny * ny + nz * nz)
-    ok = nl > 0
-    nl = np.where(ok, nl, 1.0)
-    nx, ny, nz = nx / nl, ny / nl, nz / nl
-    qx, qy, qz = (pq[:, k].astype(np.float64) for k in range(3))
+    nx, ny, nz = unit_q[:, 0], unit_q[:, 1], unit_q[:, 2]
+    ok = (nx != 0) | (ny != 0) | (nz != 0)
     if ortho:
         den = -nz
-        dl = np.ones_like(den)
-        num = nx * (qx - sx) + ny * (qy - sy) + nz * qz
+        dl2 = np.ones_like(den)
+        num = offset_q - nx * sx - ny * sy
     else:
         den = nx * sx + ny * sy + nz * sz
-        dl = np.sqrt(sx * sx + sy * sy + sz * sz)
-        num = nx * qx + ny * qy + nz * qz
-    ok &= np.abs(den) > _GRAZING * dl
+        dl2 = sx * sx + sy * sy + sz * sz
+        num = offset_q
+    ok &= den * den > (_GRAZING * _GRAZING) * dl2
     t = num / np.where(ok, den, 1.0)
     if ortho:
         z = -t
@@ -183,29 +214,26 @@ def _plane_z_reference(pq, nq, sx, sy, sz, fallback, ortho):
 
 
 @njit(cache=True)
-def _plane_z(position, normal, r, c, sx, sy, sz, ortho):  # pragma: no cover - compiled
+def _plane_z(unit, offset, fallback, r, c, sx, sy, sz, ortho):  # pragma: no cover - compiled
     """View z where the eye ray through sample ``S`` meets pixel ``(r, c)``'s tangent plane.
 
     Perspective: the ray is ``t * S``; orthographic: ``(S.x, S.y, 0) - t * z_axis``.  Falls
-    back to the pixel-centre z when the plane is within ``_GRAZING`` of containing the ray,
-    or (perspective) lies behind the eye along it.
+    back to the pixel-centre z (``fallback``) when the plane is within ``_GRAZING`` of
+    containing the ray, or (perspective) lies behind the eye along it.  ``unit`` and
+    ``offset`` come from :func:`tangent_planes`.
     """
-    fallback = np.float64(position[r, c, 2])
-    nx, ny, nz = np.float64(normal[r, c, 0]), np.float64(normal[r, c, 1]), np.float64(normal[r, c, 2])
-    nl = np.sqrt(nx * nx + ny * ny + nz * nz)
-    if not nl > 0.0:
+    nx, ny, nz = unit[r, c, 0], unit[r, c, 1], unit[r, c, 2]
+    if nx == 0.0 and ny == 0.0 and nz == 0.0:
         return fallback
-    nx, ny, nz = nx / nl, ny / nl, nz / nl
-    qx, qy, qz = np.float64(position[r, c, 0]), np.float64(position[r, c, 1]), fallback
     if ortho:
         den = -nz
-        dl = 1.0
-        num = nx * (qx - sx) + ny * (qy - sy) + nz * qz
+        dl2 = 1.0
+        num = offset[r, c] - nx * sx - ny * sy
     else:
         den = nx * sx + ny * sy + nz * sz
-        dl = np.sqrt(sx * sx + sy * sy + sz * sz)
-        num = nx * qx + ny * qy + nz * qz
-    if not abs(den) > _GRAZING * dl:
+        dl2 = sx * sx + sy * sy + sz * sz
+        num = offset[r, c]
+    if not den * den > (_GRAZING * _GRAZING) * dl2:
         return fallback
     t = num / den
     if ortho:
@@ -257,6 +285,7 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
     frame = tbn_frame(normal[ii, jj], noise[ii % noise_size, jj % noise_size])
     t, b, n = frame[:, 0], frame[:, 1], frame[:, 2]
     pm = np.asarray(projection, dtype=np.float64)
+    unit, offset = tangent_planes(position, normal) if lookup == "plane" else (None, None)
     occlusion = np.zeros(len(ii))
     for s in kernel:
         # The same operation order as the kernel, so the two agree to the last bit.
@@ -277,7 +306,7 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
         hit = inside & cov[r, c]
         scene_z = position[r, c, 2].astype(np.float64)
         if lookup == "plane":
-            scene_z = _plane_z_reference(position[r, c], normal[r, c], sx, sy, sz, scene_z, ortho)
+            scene_z = _plane_z_reference(unit[r, c], offset[r, c], sx, sy, sz, scene_z, ortho)
         occluded = hit & (scene_z - sz > bias)
         weight = np.ones(len(ii))
         if range_check:
@@ -291,7 +320,8 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
 
 
 @njit(cache=True, parallel=True)
-def _ssao_kernel(position, normal, covered, pm, kernel, noise, radius, bias, range_check, plane, ortho, out):  # pragma: no cover
+def _ssao_kernel(position, normal, unit, offset, covered, pm, kernel, noise, radius, bias, range_check, plane, ortho,
+                 out):  # pragma: no cover
     h, w = position.shape[0], position.shape[1]
     ns = noise.shape[0]
     n_samples = kernel.shape[0]
@@ -336,7 +366,7 @@ def _ssao_kernel(position, normal, covered, pm, kernel, noise, radius, bias, ran
                 if not covered[r, c]:
                     continue  # background is infinitely far behind every sample
                 if plane:
-                    scene_z = _plane_z(position, normal, r, c, sx, sy, sz, ortho)
+                    scene_z = _plane_z(unit, offset, np.float64(position[r, c, 2]), r, c, sx, sy, sz, ortho)
                 else:
                     scene_z = np.float64(position[r, c, 2])
                 if scene_z - sz > bias:
@@ -362,7 +392,13 @@ def ssao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
     noise = ssao_noise(noise_size, seed)
     cov = np.ascontiguousarray(covered_pixels(normal, depth))
     out = np.empty(position.shape[:2] + (1,), dtype=np.float32)
-    _ssao_kernel(np.ascontiguousarray(position), np.ascontiguousarray(normal), cov,
+    if lookup == "plane":
+        h, w = position.shape[:2]
+        unit, offset = np.empty((h, w, 3)), np.empty((h, w))
+        _tangent_planes_kernel(position, normal, unit, offset)
+    else:  # never read
+        unit, offset = np.zeros((1, 1, 3)), np.zeros((1, 1))
+    _ssao_kernel(np.ascontiguousarray(position), np.ascontiguousarray(normal), unit, offset, cov,
                  np.ascontiguousarray(projection, dtype=np.float64), kernel, noise, float(radius), float(bias),
                  bool(range_check), lookup == "plane", ortho, out)
     return out
