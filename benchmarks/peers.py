@@ -115,6 +115,254 @@ def gl_case(ctx, scene, repeat):
     return out
 
 
+QUAD_VERT = """
+#version 330
+in vec2 in_xy;
+out vec2 uv;
+void main() { uv = in_xy * 0.5 + 0.5; gl_Position = vec4(in_xy, 0.0, 1.0); }
+"""
+SSAO_FRAG = """
+#version 330
+uniform sampler2D g_pos;     // view-space position, w = linear depth (0 where empty)
+uniform sampler2D g_normal;
+uniform sampler2D noise_tex; // 4x4 rotation vectors, repeat
+uniform vec3 samples[64];
+uniform int n_samples;
+uniform mat4 projection;
+uniform vec2 noise_scale;
+uniform float radius;
+uniform float bias;
+in vec2 uv;
+out float ao;
+void main() {
+    vec4 p = texture(g_pos, uv);
+    if (p.w <= 0.0) { ao = 1.0; return; }
+    vec3 n = normalize(texture(g_normal, uv).xyz);
+    vec3 r = texture(noise_tex, uv * noise_scale).xyz;
+    vec3 t = normalize(r - n * dot(r, n));
+    mat3 tbn = mat3(t, cross(n, t), n);
+    float occ = 0.0;
+    for (int i = 0; i < n_samples; ++i) {
+        vec3 s = p.xyz + tbn * samples[i] * radius;
+        vec4 o = projection * vec4(s, 1.0);
+        o.xy = o.xy / o.w * 0.5 + 0.5;
+        float z = texture(g_pos, o.xy).z;
+        float range = smoothstep(0.0, 1.0, radius / abs(p.z - z));
+        occ += (z >= s.z + bias ? 1.0 : 0.0) * range;
+    }
+    ao = 1.0 - occ / float(n_samples);
+}
+"""
+BLUR_FRAG = """
+#version 330
+uniform sampler2D src;
+in vec2 uv;
+out float result;
+void main() {
+    vec2 texel = 1.0 / vec2(textureSize(src, 0));
+    float acc = 0.0;
+    for (int x = -2; x < 2; ++x)
+        for (int y = -2; y < 2; ++y)
+            acc += texture(src, uv + vec2(float(x), float(y)) * texel).r;
+    result = acc / 16.0;
+}
+"""
+DEPTH_FRAG = """
+#version 330
+void main() {}
+"""
+SHADOW_VERT = """
+#version 330
+uniform mat4 mvp;
+uniform mat4 view;
+uniform mat4 light_mvp;
+in vec3 in_pos;
+in vec3 in_normal;
+out vec3 v_pos;
+out vec3 v_normal;
+out vec4 v_light;
+void main() {
+    v_pos = (view * vec4(in_pos, 1.0)).xyz;
+    v_normal = mat3(view) * in_normal;
+    v_light = light_mvp * vec4(in_pos, 1.0);
+    gl_Position = mvp * vec4(in_pos, 1.0);
+}
+"""
+SHADOW_PHONG_FRAG = """
+#version 330
+uniform sampler2DShadow shadow_map;
+uniform vec3 light_dir;
+uniform vec3 albedo;
+in vec3 v_pos;
+in vec3 v_normal;
+in vec4 v_light;
+out vec4 color;
+void main() {
+    vec3 n = normalize(v_normal);
+    if (!gl_FrontFacing) n = -n;
+    vec3 lp = v_light.xyz / v_light.w * 0.5 + 0.5;
+    float vis = 0.0;   // 3x3 PCF with hardware depth comparison
+    vec2 texel = 1.0 / vec2(textureSize(shadow_map, 0));
+    for (int x = -1; x <= 1; ++x)
+        for (int y = -1; y <= 1; ++y)
+            vis += texture(shadow_map, vec3(lp.xy + vec2(x, y) * texel, lp.z - 0.002));
+    vis /= 9.0;
+    vec3 v = normalize(-v_pos);
+    float ndl = max(dot(n, light_dir), 0.0);
+    vec3 h = normalize(light_dir + v);
+    float spec = ndl > 0.0 ? pow(max(dot(n, h), 0.0), 32.0) : 0.0;
+    vec3 c = 0.2 * albedo + vis * (albedo * ndl + 0.3 * spec);
+    color = vec4(pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0);
+}
+"""
+
+
+def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048):
+    """llvmpipe: a 16-sample SSAO pass + 4x4 blur over a float G-buffer, and a 2048^2 shadow
+    map + Phong with 3x3 PCF; each timed with read-back, like ours."""
+    import moderngl
+
+    from rendergraph.passes.ssao import DEFAULT_BIAS, DEFAULT_RADIUS, ssao_kernel, ssao_noise
+    from rendergraph.shadowmap import fit_directional
+
+    cam = scene.camera
+    geo = scene.geometry()
+    w, h = cam.width, cam.height
+    tri = geo.positions[geo.faces].reshape(-1, 3).astype("f4")
+    nrm = geo.normals[geo.faces].reshape(-1, 3).astype("f4")
+    view = cam.view_matrix()
+    proj = cam.projection_matrix()
+    out = {}
+    # G-buffer (not timed here: measured above).
+    gprog = ctx.program(vertex_shader=VERT, fragment_shader=GBUF_FRAG)
+    gprog["mvp"].write((proj @ view).T.astype("f4").tobytes())
+    gprog["view"].write(view.T.astype("f4").tobytes())
+    gprog["albedo"].value = (0.8, 0.8, 0.8)
+    vbo_p, vbo_n = ctx.buffer(tri.tobytes()), ctx.buffer(nrm.tobytes())
+    gvao = ctx.vertex_array(gprog, [(vbo_p, "3f", "in_pos"), (vbo_n, "3f", "in_normal")])
+    gtex = [ctx.texture((w, h), 4, dtype="f4") for _ in range(3)]
+    for t in gtex:
+        t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        t.repeat_x = t.repeat_y = False
+    gfbo = ctx.framebuffer(color_attachments=gtex, depth_attachment=ctx.depth_texture((w, h)))
+    gfbo.use()
+    ctx.enable(moderngl.DEPTH_TEST)
+    gfbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+    gvao.render(moderngl.TRIANGLES)
+    ctx.finish()
+    quad = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4").tobytes())
+    sprog = ctx.program(vertex_shader=QUAD_VERT, fragment_shader=SSAO_FRAG)
+    kern = np.zeros((64, 3), "f4")
+    kern[:samples] = ssao_kernel(samples, 0)
+    sprog["samples"].write(kern.tobytes())
+    sprog["n_samples"].value = samples
+    sprog["projection"].write(proj.T.astype("f4").tobytes())
+    sprog["noise_scale"].value = (w / 4.0, h / 4.0)
+    sprog["radius"].value = DEFAULT_RADIUS
+    sprog["bias"].value = DEFAULT_BIAS
+    noise = ctx.texture((4, 4), 3, ssao_noise(4, 0).astype("f4").tobytes(), dtype="f4")
+    noise.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    gtex[0].use(0)
+    gtex[1].use(1)
+    noise.use(2)
+    sprog["g_pos"].value, sprog["g_normal"].value, sprog["noise_tex"].value = 0, 1, 2
+    svao = ctx.vertex_array(sprog, [(quad, "2f", "in_xy")])
+    ao_tex = ctx.texture((w, h), 1, dtype="f4")
+    ao_fbo = ctx.framebuffer(color_attachments=[ao_tex])
+    bprog = ctx.program(vertex_shader=QUAD_VERT, fragment_shader=BLUR_FRAG)
+    bvao = ctx.vertex_array(bprog, [(quad, "2f", "in_xy")])
+    blur_tex = ctx.texture((w, h), 1, dtype="f4")
+    blur_fbo = ctx.framebuffer(color_attachments=[blur_tex])
+
+    def ssao_frame():
+        ctx.disable(moderngl.DEPTH_TEST)
+        ao_fbo.use()
+        svao.render(moderngl.TRIANGLE_STRIP)
+        return np.frombuffer(ao_fbo.read(components=1, dtype="f4"), dtype=np.float32)
+
+    def blur_frame():
+        ao_tex.use(3)
+        bprog["src"].value = 3
+        blur_fbo.use()
+        bvao.render(moderngl.TRIANGLE_STRIP)
+        return np.frombuffer(blur_fbo.read(components=1, dtype="f4"), dtype=np.float32)
+
+    ssao_frame()
+    blur_frame()
+    out["llvmpipe_ssao16_ms"] = round(median_ms(ssao_frame, repeat)[0], 2)
+    out["llvmpipe_blur_ms"] = round(median_ms(blur_frame, repeat)[0], 2)
+
+    light = next(l for l in scene.lights if l.kind == "directional" and l.casts_shadows)
+    lview, lproj = fit_directional(light.direction, geo.positions, map_resolution)
+    light_mvp = lproj @ lview
+    dprog = ctx.program(vertex_shader=VERT, fragment_shader=DEPTH_FRAG)
+    dprog["mvp"].write(light_mvp.T.astype("f4").tobytes())
+    dvao = ctx.vertex_array(dprog, [(vbo_p, "3f", "in_pos")])
+    shadow_tex = ctx.depth_texture((map_resolution, map_resolution))
+    shadow_tex.compare_func = "<="
+    shadow_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    shadow_fbo = ctx.framebuffer(depth_attachment=shadow_tex)
+    pprog = ctx.program(vertex_shader=SHADOW_VERT, fragment_shader=SHADOW_PHONG_FRAG)
+    pprog["mvp"].write((proj @ view).T.astype("f4").tobytes())
+    pprog["view"].write(view.T.astype("f4").tobytes())
+    pprog["light_mvp"].write(light_mvp.T.astype("f4").tobytes())
+    ldir = -(view[:3, :3] @ light.direction)
+    pprog["light_dir"].value = tuple(float(x) for x in ldir / np.linalg.norm(ldir))
+    pprog["albedo"].value = (0.8, 0.8, 0.8)
+    pvao = ctx.vertex_array(pprog, [(vbo_p, "3f", "in_pos"), (vbo_n, "3f", "in_normal")])
+    color_fbo = ctx.framebuffer(color_attachments=[ctx.texture((w, h), 4)], depth_attachment=ctx.depth_texture((w, h)))
+
+    def shadow_frame():
+        ctx.enable(moderngl.DEPTH_TEST)
+        shadow_fbo.use()
+        shadow_fbo.clear(depth=1.0)
+        dvao.render(moderngl.TRIANGLES)
+        shadow_tex.use(4)
+        pprog["shadow_map"].value = 4
+        color_fbo.use()
+        color_fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+        pvao.render(moderngl.TRIANGLES)
+        return np.frombuffer(color_fbo.read(components=4), dtype=np.uint8)
+
+    shadow_frame()
+    out["llvmpipe_shadowmap2048_phong_ms"] = round(median_ms(shadow_frame, repeat)[0], 2)
+    return out
+
+
+def ours_ssao_and_shadow_case(scene, repeat):
+    from rendergraph.passes.blur import box_blur
+    from rendergraph.passes.gbuffer import render_gbuffer
+    from rendergraph.passes.phong import shade_phong
+    from rendergraph.passes.shadow import shadow_visibility
+    from rendergraph.passes.ssao import ssao
+    from rendergraph.passes.tonemap import tonemap
+    from rendergraph.shadowmap import render_shadow_map
+
+    g = render_gbuffer(scene)
+    proj = scene.camera.projection_matrix()
+    view = scene.camera.view_matrix()
+
+    def ao():
+        return ssao(g["position"], g["normal"], proj, depth=g["depth"])
+
+    a = ao()
+
+    def blur():
+        return box_blur(a, depth=g["depth"])
+
+    def shadow_phong():
+        m = render_shadow_map(scene)
+        vis = shadow_visibility(g["position"], g["normal"], m, view, mask=g["mask"])
+        c = shade_phong(g["position"], g["normal"], g["albedo"], g["specular"], g["shininess"], scene.lights, view,
+                        ambient_albedo=g["ambient"], mask=g["mask"], visibility=vis)
+        return tonemap(c)
+
+    blur()
+    shadow_phong()
+    return {"ours_ssao16_ms": round(median_ms(ao, repeat)[0], 2), "ours_blur_ms": round(median_ms(blur, repeat)[0], 2),
+            "ours_shadowmap2048_shadow_phong_ms": round(median_ms(shadow_phong, repeat)[0], 2)}
+
+
 def ours_case(scene, repeat):
     from rendergraph.passes.gbuffer import render_gbuffer
     from rendergraph.passes.phong import shade_phong
@@ -140,6 +388,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--cases", default="teapot:512,teapot:1024,bunny:512,bunny:1024,bunny1m:1024")
+    ap.add_argument("--look", default="teapot:512", help="cases for SSAO and shadow map + Phong (default look)")
     args = ap.parse_args()
     try:
         import moderngl
@@ -150,7 +399,7 @@ def main() -> None:
 
     ctx = moderngl.create_standalone_context(backend="egl")
     results = [{"machine": machine(), "gl_renderer": ctx.info["GL_RENDERER"]}]
-    for case in args.cases.split(","):
+    for case in [c for c in args.cases.split(",") if c]:
         name, res = case.split(":")
         scene = load_scene(scene_path(name)).with_resolution(int(res), int(res))
         row = {"case": case, "triangles": scene.geometry().n_faces}
@@ -158,6 +407,17 @@ def main() -> None:
         row.update(ours_case(scene, args.repeat))
         row["ratio_gbuffer_vs_llvmpipe_gbuffer"] = round(row["ours_gbuffer_ms"] / row["llvmpipe_gbuffer_ms"], 2)
         row["ratio_full_vs_llvmpipe_phong"] = round(row["ours_gbuffer_phong_tonemap_ms"] / row["llvmpipe_phong_ms"], 2)
+        results.append(row)
+    for case in [c for c in args.look.split(",") if c]:
+        name, res = case.split(":")
+        scene = load_scene(scene_path(name)).with_resolution(int(res), int(res))
+        row = {"case": f"default look {case}"}
+        row.update(gl_ssao_and_shadow_case(ctx, scene, args.repeat))
+        row.update(ours_ssao_and_shadow_case(scene, args.repeat))
+        row["ratio_ssao"] = round(row["ours_ssao16_ms"] / row["llvmpipe_ssao16_ms"], 2)
+        row["ratio_blur"] = round(row["ours_blur_ms"] / row["llvmpipe_blur_ms"], 2)
+        row["ratio_shadowmap_phong"] = round(row["ours_shadowmap2048_shadow_phong_ms"]
+                                             / row["llvmpipe_shadowmap2048_phong_ms"], 2)
         results.append(row)
     print(json.dumps(results, indent=2))
 

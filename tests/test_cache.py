@@ -101,3 +101,15 @@ def test_memory_cache_lru_budget():
     assert len(mc) == 2 and "4" in mc and "3" in mc and mc.bytes == 80
     mc.put("big", np.zeros(1000, np.float32))
     assert "big" not in mc
+
+
+def test_atomic_files_get_ordinary_permissions(tmp_path):
+    import os
+
+    from rendergraph.atomic import atomic_write
+
+    with atomic_write(tmp_path / "f.bin") as fh:
+        fh.write(b"x")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "f.bin").stat().st_mode & 0o777 == 0o666 & ~umask
