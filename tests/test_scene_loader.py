@@ -261,6 +261,18 @@ def test_bunny_example_scene() -> None:
     assert lo[1] == pytest.approx(0.0, abs=0.01) and 3.0 < hi[1] < 3.3  # stands on the ground, teapot-sized
 
 
+def test_seed_teapot_example_scene() -> None:
+    mesh = Path(__file__).parents[1].parent / "shared" / "data" / "meshes" / "teapot.obj"
+    if not mesh.is_file():
+        pytest.skip(f"{mesh} is not here (it is not shipped with rendergraph)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # its known normal repairs (see its README) warn once
+        scene = load_scene(Path(__file__).parents[1] / "scenes" / "seed_teapot.json")
+    assert len(scene.objects[0].faces) >= 880  # 896 less the slivers the repair may drop
+    lo, hi = scene.geometry().bounds()
+    assert lo[1] == pytest.approx(0.0, abs=0.01)
+
+
 def test_docs_examples_are_valid_scenes() -> None:
     text = (Path(__file__).parents[1] / "docs" / "scenes.md").read_text()
     blocks = re.findall(r"```json\n(.*?)```", text, flags=re.S)
