@@ -378,6 +378,10 @@ def _finalize_pass_class(cls: type[Pass]) -> None:
         infos[f.name] = info
     cls.param_info = infos
 
+    if cls.is_source and cls.cache_token is Pass.cache_token:
+        _fail(cls, "is_source = True but cache_token() is not implemented; a source must key its cache "
+                   "entries on the content it reads (return a hash of the files)")
+
     # run() must take exactly the declared inputs, by name.
     run = cls.__dict__.get("run") or getattr(cls, "run")
     if run is Pass.run:

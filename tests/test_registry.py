@@ -73,6 +73,16 @@ def test_params_must_be_frozen_with_valid_defaults():
                 return {}
 
 
+def test_sources_must_key_on_what_they_read():
+    with pytest.raises(PassDefinitionError, match="cache_token"):
+        class G(Pass):
+            is_source = True
+            out = Output(S)
+
+            def run(self):
+                return {}
+
+
 def test_no_outputs_is_an_error():
     with pytest.raises(PassDefinitionError, match="declares no outputs"):
         class F(Pass):
