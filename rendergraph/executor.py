@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from .buffers import BufferSpec
 from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
@@ -405,4 +404,4 @@ def write_report(result: RunResult, path: str | Path) -> None:
         fh.write("\n")
 
 
-__all__ = ["Executor", "NodeReport", "RunResult", "run", "terminal_progress", "write_report", "BufferSpec"]
+__all__ = ["Executor", "NodeReport", "RunResult", "run", "terminal_progress", "write_report"]

@@ -269,7 +269,7 @@ class Graph:
         try:
             text = p.read_text(encoding="utf-8")
         except FileNotFoundError:
-            raise GraphFileNotFound(f"graph file not found", file=str(path),
+            raise GraphFileNotFound("graph file not found", file=str(path),
                                     hint="check the path; the shipped graphs live in graphs/") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise GraphError(f"cannot read graph file: {exc}", file=str(path)) from None
