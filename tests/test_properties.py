@@ -75,5 +75,7 @@ def test_graph_json_round_trip(names, k, data):
 
 def _convex(xy):
     """Counter-clockwise, strictly convex (every turn left) quadrilateral."""
-    turns = [np.cross(xy[(i + 1) % 4] - xy[i], xy[(i + 2) % 4] - xy[(i + 1) % 4]) for i in range(4)]
-    return all(t > 1e-6 for t in turns)
+    def turn(a, b, c):  # z of (b - a) x (c - b)
+        return (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+
+    return all(turn(xy[i], xy[(i + 1) % 4], xy[(i + 2) % 4]) > 1e-6 for i in range(4))
