@@ -86,3 +86,13 @@ def test_teapot_gbuffer_is_finite_and_unit(errstate):
     # Every visible normal faces the camera (two-sided shading of open seams included).
     facing = np.einsum("ij,ij->i", g["normal"][covered].astype(np.float64), -g["position"][covered])
     assert (facing > -1e-3 * np.linalg.norm(g["position"][covered], axis=1)).mean() > 0.99
+
+
+def test_ambient_shares_the_albedo_buffer_when_no_material_sets_one():
+    s = builtin_scene("teapot").with_resolution(16, 16)
+    assert all(m.ambient is None for m in s.materials)
+    g = render_gbuffer(s, outputs=["albedo", "ambient"])
+    assert g["ambient"] is g["albedo"]
+    g = render_gbuffer(wall_scene(4, 4))  # ambient 0.5 differs from diffuse: its own buffer
+    assert g["ambient"] is not g["albedo"]
+    np.testing.assert_allclose(g["ambient"], 0.5)

@@ -218,9 +218,12 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
                                 np.float32(np.inf)).astype(np.float32)
     if want & {"albedo", "ambient", "specular", "shininess"}:
         table = material_table(scene)
+        # When no material sets its own ambient colour, the ambient buffer *is* the albedo:
+        # hand out the same read-only array instead of writing 12 more bytes per pixel.
+        alias_ambient = "ambient" in want and "albedo" in want and np.array_equal(table["ambient"], table["diffuse"])
         for port, column in (("albedo", "diffuse"), ("ambient", "ambient"), ("specular", "specular"),
                              ("shininess", "shininess")):
-            if port in want:
+            if port in want and not (port == "ambient" and alias_ambient):
                 out[port] = gather_per_face(fid, geo.face_material, table[column])
         if base_on:
             face_base = np.where(geo.face_has_uv, tex.base[geo.face_material], -1)
@@ -228,6 +231,8 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
             for port in ("albedo", "ambient"):
                 if port in out:
                     out[port] *= factor
+        if alias_ambient:
+            out["ambient"] = out["albedo"]
     if "material_id" in want:
         out["material_id"] = gather_per_face(fid, geo.face_material, np.arange(len(scene.materials)), fill=-1,
                                              dtype=np.int32)
