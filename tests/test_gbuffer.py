@@ -90,7 +90,7 @@ def test_teapot_gbuffer_is_finite_and_unit(errstate):
 
 def test_ambient_shares_the_albedo_buffer_when_no_material_sets_one():
     s = builtin_scene("teapot").with_resolution(16, 16)
-    assert all(m.ambient is None for m in s.materials)
+    assert all(np.array_equal(m.ambient, m.diffuse) for m in s.materials)  # ambient defaults to diffuse
     g = render_gbuffer(s, outputs=["albedo", "ambient"])
     assert g["ambient"] is g["albedo"]
     g = render_gbuffer(wall_scene(4, 4))  # ambient 0.5 differs from diffuse: its own buffer
