@@ -298,8 +298,9 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
         front = cw > 0
         safe_w = np.where(front, cw, 1.0)
         with np.errstate(over="ignore", invalid="ignore"):
-            col = (cx / safe_w + 1.0) * (0.5 * w)
-            row = (1.0 - cy / safe_w) * (0.5 * h)
+            inv_w = 1.0 / safe_w
+            col = (cx * inv_w + 1.0) * (0.5 * w)
+            row = (1.0 - cy * inv_w) * (0.5 * h)
         inside = front & (col >= 0) & (col < w) & (row >= 0) & (row < h)
         c = np.where(inside, np.floor(np.where(inside, col, 0.0)), 0).astype(np.int64)
         r = np.where(inside, np.floor(np.where(inside, row, 0.0)), 0).astype(np.int64)
@@ -326,6 +327,10 @@ def _ssao_kernel(position, normal, unit, offset, covered, pm, kernel, noise, rad
     ns = noise.shape[0]
     n_samples = kernel.shape[0]
     half_w, half_h = 0.5 * w, 0.5 * h
+    # The projection's rows as locals: the compiler cannot prove `out` does not alias `pm`.
+    p00, p01, p02, p03 = pm[0, 0], pm[0, 1], pm[0, 2], pm[0, 3]
+    p10, p11, p12, p13 = pm[1, 0], pm[1, 1], pm[1, 2], pm[1, 3]
+    p30, p31, p32, p33 = pm[3, 0], pm[3, 1], pm[3, 2], pm[3, 3]
     for i in prange(h):
         for j in range(w):
             if not covered[i, j]:
@@ -353,13 +358,14 @@ def _ssao_kernel(position, normal, unit, offset, covered, pm, kernel, noise, rad
                 sx = px + (tx * s0 + bx * s1 + nx * s2) * radius
                 sy = py + (ty * s0 + by * s1 + ny * s2) * radius
                 sz = pz + (tz * s0 + bz * s1 + nz * s2) * radius
-                cx = pm[0, 0] * sx + pm[0, 1] * sy + pm[0, 2] * sz + pm[0, 3]
-                cy = pm[1, 0] * sx + pm[1, 1] * sy + pm[1, 2] * sz + pm[1, 3]
-                cw = pm[3, 0] * sx + pm[3, 1] * sy + pm[3, 2] * sz + pm[3, 3]
+                cx = p00 * sx + p01 * sy + p02 * sz + p03
+                cy = p10 * sx + p11 * sy + p12 * sz + p13
+                cw = p30 * sx + p31 * sy + p32 * sz + p33
                 if not cw > 0.0:
                     continue  # behind the camera: nothing in the image can occlude it
-                col = (cx / cw + 1.0) * half_w
-                row = (1.0 - cy / cw) * half_h
+                inv_w = 1.0 / cw  # one division for both coordinates
+                col = (cx * inv_w + 1.0) * half_w
+                row = (1.0 - cy * inv_w) * half_h
                 if not (col >= 0.0 and col < w and row >= 0.0 and row < h):
                     continue  # off screen: unknown, counted as unoccluded
                 c, r = int(np.floor(col)), int(np.floor(row))
