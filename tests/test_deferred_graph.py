@@ -86,3 +86,19 @@ def test_tonemap_kernel_matches_exact_encoder():
     x = np.concatenate([x, SRGB8_THRESHOLDS * (1 + 1e-9), SRGB8_THRESHOLDS * (1 - 1e-9)])
     img = x.reshape(1, -1, 1).repeat(3, axis=2)
     np.testing.assert_array_equal(tonemap(img.astype(np.float64)), encode_srgb8(img.astype(np.float64)))
+
+
+def test_scene_is_reloaded_only_when_a_file_changes(tmp_path):
+    import os
+    import time
+
+    mesh = tmp_path / "tri.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    g = Graph.load(GRAPHS / "phong.json")
+    ex = Executor()
+    r1 = ex.run(g, scene=str(mesh), overrides=small("phong"))
+    assert r1.ran() == ["scene", "gb", "lit", "tm"]
+    assert ex.run(g, scene=str(mesh), overrides=small("phong")).ran() == []  # same content: all cached
+    mesh.write_text("v 0 0 0\nv 2 0 0\nv 0 1 0\nf 1 2 3\n")  # same size, new content
+    os.utime(mesh, ns=(time.time_ns(), time.time_ns() + 10_000_000))
+    assert ex.run(g, scene=str(mesh), overrides=small("phong")).ran() == ["scene", "gb", "lit", "tm"]

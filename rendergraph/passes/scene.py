@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -13,6 +15,38 @@ from ..resources import register_resource
 from ..scene.model import Scene
 
 SCENE = register_resource(ResourceSpec("scene", Scene, doc="camera, lights, materials and meshes"))
+
+
+# Scenes already loaded in this process, by source: (stat signature of every file read, scene).
+# Re-running a graph keys its scene node on the scene's content; without this, every run
+# would re-parse every mesh just to find that nothing changed (~1 s for a 1M-triangle PLY).
+_LOADED: OrderedDict[str, tuple[tuple, Scene]] = OrderedDict()
+_LOADED_MAX = 8
+
+
+def _signature(scene: Scene) -> tuple | None:
+    """``(path, mtime_ns, size)`` of every file the scene read, or ``None`` if one is gone."""
+    sig = []
+    for path, _ in scene.source_files:
+        try:
+            st = os.stat(path)
+        except OSError:
+            return None
+        sig.append((path, st.st_mtime_ns, st.st_size))
+    return tuple(sig)
+
+
+def _loaded(source: str, load: Any) -> Scene:
+    """``load(source)``, reused while none of the files it read has changed (by mtime and size)."""
+    hit = _LOADED.get(source)
+    if hit is not None and hit[0] is not None and _signature(hit[1]) == hit[0]:
+        _LOADED.move_to_end(source)
+        return hit[1]
+    scene = load(source)
+    _LOADED[source] = (_signature(scene), scene)
+    while len(_LOADED) > _LOADED_MAX:
+        _LOADED.popitem(last=False)
+    return scene
 
 
 @register_pass("scene")
@@ -47,7 +81,7 @@ class ScenePass(Pass):
         if not path:
             raise SceneError("no scene to load", param="path",
                              hint='set "scene" in the graph, the node\'s "path" parameter, or pass --scene FILE')
-        scene = load_scene(path)
+        scene = _loaded(path, load_scene)
         p = self.params
         if p.width or p.height or p.supersample != 1:
             w, h = p.width or scene.camera.width, p.height or scene.camera.height
