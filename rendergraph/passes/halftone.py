@@ -300,6 +300,15 @@ def _check_screen(thresholds: Sequence[float], shades: Sequence[float], cell: fl
         raise ValueError(f"halftone: white must be finite and > 0, got {white!r}")
 
 
+# Literal copies of rendergraph.lighting's constants for the kernels below: numba's on-disk
+# cache only notices edits to this file, so a constant imported from another module could go
+# stale inside a cached kernel. The check makes any drift fail at import instead.
+_DIRECTIONAL_CODE = 1
+_MIN_DISTANCE = 1e-6
+if (_DIRECTIONAL_CODE, _MIN_DISTANCE) != (DIRECTIONAL, MIN_LIGHT_DISTANCE):  # pragma: no cover
+    raise ImportError(f"{__name__}: light constants disagree with rendergraph.lighting; update both")
+
+
 @njit(cache=True, parallel=True)
 def _halftone_kernel(position, normal, albedo, mask, ao, visibility, ambient_lum, kinds, vecs, lum, falloff,
                      shadow_channel, thresholds, shades, white, cell, ca, sa, radii, antialias, paper,
@@ -321,14 +330,14 @@ def _halftone_kernel(position, normal, albedo, mask, ao, visibility, ambient_lum
             direct = 0.0
             for li in range(n_lights):
                 att = 1.0
-                if kinds[li] == DIRECTIONAL:
+                if kinds[li] == _DIRECTIONAL_CODE:
                     lx, ly, lz = vecs[li, 0], vecs[li, 1], vecs[li, 2]
                 else:
                     lx, ly, lz = vecs[li, 0] - px, vecs[li, 1] - py, vecs[li, 2] - pz
                     d = np.sqrt(lx * lx + ly * ly + lz * lz)
                     if d > 0.0:
                         lx, ly, lz = lx / d, ly / d, lz / d
-                    d = max(d, MIN_LIGHT_DISTANCE)
+                    d = max(d, _MIN_DISTANCE)
                     att = 1.0 / (falloff[li, 0] + falloff[li, 1] * d + falloff[li, 2] * d * d)
                 vis = 1.0
                 ch = shadow_channel[li]

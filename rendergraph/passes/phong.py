@@ -123,7 +123,11 @@ def shade_phong_reference(
     return np.minimum(np.nan_to_num(color, nan=0.0, posinf=_F32_MAX), _F32_MAX).astype(np.float32)
 
 
-_DIRECTIONAL, _POINT = DIRECTIONAL, POINT  # module globals, so numba freezes them into the kernel
+# Literal copies of rendergraph.lighting's light codes, frozen into the kernel below: numba's
+# on-disk cache only notices edits to this file, so drift must fail at import, not go stale.
+_DIRECTIONAL, _POINT = 1, 2
+if (_DIRECTIONAL, _POINT, 1e-6) != (DIRECTIONAL, POINT, MIN_LIGHT_DISTANCE):  # pragma: no cover
+    raise ImportError(f"{__name__}: light constants disagree with rendergraph.lighting; update both")
 
 
 @njit(cache=True, parallel=True)

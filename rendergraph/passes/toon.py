@@ -148,6 +148,15 @@ def shade_toon_reference(
     return np.minimum(color, _F32_MAX).astype(np.float32)
 
 
+# Literal copies of rendergraph.lighting's constants for the kernels below: numba's on-disk
+# cache only notices edits to this file, so a constant imported from another module could go
+# stale inside a cached kernel. The check makes any drift fail at import instead.
+_DIRECTIONAL_CODE = 1
+_MIN_DISTANCE = 1e-6
+if (_DIRECTIONAL_CODE, _MIN_DISTANCE) != (DIRECTIONAL, MIN_LIGHT_DISTANCE):  # pragma: no cover
+    raise ImportError(f"{__name__}: light constants disagree with rendergraph.lighting; update both")
+
+
 @njit(cache=True, parallel=True)
 def _toon_kernel(position, normal, albedo, mask, ao, visibility, ambient, kinds, vecs, radiance, falloff,
                  shadow_channel, thresholds, shades, quantize_ao, background, has_mask, has_ao, has_vis,
@@ -167,14 +176,14 @@ def _toon_kernel(position, normal, albedo, mask, ao, visibility, ambient, kinds,
             dr, dg, db = 0.0, 0.0, 0.0
             for li in range(n_lights):
                 att = 1.0
-                if kinds[li] == DIRECTIONAL:
+                if kinds[li] == _DIRECTIONAL_CODE:
                     lx, ly, lz = vecs[li, 0], vecs[li, 1], vecs[li, 2]
                 else:
                     lx, ly, lz = vecs[li, 0] - px, vecs[li, 1] - py, vecs[li, 2] - pz
                     d = np.sqrt(lx * lx + ly * ly + lz * lz)
                     if d > 0.0:
                         lx, ly, lz = lx / d, ly / d, lz / d
-                    d = max(d, MIN_LIGHT_DISTANCE)
+                    d = max(d, _MIN_DISTANCE)
                     att = 1.0 / (falloff[li, 0] + falloff[li, 1] * d + falloff[li, 2] * d * d)
                 v = max(nx * lx + ny * ly + nz * lz, 0.0)
                 ch = shadow_channel[li]
