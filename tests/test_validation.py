@@ -115,8 +115,9 @@ def test_ok_graph_compiles():
 
     plan = compile_graph(chain_graph(2))
     assert [n.id for n in plan.order] == ["src", "add1", "add2"]
-    assert isinstance(plan, object)
     assert not plan.pruned
+    # Each node learned which of its outputs the graph needs.
+    assert [n.demanded for n in plan.order] == [frozenset({"out"})] * 3
 
 
 def test_set_override_validated():
