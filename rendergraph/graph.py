@@ -45,6 +45,7 @@ from typing import Any
 import networkx as nx
 
 from .errors import GraphError, GraphSyntaxError
+from .jsonfile import parse_json
 
 FORMAT = "rendergraph.graph"
 VERSION = 1
@@ -117,7 +118,9 @@ class NodeRef:
         if port.startswith("_"):
             raise AttributeError(port)
         spec = self._graph.nodes[self._id]
-        from .registry import get_pass  # local: graph objects do not need the registry to exist
+        from .registry import (
+            get_pass,  # local: graph objects do not need the registry to exist
+        )
 
         try:
             cls = get_pass(spec.pass_name)
@@ -277,17 +280,7 @@ class Graph:
 
     @classmethod
     def loads(cls, text: str, *, source: str | None = None) -> Graph:
-        try:
-            data = json.loads(text, object_pairs_hook=_reject_duplicate_keys)
-        except json.JSONDecodeError as exc:
-            raise GraphSyntaxError(
-                f"line {exc.lineno}, column {exc.colno}: invalid JSON: {exc.msg}", file=source,
-                hint="fix the syntax there (a missing comma or quote, or a trailing comma, is the usual cause)",
-                line=exc.lineno, column=exc.colno,
-            ) from None
-        except _DuplicateKey as exc:
-            raise GraphSyntaxError(f"key '{exc.args[0]}' appears twice in one JSON object", file=source,
-                                   hint="keep one of them") from None
+        data = parse_json(text, source=source, error=GraphSyntaxError)
         return _graph_from_json(data, source)
 
     def __eq__(self, other: object) -> bool:
@@ -299,19 +292,6 @@ class Graph:
 
 class GraphFileNotFound(GraphError, FileNotFoundError):
     """The graph file does not exist."""
-
-
-class _DuplicateKey(Exception):
-    pass
-
-
-def _reject_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in pairs:
-        if k in out:
-            raise _DuplicateKey(k)
-        out[k] = v
-    return out
 
 
 def _check_id(node_id: Any, source: str | None) -> None:

@@ -21,9 +21,18 @@ from typing import Any
 import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
+from rendergraph.jsonfile import parse_json
 from rendergraph.scene import placement
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
-from rendergraph.scene.model import FALLOFF_MODELS, Camera, Light, Material, MeshObject, Scene, file_sha256
+from rendergraph.scene.model import (
+    FALLOFF_MODELS,
+    Camera,
+    Light,
+    Material,
+    MeshObject,
+    Scene,
+    file_sha256,
+)
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
 
 __all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_json"]
@@ -106,19 +115,6 @@ def _mesh_scene(path: Path, shown: str, missing_textures: str = "error") -> Scen
                  tuple(builder.files), name=path.stem)
 
 
-class _DuplicateKey(Exception):
-    pass
-
-
-def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in pairs:
-        if k in out:
-            raise _DuplicateKey(k)
-        out[k] = v
-    return out
-
-
 def load_scene_file(path: str | Path, *, missing_textures: str | None = None) -> Scene:
     """Read a ``rendergraph.scene`` JSON file (see ``docs/scenes.md``).
 
@@ -133,16 +129,10 @@ def load_scene_file(path: str | Path, *, missing_textures: str | None = None) ->
     except OSError as exc:
         raise SceneError(f"cannot read the scene file: {exc}", file=shown) from None
     try:
-        data = json.loads(raw.decode("utf-8"), object_pairs_hook=_no_duplicates)
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise SceneError(f"not UTF-8 text ({exc})", file=shown, hint="save the scene file as UTF-8") from None
-    except json.JSONDecodeError as exc:
-        raise SceneError(f"line {exc.lineno}, column {exc.colno}: invalid JSON: {exc.msg}", file=shown,
-                         hint="fix the syntax there (a missing comma or quote, or a trailing comma, is the usual "
-                              "cause)", line=exc.lineno, column=exc.colno) from None
-    except _DuplicateKey as exc:
-        raise SceneError(f"key '{exc.args[0]}' appears twice in one JSON object", file=shown,
-                         hint="keep one of them") from None
+    data = parse_json(text, source=shown, error=SceneError)
     return scene_from_json(data, base_dir=p.parent, source=shown, source_sha256=file_sha256(p),
                            missing_textures=missing_textures)
 
