@@ -117,11 +117,19 @@ def main() -> None:
         disk_warm_s, warm = timed(lambda: Executor(cache_dir=d, memory_cache_bytes=0).run(g), args.repeat)
         assert not warm.ran()
 
+    # The per-output NaN/Inf check the executor runs, on one of these buffers.
+    buf = np.random.default_rng(0).random((args.size, args.size, 1), dtype=np.float32)
+    t = time.perf_counter()
+    for _ in range(200):
+        SCALAR.check_array(buf)
+    check_s = (time.perf_counter() - t) / 200
+
     print(json.dumps({
         "nodes": args.nodes, "nodes_run": n_run, "buffer": f"{args.size}x{args.size}x1 float32",
         "compile_ms": round(compile_s * 1e3, 3),
         "compile_us_per_node": round(compile_s / args.nodes * 1e6, 2),
         "executor_overhead_us_per_node": round(overhead_per_node * 1e6, 2),
+        "of_which_output_check_us": round(check_s * 1e6, 2),
         "cold_run_ms": round(cold_s * 1e3, 2),
         "pass_time_ms": round(pass_s * 1e3, 2),
         "cached_rerun_ms": round(cached_s * 1e3, 2),

@@ -157,9 +157,12 @@ class BufferSpec:
         if value.dtype != np.dtype(self.dtype):
             return f"expected dtype {self.dtype}, got {value.dtype}"
         if value.dtype.kind == "f":
-            # Fast path: a finite sum proves every value finite (NaN and Inf propagate); only
-            # when it is not (or overflowed) do we pay for the exact element-wise count.
-            if not self.allow_inf and np.isfinite(np.sum(value)):
+            # Fast, exact path: min and max propagate NaN, and -inf / +inf can only hide in
+            # them. Only a bad buffer pays for the element-wise count that the message gives.
+            if value.size == 0:
+                return None
+            lo, hi = value.min(), value.max()
+            if not (np.isnan(lo) or np.isnan(hi) or lo == -np.inf or (hi == np.inf and not self.allow_inf)):
                 return None
             if self.allow_inf:
                 bad = int(np.count_nonzero(np.isnan(value) | np.isneginf(value)))

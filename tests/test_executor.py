@@ -158,3 +158,18 @@ def test_peak_bytes_measured_when_asked():
     r = Executor(measure_memory=True).run(chain_graph(1, width=256, height=256))
     src = next(n for n in r.nodes if n.node == "src")
     assert src.peak_bytes >= 256 * 256 * 4
+
+
+@pytest.mark.parametrize("bad, allow_inf, expected", [
+    (np.nan, False, "1 NaN or Inf"), (np.inf, False, "1 NaN or Inf"), (-np.inf, False, "1 NaN or Inf"),
+    (np.nan, True, "1 NaN or -inf"), (-np.inf, True, "1 NaN or -inf"), (np.inf, True, None), (0.5, False, None),
+])
+def test_output_check_finds_every_non_finite_value(bad, allow_inf, expected):
+    from rendergraph.buffers import BufferSpec
+
+    spec = BufferSpec("float32", 1, "depth" if allow_inf else "scalar", "view" if allow_inf else "none",
+                      allow_inf=allow_inf)
+    buf = np.zeros((5, 4, 1), np.float32)
+    buf[3, 2, 0] = bad
+    why = spec.check_array(buf)
+    assert (why is None) if expected is None else (expected in why)
