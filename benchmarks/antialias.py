@@ -21,9 +21,9 @@ from common import median_ms
 
 def render(scene, factor, kind):
     from rendergraph.imageio import linear_to_srgb
-    from rendergraph.passes.gbuffer import render_gbuffer
-    from rendergraph.passes.phong import shade_phong
-    from rendergraph.passes.resolve import resolve
+    from rendergraph.render.gbuffer import render_gbuffer
+    from rendergraph.render.phong import shade_phong
+    from rendergraph.render.resolve import resolve
 
     s = scene.with_resolution(scene.camera.width * factor, scene.camera.height * factor)
     g = render_gbuffer(s, outputs=("position", "normal", "albedo", "ambient", "specular", "shininess", "mask"))

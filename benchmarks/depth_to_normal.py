@@ -22,8 +22,8 @@ import time
 import numpy as np
 from common import machine  # noqa: F401 - puts the repository on sys.path
 
-from rendergraph.passes.depth_to_normal import MODES, depth_to_normal
-from rendergraph.transforms import orthographic, perspective
+from rendergraph.render.depth_to_normal import MODES, depth_to_normal
+from rendergraph.render.transforms import orthographic, perspective
 
 SIZES = (32, 64, 128, 256, 512)
 

@@ -222,8 +222,8 @@ def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048)
     map + Phong with 3x3 PCF; each timed with read-back, like ours."""
     import moderngl
 
-    from rendergraph.passes.ssao import DEFAULT_BIAS, DEFAULT_RADIUS, ssao_kernel, ssao_noise
-    from rendergraph.shadowmap import fit_directional
+    from rendergraph.render.ssao import DEFAULT_BIAS, DEFAULT_RADIUS, ssao_kernel, ssao_noise
+    from rendergraph.render.shadow_map import fit_directional
 
     cam = scene.camera
     geo = scene.geometry()
@@ -330,13 +330,13 @@ def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048)
 
 
 def ours_ssao_and_shadow_case(scene, repeat):
-    from rendergraph.passes.blur import box_blur
-    from rendergraph.passes.gbuffer import render_gbuffer
-    from rendergraph.passes.phong import shade_phong
-    from rendergraph.passes.shadow import shadow_visibility
-    from rendergraph.passes.ssao import ssao
-    from rendergraph.passes.tonemap import tonemap
-    from rendergraph.shadowmap import render_shadow_map
+    from rendergraph.render.blur import box_blur
+    from rendergraph.render.gbuffer import render_gbuffer
+    from rendergraph.render.phong import shade_phong
+    from rendergraph.render.shadow import shadow_visibility
+    from rendergraph.render.ssao import ssao
+    from rendergraph.render.tonemap import tonemap
+    from rendergraph.render.shadow_map import render_shadow_map
 
     g = render_gbuffer(scene)
     proj = scene.camera.projection_matrix()
@@ -364,9 +364,9 @@ def ours_ssao_and_shadow_case(scene, repeat):
 
 
 def ours_case(scene, repeat):
-    from rendergraph.passes.gbuffer import render_gbuffer
-    from rendergraph.passes.phong import shade_phong
-    from rendergraph.passes.tonemap import tonemap
+    from rendergraph.render.gbuffer import render_gbuffer
+    from rendergraph.render.phong import shade_phong
+    from rendergraph.render.tonemap import tonemap
 
     want = ("position", "normal", "albedo", "ambient", "specular", "shininess", "mask")
 

@@ -23,7 +23,7 @@ PHONG_INPUTS = ("position", "normal", "albedo", "ambient", "specular", "shinines
 
 def run_case(case: str, repeat: int) -> dict:
     from rendergraph import Executor, Graph
-    from rendergraph.passes.gbuffer import render_gbuffer
+    from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.scene import load_scene
 
     name, res = case.split(":")
@@ -69,7 +69,7 @@ def run_cli(repeat: int) -> dict:
     subprocess.run(cmd, check=True)  # warm numba's on-disk cache
     ms, _ = median_ms(lambda: subprocess.run(cmd, check=True), repeat)
     t = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import rendergraph.passes.phong, rendergraph.passes.gbuffer"], check=True)
+    subprocess.run([sys.executable, "-c", "import rendergraph.render.phong, rendergraph.render.gbuffer"], check=True)
     import_ms = (time.perf_counter() - t) * 1e3
     return {"case": "cli teapot:512 (start-up + first frame, warm numba cache)", "ms": round(ms, 1),
             "interpreter_and_imports_ms": round(import_ms, 1)}

@@ -1,4 +1,4 @@
-"""Benchmark and precision report of the shared triangle rasterizer (``rendergraph.raster``).
+"""Benchmark and precision report of the shared triangle rasterizer (``rendergraph.render.raster``).
 
 Run from the repository root::
 
@@ -40,7 +40,7 @@ BUNNY = Path("/work/shared/data/meshes/bunny.obj")
 
 
 def _mvp(eye, target, fov, aspect, near, far):
-    from rendergraph.transforms import look_at, perspective
+    from rendergraph.render.transforms import look_at, perspective
 
     return perspective(fov, aspect, near, far) @ look_at(eye, target)
 
@@ -58,8 +58,8 @@ def _bunny(subdivisions: int):
 def timing(repeat: int) -> list[dict]:
     import numba
 
-    from rendergraph.raster import interpolate, rasterize
-    from rendergraph.transforms import transform_points
+    from rendergraph.render.raster import interpolate, rasterize
+    from rendergraph.render.transforms import transform_points
 
     size = 1024
     mvp = _mvp((0.0, 5.0, 22.0), (0.0, 4.8, 0.0), 40.0, 1.0, 0.1, 100.0)
@@ -116,7 +116,7 @@ _JIT_PROBE = """
 import time
 t0 = time.perf_counter()
 import numpy as np
-from rendergraph.raster import rasterize
+from rendergraph.render.raster import rasterize
 t1 = time.perf_counter()
 clip = np.array([[-0.5, -0.5, 0, 1], [0.5, -0.5, 0, 1], [0, 0.5, 0.5, 1], [0, 0, -2, 1]], float)
 rasterize(clip, [[0, 1, 2], [0, 1, 3]], 8, 8, overdraw=True)  # one face needs clipping
@@ -147,8 +147,8 @@ def _ground_errors(near: float, far: float, height: float, quad: np.ndarray, siz
     relative error the exactly rounded NDC z of the true depth would give in float64 (the
     floor of any float64 NDC-z buffer) and in float32 (for comparison).
     """
-    from rendergraph.raster import rasterize
-    from rendergraph.transforms import look_at, perspective, transform_points
+    from rendergraph.render.raster import rasterize
+    from rendergraph.render.transforms import look_at, perspective, transform_points
 
     proj = perspective(60.0, 1.0, near, far)
     view = look_at((0.0, height, 0.0), (0.0, height * 0.98, -1.0 * height))  # horizon just above centre

@@ -52,7 +52,7 @@ def _shading_args(scene, g):
 
 def bench_toon(scene, g, repeat: int) -> list[dict[str, Any]]:
     """``shade_toon`` with the default 3 bands; with AO and one visibility channel too."""
-    from rendergraph.passes.toon import shade_toon
+    from rendergraph.render.toon import shade_toon
 
     args = _shading_args(scene, g)
     h, w = g["mask"].shape[:2]
@@ -71,7 +71,7 @@ def bench_halftone(scene, g, repeat: int) -> list[dict[str, Any]]:
     The radius table is calibrated once per (cell, angle, antialias) and cached; the
     "cold" row times that first call (calibration included, kernel already compiled).
     """
-    from rendergraph.passes import halftone as ht
+    from rendergraph.render import halftone as ht
 
     args = _shading_args(scene, g)
     rows = [
@@ -90,7 +90,7 @@ def bench_halftone(scene, g, repeat: int) -> list[dict[str, Any]]:
 
 def bench_composite(scene, g, repeat: int) -> list[dict[str, Any]]:
     """``composite`` over and multiply of two colour images through a mask."""
-    from rendergraph.passes.composite import composite
+    from rendergraph.render.composite import composite
 
     rng = np.random.default_rng(0)
     h, w = g["mask"].shape[:2]
@@ -104,7 +104,7 @@ def seed_style_toon_estimate(scene, g, size: int) -> dict[str, Any]:
     """A per-pixel Python loop of toon (the seed renderer's structure), timed on a 64 x 64
     crop of the centre and scaled to ``size`` x ``size`` pixels: an estimate, not the seed's
     own code (which is not available)."""
-    from rendergraph.lighting import pack_lights
+    from rendergraph.render.lighting import pack_lights
 
     packed = pack_lights(scene.lights, scene.camera.view_matrix())
     c0 = size // 2 - 32
@@ -133,7 +133,7 @@ def halftone_tone_accuracy(size: int = 128) -> list[dict[str, Any]]:
     For each screen (cell, angle, antialias), the largest ``|mean coverage - d|`` over
     d = 0.02 .. 0.98 (49 tones), measured through :func:`halftone` on a head-on lit wall.
     """
-    from rendergraph.passes.halftone import halftone
+    from rendergraph.render.halftone import halftone
     from rendergraph.scene import Light
 
     normal = np.zeros((size, size, 3), np.float32)
@@ -163,8 +163,8 @@ def toon_band_accuracy() -> list[dict[str, Any]]:
     """
     import math
 
-    from rendergraph.passes.gbuffer import render_gbuffer
-    from rendergraph.passes.toon import shade_toon
+    from rendergraph.render.gbuffer import render_gbuffer
+    from rendergraph.render.toon import shade_toon
     from rendergraph.scene import Camera, Light, Material, MeshObject, Scene
     from rendergraph.scene.primitives import sphere
 
@@ -214,7 +214,7 @@ def _once(fn: Callable[[], Any]) -> tuple[float, float]:
 def bench_wireframe(scene, g, repeat: int) -> list[dict[str, Any]]:
     """``render_wireframe``: hidden lines against the G-buffer depth, 1 px and 3 px disk;
     without depth; and a cold first call on a fresh scene (welding + edge deduplication)."""
-    from rendergraph.passes.wireframe import render_wireframe
+    from rendergraph.render.wireframe import render_wireframe
 
     d = g["depth"]
     return [
@@ -236,8 +236,8 @@ def bench_outline(scene, g, repeat: int) -> list[dict[str, Any]]:
     ``perlin-noise`` package called per vertex, timed on 300 vertices and scaled."""
     from perlin_noise import PerlinNoise
 
-    from rendergraph.lines import object_positions, scene_topology
-    from rendergraph.passes.outline import perlin_noise, render_outline
+    from rendergraph.render.lines import object_positions, scene_topology
+    from rendergraph.render.outline import perlin_noise, render_outline
 
     d = g["depth"]
     pts = object_positions(scene)[scene_topology(scene)["representative"]]
@@ -259,7 +259,7 @@ def bench_outline(scene, g, repeat: int) -> list[dict[str, Any]]:
 
 def bench_line_art(scene, g, repeat: int) -> list[dict[str, Any]]:
     """``render_line_art`` with the G-buffer depth given, and standalone (its own depth raster)."""
-    from rendergraph.passes.line_art import render_line_art
+    from rendergraph.render.line_art import render_line_art
 
     d = g["depth"]
     return [
@@ -311,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from common import scene_path
 
-    from rendergraph.passes.gbuffer import render_gbuffer
+    from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.scene import load_scene
 
     names = [n for n in args.only.split(",") if n]

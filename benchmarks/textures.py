@@ -31,12 +31,12 @@ def main() -> None:
 
     import numpy as np
 
-    from rendergraph.passes.gbuffer import render_gbuffer
-    from rendergraph.raster import rasterize
+    from rendergraph.render.gbuffer import render_gbuffer
+    from rendergraph.render.raster import rasterize
     from rendergraph.scene import Material, Scene, load_scene
     from rendergraph.scene.tangents import compute_tangents
-    from rendergraph.texture import sample, tangent_frames, texture_lod, uv_footprint
-    from rendergraph.transforms import transform_points
+    from rendergraph.render.texture import sample, tangent_frames, texture_lod, uv_footprint
+    from rendergraph.render.transforms import transform_points
 
     size, rep = args.size, args.repeat
     out: dict = {"machine": machine(), "size": size}

@@ -2,7 +2,7 @@
 
     python docs/make_accuracy.py [--size 256] [--repeat 3] [--quick]
 
-Runs `rendergraph.sweep` (the machinery behind `rendergraph sweep`) for
+Runs `rendergraph.cli.sweep` (the machinery behind `rendergraph sweep`) for
   * SSAO samples {4, 8, 16, 32, 64} x blur {none, box, bilateral} vs ray-traced AO (256 rays),
   * shadow-map resolution {256 ... 4096} x PCF {1, 3, 5} x bias vs ray-traced shadows,
 on the built-in teapot and the bunny scene (skipped when ../shared is absent), and the
@@ -34,7 +34,7 @@ def scenes() -> list[tuple[str, str | None]]:
 
 def run_sweep(graph, ref, vary, compare, ref_port, size, scene_path, repeat, plot, error_key):
     from rendergraph import Graph
-    from rendergraph.sweep import sweep, write_outputs
+    from rendergraph.cli.sweep import sweep, write_outputs
 
     sets = [f"scene.width={size}", f"scene.height={size}"]
     if scene_path:

@@ -24,7 +24,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=256)
     args = ap.parse_args()
     from rendergraph import Executor, Graph
-    from rendergraph.output import save_output
+    from rendergraph.cli.output import save_output
 
     out_dir = ROOT / "docs" / "gallery"
     out_dir.mkdir(exist_ok=True)

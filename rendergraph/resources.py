@@ -14,7 +14,7 @@ from .buffers import ResourceSpec
 #: resource name -> module that registers it.
 BUILTIN_RESOURCES: dict[str, str] = {
     "scene": "rendergraph.passes.scene",
-    "shadow_map": "rendergraph.shadowmap",
+    "shadow_map": "rendergraph.render.shadow_map",
 }
 
 _resources: dict[str, ResourceSpec] = {}

@@ -8,8 +8,8 @@ import pytest
 
 from rendergraph import Executor, Graph
 from rendergraph.errors import ConnectionError_
-from rendergraph.passes.blur import bilateral_blur, bilateral_blur_reference, blur, box_blur, box_taps
-from rendergraph.passes.gbuffer import render_gbuffer
+from rendergraph.render.blur import bilateral_blur, bilateral_blur_reference, blur, box_blur, box_taps
+from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.scene import builtin_scene
 from test_ssao import gbuf, plane_scene
 
@@ -191,7 +191,7 @@ def test_pass_keeps_types_and_reports_missing_inputs(errstate):
 
 @pytest.mark.parametrize("size", [1, 2, 4, 5])
 def test_box_kernel_matches_numpy_reference(size):
-    from rendergraph.passes.blur import box_blur_reference
+    from rendergraph.render.blur import box_blur_reference
 
     rng = np.random.default_rng(size)
     v = rng.random((9, 11, 1)).astype(np.float32)

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from rendergraph.cli import main
+from rendergraph.cli.main import main
 from toypasses import chain_graph
 
 

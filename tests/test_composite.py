@@ -9,7 +9,7 @@ import pytest
 
 from rendergraph import Executor, Graph, compile_graph
 from rendergraph.buffers import MASK, BufferSpec
-from rendergraph.passes.composite import COVERAGE, MODES, composite, composite_reference
+from rendergraph.render.composite import COVERAGE, MODES, composite, composite_reference
 
 GRAPHS = Path(__file__).parent.parent / "graphs"
 
@@ -112,7 +112,7 @@ def test_mask_mix_of_toon_and_halftone_in_a_graph():
 
 
 def test_wireframe_lines_over_toon():
-    pytest.importorskip("rendergraph.passes.wireframe")
+    pytest.importorskip("rendergraph.render.wireframe")
     g = _stylized("toon")
     g.add("wire", "wireframe", {"scene": "scene.scene", "depth": "gb.depth"})
     g.add("over", "composite", {"b": "toon.color", "mask": "wire.lines"}, a_color=[1.0, 0.0, 0.0])

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from rendergraph import Executor, Graph
-from rendergraph.cli import main
+from rendergraph.cli.main import main
 from rendergraph.exr import read_exr
-from rendergraph.passes.tonemap import tonemap
+from rendergraph.render.tonemap import tonemap
 
 GRAPHS = Path(__file__).parent.parent / "graphs"
 
@@ -78,7 +78,7 @@ def test_tonemap_exposure_and_reinhard():
 
 def test_tonemap_kernel_matches_exact_encoder():
     from rendergraph.imageio import encode_srgb8
-    from rendergraph.passes.tonemap import SRGB8_THRESHOLDS
+    from rendergraph.render.tonemap import SRGB8_THRESHOLDS
 
     rng = np.random.default_rng(1)
     x = np.concatenate([rng.random(5000) * 1.2 - 0.1, [0.0, 1.0, np.nan, np.inf, -np.inf, 1e-12]])

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from rendergraph import Executor, Graph
-from rendergraph.bake import bake_normal_map
+from rendergraph.cli.bake import bake_normal_map
 from rendergraph.errors import ParameterError
 from rendergraph.imageio import read_png
-from rendergraph.passes.depth_to_normal import MODES, depth_to_normal, depth_to_normal_reference, unproject_depth
-from rendergraph.transforms import orthographic, perspective
+from rendergraph.render.depth_to_normal import MODES, depth_to_normal, depth_to_normal_reference, unproject_depth
+from rendergraph.render.transforms import orthographic, perspective
 
 FOV = 50.0
 

@@ -1,4 +1,4 @@
-"""rendergraph.exr (write_exr / read_exr) and rendergraph.inspect_exr, one rule per test."""
+"""rendergraph.exr (write_exr / read_exr) and rendergraph.cli.inspect, one rule per test."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from rendergraph import exr
 from rendergraph.errors import ExrError
 from rendergraph.exr import ExrFileNotFoundError, ExrImage, read_exr, write_exr
-from rendergraph.inspect_exr import channel_stats, format_stats
+from rendergraph.cli.inspect import channel_stats, format_stats
 
 # Names the binding would merge into "RGB", "RGBA", "color" ... without separate_channels.
 GBUFFER_NAMES = ["normal.X", "normal.Y", "normal.Z", "depth.Z", "mask.Y", "color.R", "color.G", "color.B",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendergraph.passes.gbuffer import GBUFFER_PORTS, render_gbuffer
+from rendergraph.render.gbuffer import GBUFFER_PORTS, render_gbuffer
 from rendergraph.scene import builtin_scene
 from scenes import wall_scene
 

@@ -10,9 +10,9 @@ import pytest
 
 from rendergraph import Executor, Graph
 from rendergraph.errors import ParameterError
-from rendergraph.lighting import LUMINANCE, pack_lights
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.halftone import (
+from rendergraph.render.lighting import LUMINANCE, pack_lights
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.halftone import (
     HalftonePass,
     cell_area_fraction,
     dot_coverage_reference,
@@ -23,7 +23,7 @@ from rendergraph.passes.halftone import (
     lighting_value_reference,
     screen_distance,
 )
-from rendergraph.passes.phong import shade_phong_reference
+from rendergraph.render.phong import shade_phong_reference
 from rendergraph.scene import Light, builtin_scene
 from test_toon import HEAD_ON, sphere_scene
 

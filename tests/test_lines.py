@@ -1,4 +1,4 @@
-"""Bresenham lines, clipping, footprints and mesh edges (``rendergraph.lines``) against closed forms.
+"""Bresenham lines, clipping, footprints and mesh edges (``rendergraph.render.lines``) against closed forms.
 
 The kernel is compared pixel for pixel with :func:`bresenham_reference`, the textbook
 decision-variable loop in pure Python.
@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendergraph.lines import (
+from rendergraph.render.lines import (
     bresenham_reference,
     clip_segments,
     compose_lines,
@@ -250,7 +250,7 @@ def test_zero_length_edges_are_dropped():
 def test_segment_crossing_the_near_plane_is_clipped_not_inverted(errstate):
     # Rule: the clipped end lies on the near plane (z_clip = -w_clip, w = near for a
     # perspective camera); nothing behind it is projected.
-    from rendergraph.transforms import perspective, transform_points
+    from rendergraph.render.transforms import perspective, transform_points
 
     near = 0.5
     proj = perspective(90.0, 1.0, near, 100.0)
@@ -286,8 +286,8 @@ def test_endpoint_rounding_is_floor_of_the_screen_position(errstate):
 def test_projection_kernel_matches_the_numpy_reference(errstate):
     # Random segments round a perspective camera, many crossing the near plane, the far
     # plane or the guard band, or lying behind the eye: bit-for-bit the same result.
-    from rendergraph.lines import project_segments_reference
-    from rendergraph.transforms import perspective, transform_points
+    from rendergraph.render.lines import project_segments_reference
+    from rendergraph.render.transforms import perspective, transform_points
 
     rng = np.random.default_rng(8)
     view = rng.uniform(-30.0, 30.0, (400, 3))
@@ -302,8 +302,8 @@ def test_projection_kernel_matches_the_numpy_reference(errstate):
 
 
 def test_to_clip_is_projection_after_view(errstate):
-    from rendergraph.lines import to_clip
-    from rendergraph.transforms import look_at, perspective, transform_points
+    from rendergraph.render.lines import to_clip
+    from rendergraph.render.transforms import look_at, perspective, transform_points
 
     rng = np.random.default_rng(9)
     p = rng.uniform(-5, 5, (300, 3))

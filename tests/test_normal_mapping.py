@@ -15,10 +15,10 @@ from PIL import Image
 from rendergraph import Executor, Graph
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
-from rendergraph.passes.gbuffer import GBUFFER_PORTS, render_gbuffer
-from rendergraph.passes.phong import shade_phong
+from rendergraph.render.gbuffer import GBUFFER_PORTS, render_gbuffer
+from rendergraph.render.phong import shade_phong
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, load_scene
-from rendergraph.texture import Texture, TextureFallbackWarning, perturb_normals_reference
+from rendergraph.render.texture import Texture, TextureFallbackWarning, perturb_normals_reference
 
 ROOT = Path(__file__).parent.parent
 MODEL = ROOT / "scenes" / "textured"
@@ -121,7 +121,7 @@ def test_kernel_matches_the_numpy_formula(errstate):
     scene = wall(nmap=nmap, scale=1.3, w=24, h=20)
     plain = render_gbuffer(wall(w=24, h=20), outputs=["normal"])["normal"]
     g = render_gbuffer(scene, outputs=["normal", "tangent", "uv"])
-    from rendergraph.texture import sample_reference
+    from rendergraph.render.texture import sample_reference
 
     # At magnification the LOD is 0; sample the map at the G-buffer's uv and apply the formula.
     texel = sample_reference(nmap, g["uv"].astype(np.float64), np.zeros(g["uv"].shape[:2]))
@@ -156,7 +156,7 @@ def test_base_colour_texture_multiplies_albedo_and_ambient(errstate):
 def test_base_colour_follows_uv(errstate):
     # A 2 x 1 texture, left red and right blue, clamped: red fades into blue across the wall,
     # each pixel the bilinear sample at its uv (the view is magnified: LOD 0).
-    from rendergraph.texture import sample_reference
+    from rendergraph.render.texture import sample_reference
 
     tex = Texture.from_array(np.array([[[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]]), wrap="clamp")
     g = render_gbuffer(wall(base=tex, diffuse=1.0, w=16, h=8), outputs=["albedo", "uv"])
@@ -406,7 +406,7 @@ def test_a_texture_deleted_after_loading_is_reported_at_render_time(tmp_path):
     Image.new("RGB", (2, 2)).save(tmp_path / "t.png")
     path = _scene_with_textures(tmp_path, None, {"diffuse_texture": "t.png"})
     scene = load_scene(path).with_resolution(8, 8)
-    from rendergraph import texture
+    from rendergraph.render import texture
 
     texture._CACHE.clear()
     (tmp_path / "t.png").unlink()

@@ -12,9 +12,9 @@ from perlin_noise import PerlinNoise
 
 from rendergraph import Executor, Graph, compile_graph
 from rendergraph.errors import ParameterError
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.line_art import LineArtPass, render_line_art
-from rendergraph.passes.outline import (
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.line_art import LineArtPass, render_line_art
+from rendergraph.render.outline import (
     OutlinePass,
     inverted_hull,
     perlin_noise,
@@ -22,10 +22,10 @@ from rendergraph.passes.outline import (
     smooth_normals,
     thickness_factor,
 )
-from rendergraph.raster import rasterize
+from rendergraph.render.raster import rasterize
 from rendergraph.scene import Camera, Material, MeshObject, Scene
 from rendergraph.scene.primitives import box, sphere
-from rendergraph.transforms import transform_points
+from rendergraph.render.transforms import transform_points
 
 GRAPHS = Path(__file__).parent.parent / "graphs"
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.phong import shade_phong, shade_phong_reference
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.phong import shade_phong, shade_phong_reference
 from rendergraph.scene import Light, builtin_scene
 from scenes import wall_scene
 

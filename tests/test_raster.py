@@ -1,4 +1,4 @@
-"""Behaviour of ``rendergraph.raster``: coverage, fill rule, clipping, depth, interpolation.
+"""Behaviour of ``rendergraph.render.raster``: coverage, fill rule, clipping, depth, interpolation.
 
 The reference for "which triangle is seen at this pixel, and how far" is ray casting at
 pixel centres with a vectorized Möller-Trumbore in float64 (written here, independent of
@@ -19,8 +19,8 @@ import pytest
 import trimesh
 
 from rendergraph.errors import ParameterError, RenderGraphError
-from rendergraph.raster import Fragments, interpolate, rasterize
-from rendergraph.transforms import look_at, orthographic, perspective, transform_points
+from rendergraph.render.raster import Fragments, interpolate, rasterize
+from rendergraph.render.transforms import look_at, orthographic, perspective, transform_points
 
 # ----------------------------------------------------------------------------- helpers
 
@@ -388,9 +388,9 @@ def test_quads_far_beyond_the_guard_band_cover_the_image_once():
     # Corners up to 1e9 px away: every triangle is clipped against all four guard planes.
     # Rounding leaves some clip-made vertices a hair outside a plane; they must still be
     # drawn (a re-test against the planes would drop their pieces and leave holes).
-    from rendergraph.raster import kernels
-    from rendergraph.raster.clip import clip_triangles, guard_planes
-    from rendergraph.raster.rasterize import GUARD_PX
+    from rendergraph.render.raster import kernels
+    from rendergraph.render.raster.clip import clip_triangles, guard_planes
+    from rendergraph.render.raster.rasterize import GUARD_PX
 
     rng = np.random.default_rng(0)
     width, height = 24, 16

@@ -1,4 +1,4 @@
-"""Each numba kernel of ``rendergraph.raster`` against a plain-Python reference, exactly.
+"""Each numba kernel of ``rendergraph.render.raster`` against a plain-Python reference, exactly.
 
 The references loop over pixels and triangles one at a time, use Python integers and
 ``fractions.Fraction`` for everything that decides coverage, and state the fill rule
@@ -16,9 +16,9 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from rendergraph.raster import kernels
-from rendergraph.raster.clip import NEAR_PLANE, clip_polygons, clip_triangles, guard_planes
-from rendergraph.transforms import ndc_to_screen
+from rendergraph.render.raster import kernels
+from rendergraph.render.raster.clip import NEAR_PLANE, clip_polygons, clip_triangles, guard_planes
+from rendergraph.render.transforms import ndc_to_screen
 
 S = kernels.SUBPIXEL
 HALF = S // 2

@@ -1,4 +1,4 @@
-"""The ray caster (rendergraph.raytrace) and the ray-traced AO pass: exact reference tests,
+"""The ray caster (rendergraph.render.raytrace) and the ray-traced AO pass: exact reference tests,
 degenerate rays, closed forms (open plane, 90-degree V-groove) and degenerate inputs."""
 
 from __future__ import annotations
@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendergraph import Executor, Graph, raytrace
+from rendergraph import Executor, Graph
+from rendergraph.render import raytrace
 from rendergraph.errors import ParameterError
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.raytraced_ao import ao_rays, ao_rays_reference, hammersley, raytraced_ao
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.raytraced_ao import ao_rays, ao_rays_reference, hammersley, raytraced_ao
 from rendergraph.scene import builtin_scene
 from rendergraph.scene.geometry import flatten
 from test_ssao import SQRT_HALF, crease_buffers, gbuf, groove_scene, plane_scene

@@ -7,10 +7,10 @@ import pytest
 
 from rendergraph.compile import validate_params
 from rendergraph.errors import ParameterError, RenderGraphError
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.raytraced_shadow import RaytracedShadowPass, raytraced_visibility
-from rendergraph.raytrace import ray_triangle_reference
-from rendergraph.shadowmap import shadow_light
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.raytraced_shadow import RaytracedShadowPass, raytraced_visibility
+from rendergraph.render.raytrace import ray_triangle_reference
+from rendergraph.render.shadow_map import shadow_light
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
 from rendergraph.scene.primitives import plane
 from test_shadow import (

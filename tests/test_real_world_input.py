@@ -72,7 +72,7 @@ def test_unknown_obj_statements_are_ignored_as_the_format_says(tmp_path):
 @pytest.mark.parametrize("name", ["bunny.obj", "teapot.obj"])
 # Rule: the shared real-world meshes load, frame themselves and render with finite normals.
 def test_shared_meshes_render_lit(name):
-    from rendergraph.passes.gbuffer import render_gbuffer
+    from rendergraph.render.gbuffer import render_gbuffer
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the shared teapot's known repairs warn once

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rendergraph import Executor, Graph
-from rendergraph.passes.resolve import filter_weights, resolve
+from rendergraph.render.resolve import filter_weights, resolve
 
 
 @pytest.mark.parametrize("factor", [1, 2, 4])

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rendergraph import transforms
+from rendergraph.render import transforms
 from rendergraph.errors import SceneError
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, SceneGeometry
 from rendergraph.scene.placement import compose, rotation_y, scaling

@@ -13,13 +13,13 @@ import pytest
 
 from rendergraph import Executor, Graph
 from rendergraph.errors import RenderGraphError
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.shadow import PCF_SIZES, shadow_visibility, shadow_visibility_reference
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.shadow import PCF_SIZES, shadow_visibility, shadow_visibility_reference
 from rendergraph.passes.stack import stack_visibility
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
 from rendergraph.scene.primitives import box, plane
-from rendergraph.shadowmap import ShadowMap, render_shadow_map
-from rendergraph.transforms import look_at, orthographic
+from rendergraph.render.shadow_map import ShadowMap, render_shadow_map
+from rendergraph.render.transforms import look_at, orthographic
 
 # -- a box on a plane, seen from straight above, and its analytic shadow ----------------------
 
@@ -371,7 +371,7 @@ def test_receivers_outside_the_light_frustum_are_lit(errstate):
         assert v.tolist() == [1.0, 0.0, 0.0, 0.0, 1.0]
     # Behind a point light is outside its frustum too.
     lamp_view = look_at((0.0, 1.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, -1.0))
-    from rendergraph.transforms import perspective
+    from rendergraph.render.transforms import perspective
 
     pm = ShadowMap(np.zeros((16, 16), np.float32), lamp_view, perspective(60.0, 1.0, 0.1, 10.0), "point")
     above = np.array([[[0.0, 2.0, 0.0], [5.0, 0.0, 0.0]]], np.float32)  # behind the lamp; beside its cone

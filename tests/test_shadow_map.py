@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 
 from rendergraph import Executor, Graph
-from rendergraph.cli import main
+from rendergraph.cli.main import main
 from rendergraph.dump import read_dump
 from rendergraph.errors import ParameterError, RenderGraphError
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.shadow import shadow_visibility
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.shadow import shadow_visibility
 from rendergraph.resources import known_resources
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
 from rendergraph.scene.primitives import box, plane
-from rendergraph.shadowmap import EDGE_TEXELS, MAX_POINT_FOV_DEG, ShadowMap, render_shadow_map
-from rendergraph.transforms import transform_points
+from rendergraph.render.shadow_map import EDGE_TEXELS, MAX_POINT_FOV_DEG, ShadowMap, render_shadow_map
+from rendergraph.render.transforms import transform_points
 from test_shadow import box_on_plane
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
@@ -248,7 +248,7 @@ def test_exr_dump_and_replay(tmp_path):
 
 
 def test_exr_replay_in_a_fresh_process(tmp_path):
-    # The exr node comes first, before any pass that imports rendergraph.shadowmap: the
+    # The exr node comes first, before any pass that imports rendergraph.render.shadow_map: the
     # resource kind is found through rendergraph.resources.BUILTIN_RESOURCES.
     graph_file = tmp_path / "maps.json"
     map_graph().save(graph_file)
@@ -273,8 +273,8 @@ def test_pass_parameters_are_checked():
 
 @pytest.mark.parametrize("ortho", [True, False])
 def test_linear_depth_kernel_matches_numpy(ortho):
-    from rendergraph.shadowmap import linear_depth_from_ndc
-    from rendergraph.transforms import orthographic, perspective
+    from rendergraph.render.shadow_map import linear_depth_from_ndc
+    from rendergraph.render.transforms import orthographic, perspective
 
     proj = orthographic(-1, 1, -1, 1, 0.5, 40.0) if ortho else perspective(60.0, 1.0, 0.5, 40.0)
     ndc = np.random.default_rng(0).uniform(-1, 1, (5, 7))

@@ -11,8 +11,8 @@ import pytest
 
 from rendergraph import Executor, Graph
 from rendergraph.errors import ParameterError
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.ssao import ssao, ssao_kernel, ssao_noise, ssao_reference, tbn_frame
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.ssao import ssao, ssao_kernel, ssao_noise, ssao_reference, tbn_frame
 from rendergraph.scene import Camera, Material, MeshObject, Scene, builtin_scene
 from rendergraph.scene.primitives import plane
 
@@ -115,7 +115,7 @@ def test_tbn_when_noise_is_parallel_to_the_normal(normal, monkeypatch, errstate)
     np.testing.assert_allclose(f[0] @ f[0].T, np.eye(3), atol=1e-12)
     assert np.linalg.det(f[0]) == pytest.approx(1.0)
     # Kernel and reference fed a noise tile equal to the normal: identical and finite.
-    import rendergraph.passes.ssao as mod
+    import rendergraph.render.ssao as mod
 
     monkeypatch.setattr(mod, "ssao_noise", lambda size, seed: np.array([[normal]], dtype=np.float64))
     s = builtin_scene("teapot").with_resolution(16, 12)
@@ -297,7 +297,7 @@ def test_pass_in_a_graph(errstate):
 
 
 def test_tangent_plane_prepass_kernel_matches_numpy():
-    from rendergraph.passes.ssao import _tangent_planes_kernel, tangent_planes
+    from rendergraph.render.ssao import _tangent_planes_kernel, tangent_planes
 
     rng = np.random.default_rng(5)
     pos = rng.normal(size=(6, 5, 3)).astype(np.float32)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rendergraph import Executor, Graph
-from rendergraph.cli import main
-from rendergraph.sweep import parse_vary, sweep
+from rendergraph.cli.main import main
+from rendergraph.cli.sweep import parse_vary, sweep
 
 
 def graphs(tmp_path):

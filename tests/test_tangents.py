@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendergraph.passes.gbuffer import render_gbuffer
+from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.scene import builtin_scene
 from rendergraph.scene.primitives import make_primitive
 from rendergraph.scene.tangents import compute_tangents, orthonormal_tangent

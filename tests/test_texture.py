@@ -8,8 +8,8 @@ from PIL import Image
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
-from rendergraph.raster import rasterize
-from rendergraph.texture import (
+from rendergraph.render.raster import rasterize
+from rendergraph.render.texture import (
     Texture,
     _box_weights,
     build_mips,
@@ -21,7 +21,7 @@ from rendergraph.texture import (
     uv_footprint,
     uv_footprint_reference,
 )
-from rendergraph.transforms import look_at, perspective, transform_points
+from rendergraph.render.transforms import look_at, perspective, transform_points
 
 RNG = np.random.default_rng(580)
 

@@ -92,7 +92,7 @@ def test_a_graph_file_never_imports_code(tmp_path):
 
 @pytest.mark.parametrize("name", ["cycle", "type_mismatch", "malformed_json", "missing_input"])
 def test_cli_prints_message_without_traceback_and_exits_2(name, capsys):
-    from rendergraph.cli import main
+    from rendergraph.cli.main import main
 
     path = str(BAD / f"{name}.json")
     assert main(["validate", path]) == 2

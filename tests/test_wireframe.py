@@ -10,9 +10,9 @@ import pytest
 
 from rendergraph import Executor, Graph, compile_graph
 from rendergraph.errors import ParameterError
-from rendergraph.lines import bresenham_reference, scene_topology
-from rendergraph.passes.gbuffer import render_gbuffer
-from rendergraph.passes.wireframe import WireframePass, render_wireframe
+from rendergraph.render.lines import bresenham_reference, scene_topology
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.wireframe import WireframePass, render_wireframe
 from rendergraph.scene import Camera, Material, MeshObject, Scene
 from rendergraph.scene.primitives import box
 
@@ -100,7 +100,7 @@ def test_width_and_colour_outputs(errstate):
     s = scene_of(TRI)
     thin = render_wireframe(s)
     for shape in ("square", "disk"):
-        from rendergraph.lines import dilate
+        from rendergraph.render.lines import dilate
 
         np.testing.assert_array_equal(render_wireframe(s, width=3, shape=shape), dilate(thin, 3, shape))
     p = WireframePass.Params(line_color=(1.0, 0.5, 0.0), background_color=(0.0, 0.0, 0.2))

@@ -1,6 +1,6 @@
 """``shadow_map``: the scene's depth seen from one shadow-casting light (a ``shadow_map`` resource).
 
-The math lives in :mod:`rendergraph.shadowmap` (:func:`~rendergraph.shadowmap.render_shadow_map`
+The math lives in :mod:`rendergraph.render.shadow_map` (:func:`~rendergraph.render.shadow_map.render_shadow_map`
 and the projection fits); this module is the pass that adapts it to the graph.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Scene
-from ..shadowmap import SHADOW_MAP, render_shadow_map
+from ..render.shadow_map import SHADOW_MAP, render_shadow_map
 from .scene import SCENE
 
 
@@ -28,8 +28,8 @@ class ShadowMapPass(Pass):
     scene = Input(SCENE, doc="the geometry that casts shadows and the light")
     map = Output(SHADOW_MAP, doc="depth (R, R) float32, +inf where empty, with the light's view and projection")
 
-    source_modules = ("rendergraph.shadowmap", "rendergraph.raster.rasterize", "rendergraph.raster.kernels",
-                      "rendergraph.raster.clip", "rendergraph.raster.gather")
+    source_modules = ("rendergraph.render.shadow_map", "rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels",
+                      "rendergraph.render.raster.clip", "rendergraph.render.raster.gather")
 
     @dataclass(frozen=True)
     class Params:

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from rendergraph import transforms
+from ..render import transforms
 
 if TYPE_CHECKING:
     from rendergraph.scene.tangents import TangentFrames

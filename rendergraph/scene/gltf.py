@@ -38,7 +38,7 @@ from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.scene.model import Camera, Material, MeshObject, Scene, file_sha256
 
 if TYPE_CHECKING:
-    from rendergraph.texture import Texture, TexturePolicy
+    from rendergraph.render.texture import Texture, TexturePolicy
 
 __all__ = ["GltfContent", "read_gltf", "load_gltf_scene", "read_gltf_json", "gltf_dependencies", "gltf_materials"]
 
@@ -124,7 +124,7 @@ def _image_bytes(doc: dict[str, Any], path: Path, index: int) -> tuple[bytes, st
 def _texture(doc: dict[str, Any], path: Path, shown: str, info: Any, *, srgb: bool, label: str,
              policy: TexturePolicy) -> Texture | None:
     """Decode the texture a material's ``textureInfo`` points at, or report why not."""
-    from rendergraph.texture import GLTF_WRAP, Texture, TextureDecodeError
+    from rendergraph.render.texture import GLTF_WRAP, Texture, TextureDecodeError
 
     try:
         tex = doc["textures"][int(info["index"])]
@@ -309,11 +309,11 @@ def load_gltf_scene(path: str | Path, *, display: str | None = None, width: int 
         display: how to name the file in messages.
         width, height: resolution; ``height=None`` follows the glTF camera's aspect ratio
             (square without one).
-        missing_textures: ``"error"`` or ``"flat"`` (see :class:`~rendergraph.texture.TexturePolicy`).
+        missing_textures: ``"error"`` or ``"flat"`` (see :class:`~rendergraph.render.texture.TexturePolicy`).
     """
     from rendergraph.scene.framing import default_lights, frame_bounds
     from rendergraph.scene.geometry import flatten
-    from rendergraph.texture import TexturePolicy
+    from rendergraph.render.texture import TexturePolicy
 
     shown = display or str(path)
     policy = TexturePolicy(missing_textures)

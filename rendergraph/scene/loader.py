@@ -65,7 +65,7 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
         source: ``"builtin:teapot"``, or a path ending in ``.json``, ``.gltf`` or ``.glb``.
         resolution: ``(width, height)`` overriding the scene's own.
         missing_textures: ``"error"`` or ``"flat"`` (render the flat colour, with one
-            :class:`~rendergraph.texture.TextureFallbackWarning`); overrides the scene file's
+            :class:`~rendergraph.render.texture.TextureFallbackWarning`); overrides the scene file's
             ``missing_textures``, whose default is ``"error"``.
 
     Raises:
@@ -162,7 +162,7 @@ def _type_name(value: Any) -> str:
 class _Builder:
     def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None,
                  missing_textures: str | None = None) -> None:
-        from rendergraph.texture import TexturePolicy
+        from rendergraph.render.texture import TexturePolicy
 
         self.base_dir = base_dir
         self.source = source
@@ -274,7 +274,7 @@ class _Builder:
             if key in data and not isinstance(data[key], str):
                 raise self.error(key, f"must be a string, got {_type_name(data[key])}")
         if self.missing_override is None and data.get("missing_textures") is not None:
-            from rendergraph.texture import MISSING_TEXTURE_MODES, TexturePolicy
+            from rendergraph.render.texture import MISSING_TEXTURE_MODES, TexturePolicy
 
             mode = data["missing_textures"]
             if mode not in MISSING_TEXTURE_MODES:

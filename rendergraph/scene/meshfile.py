@@ -10,7 +10,7 @@ Nothing here repairs anything: :func:`read_mesh_file` returns raw arrays and
 :func:`rendergraph.scene.validate.prepare_mesh` checks them.  Every file referred to must
 exist: a missing MTL is an error naming the file that refers to it; a missing or unreadable
 texture is an error naming the file and the material, unless the load's
-:class:`~rendergraph.texture.TexturePolicy` says ``"flat"``.
+:class:`~rendergraph.render.texture.TexturePolicy` says ``"flat"``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.scene.model import Material
 
 if TYPE_CHECKING:
-    from rendergraph.texture import TexturePolicy
+    from rendergraph.render.texture import TexturePolicy
 
 __all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "read_mesh_file", "read_mtl"]
 
@@ -102,7 +102,7 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         SceneError: unsupported format, a file trimesh cannot parse, no triangles in it, or a
             texture that cannot be decoded.
     """
-    from rendergraph.texture import TexturePolicy
+    from rendergraph.render.texture import TexturePolicy
 
     textures = textures or TexturePolicy()
     p = Path(path)
@@ -236,7 +236,7 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
         SceneFileNotFoundError: a texture it names does not exist (unless ``textures`` is flat).
         SceneError: a texture cannot be decoded (unless ``textures`` is flat).
     """
-    from rendergraph.texture import TexturePolicy
+    from rendergraph.render.texture import TexturePolicy
 
     policy = textures or TexturePolicy()
     materials: dict[str, Material] = {}

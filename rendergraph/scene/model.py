@@ -1,6 +1,6 @@
 """What a scene is: camera, lights, Phong materials and triangle meshes, as frozen dataclasses.
 
-Spaces follow :mod:`rendergraph.transforms`: world space is right-handed and +Y up; a mesh's
+Spaces follow :mod:`rendergraph.render.transforms`: world space is right-handed and +Y up; a mesh's
 positions are in its own *object* space and its ``transform`` maps them to world space.
 Colours are linear RGB.  Every array is ``float64`` (``int32`` for indices) and read-only; a
 dataclass never changes after construction -- derive a new one with ``with_*`` or
@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rendergraph import transforms
+from ..render import transforms
 from rendergraph.errors import SceneError
 
 if TYPE_CHECKING:
@@ -132,7 +132,7 @@ class Camera:
         return d / np.linalg.norm(d)
 
     def view_matrix(self) -> NDArray[np.float64]:
-        """``(4, 4)`` world-to-view matrix (:func:`rendergraph.transforms.look_at`)."""
+        """``(4, 4)`` world-to-view matrix (:func:`rendergraph.render.transforms.look_at`)."""
         return transforms.look_at(self.position, self.target, self.up)
 
     def projection_matrix(self) -> NDArray[np.float64]:
@@ -266,7 +266,7 @@ class Material:
         shininess: Phong exponent, ``> 0`` (about 1 = rough, 100+ = glossy).
         diffuse_texture: base-colour image (sRGB-encoded) that multiplies ``diffuse`` and
             ``ambient``: a file (decoded when rendered, wrap ``repeat``), a decoded
-            :class:`rendergraph.texture.Texture` (glTF images, with their sampler's wrap), or
+            :class:`rendergraph.render.texture.Texture` (glTF images, with their sampler's wrap), or
             ``None``.
         normal_texture: tangent-space normal map (linear; file or ``Texture``), or ``None``.
         normal_scale: multiplies the normal map's x and y (glTF ``normalTexture.scale``,
@@ -556,7 +556,7 @@ def _file_token(path: Path | Any | None) -> str | None:
     """A texture by content where it exists (so keys survive moving the files), else by path."""
     if path is None:
         return None
-    if hasattr(path, "content_key"):  # a decoded rendergraph.texture.Texture
+    if hasattr(path, "content_key"):  # a decoded rendergraph.render.texture.Texture
         return "texture:" + path.content_key
     try:
         return "sha256:" + file_sha256(path)

@@ -1,7 +1,7 @@
 """Model-to-world matrices from translate / rotate / scale, the way scene files write them.
 
 All matrices are ``(4, 4) float64`` acting on column vectors (``p_world = M @ p_object``),
-as in :mod:`rendergraph.transforms`.
+as in :mod:`rendergraph.render.transforms`.
 
 Order, fixed and documented once (``docs/scenes.md``):
 

@@ -1,7 +1,7 @@
 """``wireframe``: every triangle edge of the scene, Bresenham lines with hidden-line removal.
 
 The pure function :func:`render_wireframe` does the work (the line machinery lives in
-:mod:`rendergraph.lines`); :class:`WireframePass` adapts it.
+:mod:`rendergraph.render.lines`); :class:`WireframePass` adapts it.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import numpy as np
 
 from ..buffers import COLOR, DEPTH
 from ..errors import ParameterError
-from ..lines import LINES, compose_lines, dilate, draw_packed, project_edges, scene_topology, to_clip
+from .lines import LINES, compose_lines, dilate, draw_packed, project_edges, scene_topology, to_clip
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 
 
 def render_wireframe(scene: Scene, *, depth: np.ndarray | None = None, tolerance: float = 0.01, width: int = 1,
@@ -32,7 +32,7 @@ def render_wireframe(scene: Scene, *, depth: np.ndarray | None = None, tolerance
         tolerance: relative depth tolerance of the hidden-line test (fraction of the depth);
             it absorbs the up-to-0.7-pixel offset between a line pixel and the pixel centre
             where the depth was sampled, which grows with the surface's slope.
-        width: line width in pixels (:func:`rendergraph.lines.dilate`), applied after the
+        width: line width in pixels (:func:`rendergraph.render.lines.dilate`), applied after the
             hidden-line test.
         shape: ``"square"`` or ``"disk"`` line footprint.
 
@@ -73,7 +73,7 @@ class WireframePass(Pass):
     lines = Output(LINES, doc="1 on line pixels, else 0")
     color = Output(COLOR, doc="lines over the background")
 
-    source_modules = ("rendergraph.lines",)
+    source_modules = ("rendergraph.render.lines",)
 
     @dataclass(frozen=True)
     class Params:

@@ -30,13 +30,13 @@ from ..buffers import (
     BufferSpec,
 )
 from ..passdef import Input, Output, Pass, param
-from ..raster import rasterize
+from .raster import rasterize
 from ..errors import SceneError, SceneFileNotFoundError
-from ..raster.gather import gather_per_face, interpolate_fast, shading_normals
+from .raster.gather import gather_per_face, interpolate_fast, shading_normals
 from ..registry import register_pass
 from ..scene.model import Material, Scene
-from ..transforms import transform_points
-from .scene import SCENE
+from .transforms import transform_points
+from ..passes.scene import SCENE
 
 GBUFFER_PORTS = ("position", "normal", "depth", "albedo", "ambient", "specular", "shininess", "object_id",
                  "material_id", "mask", "uv")
@@ -76,7 +76,7 @@ class MaterialTextures:
 
 
 def _resolve_texture(m: Material, slot: str, value: Any, *, normal_map: bool) -> Any:
-    from ..texture import TextureDecodeError, load_texture
+    from .texture import TextureDecodeError, load_texture
 
     if hasattr(value, "levels"):
         return value
@@ -117,7 +117,7 @@ def material_textures(scene: Scene) -> MaterialTextures | None:
 def _sample_per_pixel(textures: tuple[Any, ...], face_texture: np.ndarray, fid: np.ndarray, uv: np.ndarray,
                       duv: np.ndarray, fill: float) -> np.ndarray:
     """``(H, W, 3) float32``: each pixel's face texture sampled trilinearly; ``fill`` where it has none."""
-    from ..texture import sample
+    from .texture import sample
 
     h, w = fid.shape
     select = gather_per_face(fid, np.arange(len(face_texture)), face_texture, fill=-1, dtype=np.int32)[..., 0]
@@ -134,7 +134,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     Args:
         scene: the scene; its camera sets the view, projection and resolution.
         outputs: which of :data:`GBUFFER_PORTS` to compute.
-        cull: ``"none"``, ``"back"`` or ``"front"`` (see :func:`rendergraph.raster.rasterize`).
+        cull: ``"none"``, ``"back"`` or ``"front"`` (see :func:`rendergraph.render.raster.rasterize`).
         two_sided: where a back face is visible (open meshes, ``cull="none"``), flip its
             normal to face the camera so it is lit like the front side.
 
@@ -177,7 +177,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     nmap_on = tex is not None and "normal" in want and bool((tex.normal >= 0).any())
     uvp = duv = None
     if base_on or nmap_on:
-        from ..texture import uv_footprint
+        from .texture import uv_footprint
 
         textured = geo.face_has_uv & ((tex.base >= 0) | (tex.normal >= 0))[geo.face_material]
         uvp, duv = uv_footprint(fid, bary, faces, geo.uv, clip, w, h, face_select=textured)
@@ -189,7 +189,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view,
                                            two_sided=two_sided)
         if nmap_on or "tangent" in want:
-            from ..texture import tangent_frames
+            from .texture import tangent_frames
 
             kw: dict[str, Any] = {}
             if nmap_on:
@@ -268,8 +268,8 @@ class GBufferPass(Pass):
     uv = Output(UV, doc="texture coordinates; 0 where empty")
     tangent = Output(TANGENT_VIEW, doc="unit tangent xyz and handedness w (MikkTSpace); computed only when wired")
 
-    source_modules = ("rendergraph.raster.rasterize", "rendergraph.raster.kernels", "rendergraph.raster.clip",
-                      "rendergraph.raster.gather", "rendergraph.texture", "rendergraph.scene.tangents")
+    source_modules = ("rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels", "rendergraph.render.raster.clip",
+                      "rendergraph.render.raster.gather", "rendergraph.render.texture", "rendergraph.scene.tangents")
 
     @dataclass(frozen=True)
     class Params:

@@ -41,8 +41,8 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
-from .buffers import BufferSpec
-from .errors import ParameterError
+from ..buffers import BufferSpec
+from ..errors import ParameterError
 
 #: Line coverage in [0, 1] (the ``lines`` semantic); the wireframe and outline masks.
 LINES = BufferSpec("float32", 1, "lines")
@@ -402,7 +402,7 @@ def to_clip(points: ArrayLike, view: ArrayLike, proj: ArrayLike) -> tuple[NDArra
         ``clip``: ``(V, 4) float64`` ``proj @ (view @ p)``; ``depth``: ``(V,) float64`` the
         linear view depth ``-z_view``.
 
-    Same values as :func:`rendergraph.transforms.transform_points` applied twice, up to
+    Same values as :func:`rendergraph.render.transforms.transform_points` applied twice, up to
     rounding (BLAS sums in another order); here because a ``(V, 3) @ (3, 4)`` matmul
     through a multithreaded BLAS costs 60 to 400 ms for 470k points on a loaded 2-core
     machine, and this 3 ms.

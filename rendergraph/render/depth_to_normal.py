@@ -36,7 +36,7 @@ from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 
 MODES = ("central", "one_sided", "sobel")
 

@@ -16,7 +16,7 @@ Pipeline (``docs/rasterizer.md`` gives the reasoning and the measured precision)
 5. **Resolve** (numba, same parallel region, per pixel): perspective-correct
    barycentrics of the winner, mapped back to the original face.
 
-Spaces follow :mod:`rendergraph.transforms`: OpenGL clip space and NDC; screen space has
+Spaces follow :mod:`rendergraph.render.transforms`: OpenGL clip space and NDC; screen space has
 its origin top-left, y down, pixel centres at +0.5.
 """
 
@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ParameterError
+from ...errors import ParameterError
 from . import kernels
 from .clip import clip_triangles, guard_planes
 

@@ -30,15 +30,15 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from .buffers import ResourceSpec
-from .errors import ParameterError
+from ..buffers import ResourceSpec
+from ..errors import ParameterError
 from .raster import rasterize
-from .resources import register_resource
-from .scene.model import Light, Scene
+from ..resources import register_resource
+from ..scene.model import Light, Scene
 from .transforms import look_at, orthographic, perspective, transform_points
 
 #: Padding of a directional map's box on each side, in texels: the widest PCF kernel
-#: (:data:`rendergraph.passes.shadow.MAX_PCF`) centred on a receiver at the very edge of the
+#: (:data:`rendergraph.render.shadow.MAX_PCF`) centred on a receiver at the very edge of the
 #: scene then reads only texels of the map.
 EDGE_TEXELS = 5
 #: Widest field of view of a point light's single frustum, in degrees (``tan(75) = 3.7``: wider
@@ -334,7 +334,7 @@ def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = 2048, c
         light: index among the shadow-casting lights (:func:`shadow_casters`).
         resolution: ``R``, texels per side, in ``[1, 65536]``.
         cull: ``"none"``, ``"back"`` or ``"front"``, seen from the light
-            (:func:`rendergraph.raster.rasterize`).
+            (:func:`rendergraph.render.raster.rasterize`).
 
     Returns:
         :class:`ShadowMap` with ``(R, R)`` linear depth, ``+inf`` where empty.

@@ -11,10 +11,10 @@ from numba import njit, prange
 
 from ..buffers import ALBEDO, AO, COLOR, MASK, NORMAL_VIEW, POSITION_VIEW, SHININESS, SPECULAR, BufferSpec
 from ..passdef import Input, Output, Pass, param
-from ..lighting import DIRECTIONAL, MIN_LIGHT_DISTANCE, POINT, pack_lights
+from .lighting import DIRECTIONAL, MIN_LIGHT_DISTANCE, POINT, pack_lights
 from ..registry import register_pass
 from ..scene.model import Light, Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 
 
 
@@ -123,11 +123,11 @@ def shade_phong_reference(
     return np.minimum(np.nan_to_num(color, nan=0.0, posinf=_F32_MAX), _F32_MAX).astype(np.float32)
 
 
-# Literal copies of rendergraph.lighting's light codes, frozen into the kernel below: numba's
+# Literal copies of rendergraph.render.lighting's light codes, frozen into the kernel below: numba's
 # on-disk cache only notices edits to this file, so drift must fail at import, not go stale.
 _DIRECTIONAL, _POINT = 1, 2
 if (_DIRECTIONAL, _POINT, 1e-6) != (DIRECTIONAL, POINT, MIN_LIGHT_DISTANCE):  # pragma: no cover
-    raise ImportError(f"{__name__}: light constants disagree with rendergraph.lighting; update both")
+    raise ImportError(f"{__name__}: light constants disagree with rendergraph.render.lighting; update both")
 
 
 @njit(cache=True, parallel=True)

@@ -34,8 +34,8 @@ from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, VISIBILITY
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Scene
-from ..shadowmap import SHADOW_MAP, ShadowMap
-from .scene import SCENE
+from .shadow_map import SHADOW_MAP, ShadowMap
+from ..passes.scene import SCENE
 
 #: Largest PCF kernel side, in texels (the directional fit pads the map for it).
 MAX_PCF = 9
@@ -152,7 +152,7 @@ def shadow_visibility(position: np.ndarray, normal: np.ndarray, shadow_map: Shad
     Args:
         position: ``(H, W, 3) float32`` view-space positions.
         normal: ``(H, W, 3) float32`` view-space normals, unit where covered, 0 where empty.
-        shadow_map: the light's map (:func:`rendergraph.shadowmap.render_shadow_map`).
+        shadow_map: the light's map (:func:`rendergraph.render.shadow_map.render_shadow_map`).
         camera_view: ``(4, 4)`` world-to-view matrix of the camera that made the G-buffer.
         mask: ``(H, W, 1)`` coverage; 0 marks empty pixels.  Default: pixels with a zero
             normal are empty.
@@ -280,7 +280,7 @@ class ShadowPass(Pass):
     mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
     visibility = Output(VISIBILITY, doc="1 = lit, 0 = shadowed; 1 where empty or outside the light's frustum")
 
-    source_modules = ("rendergraph.shadowmap",)
+    source_modules = ("rendergraph.render.shadow_map",)
 
     @dataclass(frozen=True)
     class Params:

@@ -15,7 +15,7 @@ stratification makes it less noisy than independent rays.  Rays start at the sur
 offset along the normal by ``bias`` plus :data:`RAY_EPSILON` times the scene's size (so they
 do not hit the surface they start on, at any scene scale).
 
-Rays are cast with :mod:`rendergraph.raytrace` (``engine="numba"``, a float64 BVH, or
+Rays are cast with :mod:`rendergraph.render.raytrace` (``engine="numba"``, a float64 BVH, or
 ``"embree"`` through the optional ``embreex`` package).
 """
 
@@ -28,12 +28,12 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from .. import raytrace
+from . import raytrace
 from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 from .ssao import DEFAULT_RADIUS, covered_pixels
 
 #: Ray start offset along the normal, as a fraction of the scene's bounding-box diagonal.
@@ -156,7 +156,7 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
         bias: extra ray start offset along the normal, scene units, ``>= 0`` (occluders
             closer to the surface than this are ignored, as with ``ssao``'s ``bias``).
         seed: seed of the per-pixel sample rotation.
-        engine: ``"numba"`` or ``"embree"`` (:mod:`rendergraph.raytrace`).
+        engine: ``"numba"`` or ``"embree"`` (:mod:`rendergraph.render.raytrace`).
         depth: optional ``(H, W, 1)`` linear depth marking empty pixels (``+inf``); without
             it, empty pixels are where the normal is zero.
 
@@ -216,7 +216,7 @@ class RaytracedAOPass(Pass):
     depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")
     ao = Output(AO, doc="fraction of unoccluded rays, 1 = unoccluded; 1 on empty pixels")
 
-    source_modules = ("rendergraph.raytrace", "rendergraph.passes.ssao")
+    source_modules = ("rendergraph.render.raytrace", "rendergraph.render.ssao")
 
     @dataclass(frozen=True)
     class Params:

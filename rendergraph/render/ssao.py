@@ -36,7 +36,7 @@ from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 
 #: Default sampling radius in view-space units.  The built-in teapot is 6.4 units across and
 #: 3.15 tall on a 16 x 16 floor, so 0.5 reaches into the spout, handle and lid creases and

@@ -1,6 +1,6 @@
 """Numba kernels of the scan converter: vertex stage, triangle setup, visibility, resolve.
 
-Data passed between them (prepared by :mod:`rendergraph.raster.rasterize`):
+Data passed between them (prepared by :mod:`rendergraph.render.raster.rasterize`):
 
 * ``XY``: ``(Vw, 2) int64`` screen-space vertex positions snapped to the sub-pixel grid,
   in units of ``1 / SUBPIXEL`` pixel (origin top-left, y down, pixel centres at +0.5).

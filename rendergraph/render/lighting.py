@@ -2,7 +2,7 @@
 
 :func:`pack_lights` turns ``Scene.lights`` into the arrays a numba shading kernel loops
 over, with the same light codes and rules as the ``phong`` pass
-(:mod:`rendergraph.passes.phong`): ambient lights are summed into one radiance; directional
+(:mod:`rendergraph.render.phong`): ambient lights are summed into one radiance; directional
 lights become the unit vector *towards* the light (``L = -direction``) in view space; point
 lights their view-space position and falloff; every shadow-casting direct light gets the
 next channel of the ``visibility`` buffer, in scene order.
@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .scene.model import Light
+from ..scene.model import Light
 
 #: Light kinds in :attr:`PackedLights.kinds`, as every shading kernel sees them.
 DIRECTIONAL, POINT = 1, 2

@@ -1,7 +1,7 @@
 """``line_art``: the seed report's line-art style (section 6.1) in one pass.
 
 Front faces are drawn in the background colour and the inverted hull of
-:mod:`rendergraph.passes.outline` in the line colour, so only the outlines show: a ring
+:mod:`rendergraph.render.outline` in the line colour, so only the outlines show: a ring
 round every silhouette and lines where one part passes in front of another, their
 thickness varied smoothly by Perlin noise like a free-hand stroke.
 """
@@ -14,13 +14,13 @@ from typing import Any
 import numpy as np
 
 from ..buffers import COLOR, DEPTH
-from ..lines import compose_lines
+from .lines import compose_lines
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Scene
 from .gbuffer import render_gbuffer
 from .outline import HullParams, hull_kwargs, render_outline
-from .scene import SCENE
+from ..passes.scene import SCENE
 
 
 def render_line_art(scene: Scene, *, surface_depth: np.ndarray | None = None,
@@ -34,7 +34,7 @@ def render_line_art(scene: Scene, *, surface_depth: np.ndarray | None = None,
             G-buffer's ``depth``); rendered here when ``None``.
         line_color, background: linear RGB of the lines and of everything else (front faces
             and empty pixels alike).
-        hull: the inverted-hull parameters of :func:`rendergraph.passes.outline.render_outline`
+        hull: the inverted-hull parameters of :func:`rendergraph.render.outline.render_outline`
             (``thickness``, ``units``, ``noise_amount``, ``noise_scale``, ``seed``).
 
     Returns:
@@ -60,9 +60,9 @@ class LineArtPass(Pass):
                   doc="surface depth from a G-buffer of the same scene")
     color = Output(COLOR, doc="lines over the background colour")
 
-    source_modules = ("rendergraph.passes.outline", "rendergraph.passes.gbuffer", "rendergraph.lines",
-                      "rendergraph.raster.rasterize", "rendergraph.raster.kernels", "rendergraph.raster.clip",
-                      "rendergraph.raster.gather")
+    source_modules = ("rendergraph.render.outline", "rendergraph.render.gbuffer", "rendergraph.render.lines",
+                      "rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels", "rendergraph.render.raster.clip",
+                      "rendergraph.render.raster.gather")
 
     @dataclass(frozen=True)
     class Params(HullParams):

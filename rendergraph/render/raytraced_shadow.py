@@ -7,7 +7,7 @@ receiver moved along its normal by ``offset`` times the scene's bounding radius 
 default holds at any scene scale); a directional light's ray is unbounded along
 ``-direction``, a point light's stops at the light.
 
-Rays are cast by :func:`rendergraph.raytrace.cast_any_hit`, the caster ray-traced AO shares:
+Rays are cast by :func:`rendergraph.render.raytrace.cast_any_hit`, the caster ray-traced AO shares:
 ``engine="numba"`` (default: a float64 BVH, numpy and numba only) or ``"embree"`` (float32,
 needs the optional ``embreex`` package).
 """
@@ -22,11 +22,11 @@ import numpy as np
 from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, VISIBILITY
 from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
-from ..raytrace import ENGINES, cast_any_hit
+from .raytrace import ENGINES, cast_any_hit
 from ..registry import register_pass
 from ..scene.model import Scene
-from ..shadowmap import shadow_light
-from .scene import SCENE
+from .shadow_map import shadow_light
+from ..passes.scene import SCENE
 
 
 def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray, light: int = 0, *,
@@ -42,7 +42,7 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
         mask: ``(H, W, 1)`` coverage; 0 marks empty pixels.  Default: zero normals are empty.
         offset: ray origins move along the normal by this fraction of the scene's bounding
             radius (half the diagonal of ``scene.bounds()``).
-        engine: a :data:`rendergraph.raytrace.ENGINES` name, ``"numba"`` or ``"embree"``.
+        engine: a :data:`rendergraph.render.raytrace.ENGINES` name, ``"numba"`` or ``"embree"``.
 
     Returns:
         ``(H, W, 1) float32`` of 0 and 1; 1 where empty, 0 where ``N.L <= 0``.
@@ -92,7 +92,7 @@ class RaytracedShadowPass(Pass):
 
     Swapping ``shadow`` for it: rename the pass, drop the ``shadow_map`` input and the bias
     and PCF parameters, and set ``light`` to the shadow map's ``light``.  Cost: one ray per
-    covered pixel facing the light (:func:`rendergraph.raytrace.cast_any_hit`: a BVH built
+    covered pixel facing the light (:func:`rendergraph.render.raytrace.cast_any_hit`: a BVH built
     once per scene geometry, rays split across threads).
     """
 
@@ -102,7 +102,7 @@ class RaytracedShadowPass(Pass):
     mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
     visibility = Output(VISIBILITY, doc="1 = lit, 0 = shadowed; 1 where empty")
 
-    source_modules = ("rendergraph.shadowmap", "rendergraph.raytrace")
+    source_modules = ("rendergraph.render.shadow_map", "rendergraph.render.raytrace")
 
     @dataclass(frozen=True)
     class Params:

@@ -19,7 +19,7 @@ from .kernels import interpolate_attribute  # the rasterizer's own gather: one k
 
 def interpolate_fast(attr: ArrayLike, faces: NDArray, face_id: NDArray, bary: NDArray, *,
                      fill: float = 0.0) -> NDArray[np.float32]:
-    """``sum_k bary_k * attr[faces[face_id, k]]`` per pixel (:func:`rendergraph.raster.interpolate`
+    """``sum_k bary_k * attr[faces[face_id, k]]`` per pixel (:func:`rendergraph.render.raster.interpolate`
     for callers that hold ``face_id`` and ``bary`` rather than a ``Fragments``).
 
     Args:

@@ -31,11 +31,11 @@ from numba import njit, prange
 
 from ..buffers import ALBEDO, AO, COLOR, MASK, NORMAL_VIEW, POSITION_VIEW, BufferSpec
 from ..errors import ParameterError
-from ..lighting import DIRECTIONAL, MIN_LIGHT_DISTANCE, direct_terms_reference, pack_lights
+from .lighting import DIRECTIONAL, MIN_LIGHT_DISTANCE, direct_terms_reference, pack_lights
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Light, Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 
 #: Default band edges on ``max(N.L, 0) * visibility`` and the three band values (dark,
 #: light, bright).
@@ -148,13 +148,13 @@ def shade_toon_reference(
     return np.minimum(color, _F32_MAX).astype(np.float32)
 
 
-# Literal copies of rendergraph.lighting's constants for the kernels below: numba's on-disk
+# Literal copies of rendergraph.render.lighting's constants for the kernels below: numba's on-disk
 # cache only notices edits to this file, so a constant imported from another module could go
 # stale inside a cached kernel. The check makes any drift fail at import instead.
 _DIRECTIONAL_CODE = 1
 _MIN_DISTANCE = 1e-6
 if (_DIRECTIONAL_CODE, _MIN_DISTANCE) != (DIRECTIONAL, MIN_LIGHT_DISTANCE):  # pragma: no cover
-    raise ImportError(f"{__name__}: light constants disagree with rendergraph.lighting; update both")
+    raise ImportError(f"{__name__}: light constants disagree with rendergraph.render.lighting; update both")
 
 
 @njit(cache=True, parallel=True)
@@ -261,7 +261,7 @@ class ToonPass(Pass):
                        doc="channel k: visibility of the k-th shadow-casting light")
     color = Output(COLOR, doc="linear radiance, flat bands")
 
-    source_modules = ("rendergraph.lighting",)
+    source_modules = ("rendergraph.render.lighting",)
 
     @dataclass(frozen=True)
     class Params:

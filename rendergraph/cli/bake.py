@@ -2,12 +2,12 @@
 
 The seed report's section 7 in one call.  The scene is rendered from its own camera (a bare
 mesh file is framed automatically), only its linear depth is rasterized, and
-:func:`rendergraph.passes.depth_to_normal.depth_to_normal` turns that into view-space
+:func:`rendergraph.render.depth_to_normal.depth_to_normal` turns that into view-space
 normals, written as an 8-bit RGB image with the usual encoding ``rgb = 0.5 + 0.5 n``
 (x right = red, y up = green, toward the eye = blue).  Empty pixels are black ``(0, 0, 0)``,
 which no unit normal facing the eye encodes to (its blue is at least 128).
 
-    from rendergraph.bake import bake_normal_map
+    from rendergraph.cli.bake import bake_normal_map
     bake_normal_map("builtin:teapot", "teapot_normals.png", 512)
 """
 
@@ -67,8 +67,8 @@ def bake_normal_map(scene_source: str | Path, out_png: str | Path, resolution: i
         ParameterError: a bad resolution or mode.
     """
     from rendergraph.imageio import write_png
-    from rendergraph.passes.depth_to_normal import MODES, depth_to_normal
-    from rendergraph.passes.gbuffer import render_gbuffer
+    from rendergraph.render.depth_to_normal import MODES, depth_to_normal
+    from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.scene import load_scene
 
     if mode not in MODES:

@@ -12,7 +12,7 @@ that quantizing ``N.L`` before summing the lighting gave wrong results and quant
     ink    = albedo * shades[band(tone)]      band() as in ``toon``: an edge goes up
     colour = paper + coverage(d, x, y) * (ink - paper)
 
-``lum`` is Rec. 709 luminance of a light's linear RGB (:data:`rendergraph.lighting.LUMINANCE`):
+``lum`` is Rec. 709 luminance of a light's linear RGB (:data:`rendergraph.render.lighting.LUMINANCE`):
 the lighting value is the ambient + diffuse part of the Phong model for a white surface
 (the stylized passes get no specular inputs), the surface colour enters only as the ink.
 
@@ -65,11 +65,11 @@ import numpy as np
 from numba import njit, prange
 
 from ..buffers import ALBEDO, AO, COLOR, MASK, NORMAL_VIEW, POSITION_VIEW
-from ..lighting import DIRECTIONAL, LUMINANCE, MIN_LIGHT_DISTANCE, PackedLights, direct_terms_reference, pack_lights
+from .lighting import DIRECTIONAL, LUMINANCE, MIN_LIGHT_DISTANCE, PackedLights, direct_terms_reference, pack_lights
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..scene.model import Light, Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 from .toon import (
     DEFAULT_SHADES,
     DEFAULT_THRESHOLDS,
@@ -215,7 +215,7 @@ def lighting_value_reference(position: np.ndarray, normal: np.ndarray, packed: P
 
     Args:
         position, normal: ``(H, W, 3)`` view space.
-        packed: :func:`rendergraph.lighting.pack_lights` of the scene's lights.
+        packed: :func:`rendergraph.render.lighting.pack_lights` of the scene's lights.
         ao: ``(H, W, 1)`` in [0, 1], scales the ambient term; default 1.
         visibility: ``(H, W, K)`` per shadow-casting light; default all lit.
 
@@ -300,13 +300,13 @@ def _check_screen(thresholds: Sequence[float], shades: Sequence[float], cell: fl
         raise ValueError(f"halftone: white must be finite and > 0, got {white!r}")
 
 
-# Literal copies of rendergraph.lighting's constants for the kernels below: numba's on-disk
+# Literal copies of rendergraph.render.lighting's constants for the kernels below: numba's on-disk
 # cache only notices edits to this file, so a constant imported from another module could go
 # stale inside a cached kernel. The check makes any drift fail at import instead.
 _DIRECTIONAL_CODE = 1
 _MIN_DISTANCE = 1e-6
 if (_DIRECTIONAL_CODE, _MIN_DISTANCE) != (DIRECTIONAL, MIN_LIGHT_DISTANCE):  # pragma: no cover
-    raise ImportError(f"{__name__}: light constants disagree with rendergraph.lighting; update both")
+    raise ImportError(f"{__name__}: light constants disagree with rendergraph.render.lighting; update both")
 
 
 @njit(cache=True, parallel=True)
@@ -414,7 +414,7 @@ class HalftonePass(Pass):
                        doc="channel k: visibility of the k-th shadow-casting light")
     color = Output(COLOR, doc="linear colour: ink dots on paper")
 
-    source_modules = ("rendergraph.lighting", "rendergraph.passes.toon")
+    source_modules = ("rendergraph.render.lighting", "rendergraph.render.toon")
 
     @dataclass(frozen=True)
     class Params:

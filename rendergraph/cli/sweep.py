@@ -4,7 +4,7 @@
 the reference graph once, then the graph once per combination of the varied values. Nodes
 that do not depend on a varied parameter come from the cache; the nodes that do are timed
 (``repeat`` runs each, median, forced past the cache). Each setting's output is compared with
-the reference's with :func:`rendergraph.metrics.compare_buffers`.
+the reference's with :func:`rendergraph.render.metrics.compare_buffers`.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from .buffers import BufferSpec
-from .compile import parse_override
-from .errors import RenderGraphError
-from .executor import Executor
-from .graph import Graph, PortRef
-from .metrics import compare_buffers
+from ..buffers import BufferSpec
+from ..compile import parse_override
+from ..errors import RenderGraphError
+from ..executor import Executor
+from ..graph import Graph, PortRef
+from ..render.metrics import compare_buffers
 
 _KIND = {"ao": "ao", "visibility": "visibility", "depth": "depth", "color": "color"}
 
@@ -152,7 +152,7 @@ def sweep(graph: Graph, vary: Sequence[str], reference: Graph, compare: str, *,
 
 def write_outputs(result: SweepResult, out_dir: str | Path, *, error_key: str = "rmse") -> list[Path]:
     """Write ``sweep.csv``, ``sweep.md`` and (with matplotlib) ``sweep.png`` into ``out_dir``."""
-    from .atomic import atomic_write
+    from ..atomic import atomic_write
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -168,7 +168,7 @@ def write_outputs(result: SweepResult, out_dir: str | Path, *, error_key: str = 
         import matplotlib.pyplot as plt
     except ImportError:
         return written
-    from .atomic import atomic_path
+    from ..atomic import atomic_path
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=100)
     xs = [r["ms"] for r in result.rows]

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from .buffers import BufferSpec, TypeSpec
-from .errors import RenderGraphError
+from ..buffers import BufferSpec, TypeSpec
+from ..errors import RenderGraphError
 
 
 def save_output(value: Any, spec: TypeSpec, path: str | Path, *, exposure: float = 0.0, where: str = "") -> None:
@@ -19,9 +19,9 @@ def save_output(value: Any, spec: TypeSpec, path: str | Path, *, exposure: float
       encoded to sRGB with ``exposure`` stops; other float buffers (depth, AO, normals...)
       are written as a normalized preview of their finite values.
     """
-    from .dump import buffer_channels
-    from .exr import write_exr
-    from .imageio import encode_srgb8, preview_channel, write_png
+    from ..dump import buffer_channels
+    from ..exr import write_exr
+    from ..imageio import encode_srgb8, preview_channel, write_png
 
     p = Path(path)
     if not isinstance(spec, BufferSpec):

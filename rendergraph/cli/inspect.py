@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exr import ExrImage
+from ..exr import ExrImage
 
 __all__ = ["ChannelStats", "channel_stats", "format_stats"]
 

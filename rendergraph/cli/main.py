@@ -14,7 +14,7 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import RenderGraphError
+from ..errors import RenderGraphError
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -145,8 +145,8 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .executor import Executor, terminal_progress, write_report
-    from .graph import Graph
+    from ..executor import Executor, terminal_progress, write_report
+    from ..graph import Graph
     from .output import save_output
 
     graph = Graph.load(args.graph)
@@ -180,11 +180,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_passes(args: argparse.Namespace) -> int:
-    from .describe import pass_detail, pass_summary, passes_markdown
-    from .registry import all_passes, get_pass
+    from ..describe import pass_detail, pass_summary, passes_markdown
+    from ..registry import all_passes, get_pass
 
     if args.markdown:
-        from .schema import builtin_passes
+        from ..schema import builtin_passes
 
         sys.stdout.write(passes_markdown(builtin_passes()))
         return 0
@@ -198,8 +198,8 @@ def _cmd_passes(args: argparse.Namespace) -> int:
 
 
 def _load_plan(args: argparse.Namespace):  # noqa: ANN202 - internal
-    from .compile import compile_graph
-    from .graph import Graph
+    from ..compile import compile_graph
+    from ..graph import Graph
 
     return compile_graph(Graph.load(args.graph), outputs=args.output or None)
 
@@ -212,7 +212,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from .dot import plan_to_dot, write_picture
+    from ..dot import plan_to_dot, write_picture
 
     text = plan_to_dot(_load_plan(args))
     if not args.out:
@@ -224,9 +224,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from .exr import read_exr
-    from .imageio import preview_channel, write_png
-    from .inspect_exr import channel_stats, format_stats
+    from ..exr import read_exr
+    from ..imageio import preview_channel, write_png
+    from .inspect import channel_stats, format_stats
 
     image = read_exr(args.file)
     print(format_stats(channel_stats(image), args.file, image.header))
@@ -247,9 +247,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .dump import read_dump
-    from .metrics import compare_buffers
-    from .resources import known_resources
+    from ..dump import read_dump
+    from ..render.metrics import compare_buffers
+    from ..resources import known_resources
     from .sweep import kind_of
 
     specs_a, values_a, _ = read_dump(args.test, known_resources())
@@ -260,7 +260,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     mask = None
     if args.mask:
         mfile, _, mchan = args.mask.rpartition(":")
-        from .exr import read_exr
+        from ..exr import read_exr
 
         mimg = read_exr(mfile)
         if mchan not in mimg.channels:
@@ -298,7 +298,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .graph import Graph
+    from ..graph import Graph
     from .sweep import sweep, write_outputs
 
     result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
@@ -310,11 +310,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from .schema import builtin_passes, graph_schema
+    from ..schema import builtin_passes, graph_schema
 
     text = json.dumps(graph_schema(builtin_passes() if args.builtin else None), indent=2) + "\n"
     if args.out:
-        from .atomic import atomic_write
+        from ..atomic import atomic_write
 
         with atomic_write(Path(args.out), "w") as fh:
             fh.write(text)

@@ -3,7 +3,7 @@
 Method (seed report 6.1 and 6.2):
 
 1. **Weld** vertices that share an object-space position within an object
-   (:func:`rendergraph.lines.scene_topology`) and give every weld class one **smoothed
+   (:func:`rendergraph.render.lines.scene_topology`) and give every weld class one **smoothed
    normal**, the normalized sum of its vertices' normals (:func:`smooth_normals`).  Every
    copy of a split vertex then moves to the same place, so the hull stays closed at hard
    edges: a flat-shaded cube of half-size h pushed by d gives the cube of half-size
@@ -14,7 +14,7 @@ Method (seed report 6.1 and 6.2):
    surface and does not swim when the camera or the object moves.  In ``"pixels"`` units
    the thickness is converted per vertex to world units with the pixel footprint at the
    vertex's view depth, ``2 w / (P[1, 1] H)``.
-3. **Rasterize** the pushed hull with :func:`rendergraph.raster.rasterize` and
+3. **Rasterize** the pushed hull with :func:`rendergraph.render.raster.rasterize` and
    ``cull="front"`` (only back faces), giving a coverage mask and the hull's linear depth.
    Composited by a depth test against the surfaces (hull shows where its depth is less
    than the surface depth, or where there is no surface), the hull appears as a ring
@@ -37,13 +37,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..buffers import COLOR, DEPTH
 from ..errors import ParameterError
-from ..lines import LINES, compose_lines, object_positions, scene_topology, to_clip
+from .lines import LINES, compose_lines, object_positions, scene_topology, to_clip
 from ..passdef import Input, Output, Pass, param
-from ..raster import rasterize
-from ..raster.gather import interpolate_fast
+from .raster import rasterize
+from .raster.gather import interpolate_fast
 from ..registry import register_pass
 from ..scene.model import Scene
-from .scene import SCENE
+from ..passes.scene import SCENE
 
 UNITS = ("world", "pixels")
 
@@ -344,8 +344,8 @@ class OutlinePass(Pass):
     depth = Output(DEPTH, doc="linear view depth of the hull's back faces; +inf where empty")
     color = Output(COLOR, doc="line colour where mask, else the background")
 
-    source_modules = ("rendergraph.lines", "rendergraph.raster.rasterize", "rendergraph.raster.kernels",
-                      "rendergraph.raster.clip", "rendergraph.raster.gather")
+    source_modules = ("rendergraph.render.lines", "rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels",
+                      "rendergraph.render.raster.clip", "rendergraph.render.raster.gather")
 
     @dataclass(frozen=True)
     class Params(HullParams):
