@@ -15,7 +15,6 @@ import argparse
 import json
 
 import numpy as np
-
 from common import median_ms
 
 

@@ -22,9 +22,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from rendergraph.render import raytrace  # noqa: E402
-from rendergraph.render.metrics import compare_buffers  # noqa: E402
 from rendergraph.render.blur import blur  # noqa: E402
 from rendergraph.render.gbuffer import render_gbuffer  # noqa: E402
+from rendergraph.render.metrics import compare_buffers  # noqa: E402
 from rendergraph.render.raytraced_ao import raytraced_ao  # noqa: E402
 from rendergraph.render.ssao import ssao  # noqa: E402
 from rendergraph.scene import builtin_scene  # noqa: E402

@@ -23,7 +23,17 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from rendergraph import BufferSpec, Executor, Graph, Input, Output, Pass, compile_graph, param, register_pass  # noqa: E402
+from rendergraph import (  # noqa: E402
+    BufferSpec,
+    Executor,
+    Graph,
+    Input,
+    Output,
+    Pass,
+    compile_graph,
+    param,
+    register_pass,
+)
 
 SCALAR = BufferSpec("float32", 1, "scalar")
 

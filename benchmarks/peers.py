@@ -15,7 +15,6 @@ import argparse
 import json
 
 import numpy as np
-
 from common import machine, median_ms, scene_path
 
 VERT = """
@@ -222,8 +221,13 @@ def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048)
     map + Phong with 3x3 PCF; each timed with read-back, like ours."""
     import moderngl
 
-    from rendergraph.render.ssao import DEFAULT_BIAS, DEFAULT_RADIUS, ssao_kernel, ssao_noise
     from rendergraph.render.shadow_map import fit_directional
+    from rendergraph.render.ssao import (
+        DEFAULT_BIAS,
+        DEFAULT_RADIUS,
+        ssao_kernel,
+        ssao_noise,
+    )
 
     cam = scene.camera
     geo = scene.geometry()
@@ -334,9 +338,9 @@ def ours_ssao_and_shadow_case(scene, repeat):
     from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.render.phong import shade_phong
     from rendergraph.render.shadow import shadow_visibility
+    from rendergraph.render.shadow_map import render_shadow_map
     from rendergraph.render.ssao import ssao
     from rendergraph.render.tonemap import tonemap
-    from rendergraph.render.shadow_map import render_shadow_map
 
     g = render_gbuffer(scene)
     proj = scene.camera.projection_matrix()

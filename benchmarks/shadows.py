@@ -29,13 +29,13 @@ import sys
 import numpy as np
 from common import machine, median_ms
 
-from rendergraph.render.metrics import visibility_confusion
 from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.metrics import visibility_confusion
+from rendergraph.render.raytrace import available_engines
 from rendergraph.render.raytraced_shadow import raytraced_visibility
 from rendergraph.render.shadow import shadow_visibility
-from rendergraph.render.raytrace import available_engines
-from rendergraph.scene import Light, builtin_scene
 from rendergraph.render.shadow_map import render_shadow_map
+from rendergraph.scene import Light, builtin_scene
 
 MAP_SIZES = (256, 512, 1024, 2048, 4096)
 IMAGE_SIZES = (512, 1024)

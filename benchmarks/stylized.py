@@ -24,7 +24,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
 from common import machine
 
 GBUFFER_PORTS = ("position", "normal", "albedo", "mask", "depth")

@@ -33,10 +33,15 @@ def main() -> None:
 
     from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.render.raster import rasterize
+    from rendergraph.render.texture import (
+        sample,
+        tangent_frames,
+        texture_lod,
+        uv_footprint,
+    )
+    from rendergraph.render.transforms import transform_points
     from rendergraph.scene import Material, Scene, load_scene
     from rendergraph.scene.tangents import compute_tangents
-    from rendergraph.render.texture import sample, tangent_frames, texture_lod, uv_footprint
-    from rendergraph.render.transforms import transform_points
 
     size, rep = args.size, args.repeat
     out: dict = {"machine": machine(), "size": size}

@@ -14,6 +14,7 @@ cast.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -188,17 +189,34 @@ class ResourceSpec:
         python_type: the class values must be instances of (checked after each run).
         doc: one line for ``rendergraph passes``.
 
+    ``python_type`` may be given as ``"module:Class"`` (see :attr:`type`).
+
     A resource class may implement ``to_payload() -> (dict[str, ndarray], dict)`` and a
     classmethod ``from_payload(arrays, meta)``; then it can be cached on disk and dumped to
     EXR.  Without them it lives only in memory.
     """
 
     name: str
-    python_type: type = field(compare=False)
+    python_type: type | str = field(compare=False)
     doc: str = field(default="", compare=False)
 
     kind: ClassVar[str] = "resource"
     is_concrete: ClassVar[bool] = True
+
+    @property
+    def type(self) -> type:
+        """The class values must be instances of; a ``"module:Class"`` string is imported on
+        first use, so the framework can name the built-in resources without importing the
+        render math or scene modules that define them."""
+        t = self.python_type
+        if isinstance(t, str):
+            module, _, qualname = t.partition(":")
+            obj: Any = importlib.import_module(module)
+            for part in qualname.split("."):
+                obj = getattr(obj, part)
+            object.__setattr__(self, "python_type", obj)
+            t = obj
+        return t
 
     def satisfies(self, required: TypeSpec) -> bool:
         return isinstance(required, ResourceSpec) and required.name == self.name
@@ -207,13 +225,13 @@ class ResourceSpec:
         return f"resource {self.name}"
 
     def check_array(self, value: Any) -> str | None:
-        if not isinstance(value, self.python_type):
-            return f"expected a {self.python_type.__name__}, got {type(value).__name__}"
+        if not isinstance(value, self.type):
+            return f"expected a {self.type.__name__}, got {type(value).__name__}"
         return None
 
     @property
     def serializable(self) -> bool:
-        return hasattr(self.python_type, "to_payload") and hasattr(self.python_type, "from_payload")
+        return hasattr(self.type, "to_payload") and hasattr(self.type, "from_payload")
 
     def to_json(self) -> dict[str, Any]:
         return {"kind": "resource", "name": self.name}
@@ -246,3 +264,14 @@ SRGB8 = BufferSpec("uint8", 3, "srgb")
 MASK = BufferSpec("float32", 1, "mask")
 UV = BufferSpec("float32", 2, "uv")
 OBJECT_ID = BufferSpec("int32", 1, "id")
+TANGENT_VIEW = BufferSpec("float32", 4, "tangent", "view")
+LINES = BufferSpec("float32", 1, "lines")
+#: Consumer specs that accept a family.
+VISIBILITY_ANY = BufferSpec("float32", None, "visibility")
+COVERAGE = BufferSpec("float32", 1, "any", "any")
+
+# Resources shared by the built-in passes. Their classes are named, not imported: the
+# framework knows the names, the scene and render packages define the types.
+SCENE = ResourceSpec("scene", "rendergraph.scene.model:Scene", doc="camera, lights, materials and meshes")
+SHADOW_MAP = ResourceSpec("shadow_map", "rendergraph.render.shadow_map:ShadowMap",
+                          doc="light-space linear depth (R, R) and the light's view and projection")

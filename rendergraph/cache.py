@@ -175,7 +175,7 @@ class DiskCache:
                 return value
             if not isinstance(spec, ResourceSpec) or meta.get("resource") != spec.name:
                 return self._discard(path, f"holds a {meta.get('resource')!r}, expected {spec.describe()}", where)
-            return spec.python_type.from_payload(arrays, meta["meta"])
+            return spec.type.from_payload(arrays, meta["meta"])
         except Exception as exc:  # noqa: BLE001 - anything unreadable is discarded, never trusted
             return self._discard(path, f"cannot be decoded ({type(exc).__name__}: {exc})", where)
 

@@ -132,7 +132,7 @@ def read_dump(path: str | Path, resources: Mapping[str, ResourceSpec] | None = N
                     cols = [image.channels[c] for c in info["channels"] if c.startswith(f"{port}.{aname}.")]
                     a = np.stack(cols, axis=-1)
                     arrays[aname] = a.reshape(shape)
-                values[port] = spec.python_type.from_payload(arrays, info["payload"])
+                values[port] = spec.type.from_payload(arrays, info["payload"])
             specs[port] = spec
         return specs, values, image.header
     groups: dict[str, list[str]] = {}

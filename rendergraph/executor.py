@@ -177,21 +177,7 @@ class Executor:
                      for n in plan.order}
 
         # 1. Forward: keys.
-        out_keys: dict[PortRef, str] = {}
-        node_keys: dict[str, str] = {}
-        token_seconds: dict[str, float] = {}
-        for n in plan.order:
-            inst = instances[n.id]
-            t_token = time.perf_counter()
-            token = self._token(n, inst)
-            # A source reads its files to key them (and keeps what it read for run()): that
-            # time is the node's, so the report counts it.
-            token_seconds[n.id] = time.perf_counter() - t_token
-            in_keys = {port: out_keys[ref] for port, ref in sorted(n.inputs.items())}
-            k = node_key(n.pass_cls.name, n.pass_cls.code_version(), n.canonical_params, in_keys, token)
-            node_keys[n.id] = k
-            for port in n.output_specs:
-                out_keys[PortRef(n.id, port)] = output_key(k, port)
+        node_keys, out_keys, token_seconds = self._plan_keys(plan, instances)
 
         # 2. Backward: which outputs are needed, which nodes must run.
         needed: set[PortRef] = set(plan.requested)
@@ -275,7 +261,41 @@ class Executor:
         return RunResult(outputs=outs, nodes=reports, plan=plan, seconds=time.perf_counter() - t0,
                          cache_events=list(self.disk.events) if self.disk else [], dumped=dumped)
 
+    def keys(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
+             overrides: Iterable[str | tuple[str, str, Any]] = (), scene: str | None = None) -> dict[str, str]:
+        """The content key of every node :meth:`run` would schedule, computed without running
+        any pass (sources do read their files, to key them)."""
+        if overrides:
+            graph = apply_overrides(graph, overrides)
+        context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene)
+        plan = self._compile(graph, outputs, context)
+        instances = {n.id: n.pass_cls(n.params, node_id=n.id, demanded=n.demanded, context=context)
+                     for n in plan.order}
+        return self._plan_keys(plan, instances)[0]
+
     # -- pieces ------------------------------------------------------------------------------
+
+    def _plan_keys(self, plan: Plan, instances: dict[str, Any]
+                   ) -> tuple[dict[str, str], dict[PortRef, str], dict[str, float]]:
+        """Forward over the schedule: each node's key from its pass, code version, canonical
+        parameters, its inputs' keys and (for sources) a file-content token.  Returns
+        ``(node_keys, output_keys, token_seconds)``."""
+        out_keys: dict[PortRef, str] = {}
+        node_keys: dict[str, str] = {}
+        token_seconds: dict[str, float] = {}
+        for n in plan.order:
+            inst = instances[n.id]
+            t_token = time.perf_counter()
+            token = self._token(n, inst)
+            # A source reads its files to key them (and keeps what it read for run()): that
+            # time is the node's, so the report counts it.
+            token_seconds[n.id] = time.perf_counter() - t_token
+            in_keys = {port: out_keys[ref] for port, ref in sorted(n.inputs.items())}
+            k = node_key(n.pass_cls.name, n.pass_cls.code_version(), n.canonical_params, in_keys, token)
+            node_keys[n.id] = k
+            for port in n.output_specs:
+                out_keys[PortRef(n.id, port)] = output_key(k, port)
+        return node_keys, out_keys, token_seconds
 
     def _compile(self, graph: Graph, outputs: Sequence[PortRef | str] | None, context: RunContext) -> Plan:
         """Compile, reusing the last plan when graph, outputs and context are unchanged.

@@ -26,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import inspect
-import sys
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -34,6 +33,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from .buffers import BufferSpec, ResourceSpec, TypeSpec
+from .codeversion import module_version
 from .errors import PassDefinitionError
 
 
@@ -233,10 +233,9 @@ class Pass:
         inputs / outputs: declared with :class:`Input` / :class:`Output` attributes.
         Params: a frozen dataclass of parameters built with :func:`param`.
         version: the code version used in cache keys; by default a hash of the source of the
-            module that defines the pass plus the modules in ``source_modules``, so an edited
-            pass never reuses stale cache entries.
-        source_modules: extra modules whose source is part of the default version (the pure
-            functions the pass calls when they live elsewhere).
+            module that defines the pass and of every module it imports inside ``rendergraph``
+            (and inside the pass's own package), transitively (:mod:`rendergraph.codeversion`).
+            An edit to any helper the pass uses changes its keys; nothing is listed by hand.
 
     Instance attributes available in :meth:`run`:
         params: the validated ``Params`` instance.
@@ -249,7 +248,6 @@ class Pass:
     name: ClassVar[str] = ""  # set by register_pass
     Params: ClassVar[type] = _NoParams
     version: ClassVar[str | None] = None
-    source_modules: ClassVar[tuple[str, ...]] = ()
     inputs: ClassVar[dict[str, Input]] = {}
     outputs: ClassVar[dict[str, Output]] = {}
     param_info: ClassVar[dict[str, ParamInfo]] = {}
@@ -293,19 +291,14 @@ class Pass:
         cached = cls.__dict__.get("_code_version")
         if cached:
             return cached
-        h = hashlib.sha256()
-        for modname in (cls.__module__, *cls.source_modules):
-            mod = sys.modules.get(modname)
+        version = module_version(cls.__module__)
+        if version is None:
+            # No source file (a class defined in a REPL or notebook): hash the class body.
             try:
-                src = inspect.getsource(mod) if mod is not None else modname
+                src = inspect.getsource(cls)
             except (OSError, TypeError):
-                # No source available (e.g. defined in a REPL): fall back to the class body.
-                try:
-                    src = inspect.getsource(cls)
-                except (OSError, TypeError):
-                    src = cls.__qualname__
-            h.update(src.encode())
-        version = h.hexdigest()[:16]
+                src = cls.__qualname__
+            version = hashlib.sha256(src.encode()).hexdigest()[:16]
         cls._code_version = version  # type: ignore[attr-defined]
         return version
 
@@ -333,6 +326,9 @@ def _finalize_pass_class(cls: type[Pass]) -> None:
     cls.inputs = inputs
     cls.outputs = outputs
 
+    if "source_modules" in cls.__dict__:
+        _fail(cls, "source_modules is no longer read: a pass's code version now covers every module it "
+                   "imports (rendergraph.codeversion); delete the attribute")
     if inspect.isabstract(cls) or cls.__dict__.get("abstract", False):
         return
 

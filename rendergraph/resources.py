@@ -1,23 +1,16 @@
 """Registry of resource types (non-image values passed between passes), by name.
 
-Built-in resource kinds are listed in :data:`BUILTIN_RESOURCES` and imported on first look-up,
-so reading a dump (or a cache entry) that holds, say, a shadow map works in a fresh process
-before any pass module has been imported.
+Dumps and cache entries name the resource they hold; this table turns the name back into its
+:class:`~rendergraph.buffers.ResourceSpec`.  The built-in kinds are declared in
+:mod:`rendergraph.buffers` (their classes are imported only when a value is checked or
+restored); plugins add theirs with :func:`register_resource`.
 """
 
 from __future__ import annotations
 
-import importlib
+from .buffers import SCENE, SHADOW_MAP, ResourceSpec
 
-from .buffers import ResourceSpec
-
-#: resource name -> module that registers it.
-BUILTIN_RESOURCES: dict[str, str] = {
-    "scene": "rendergraph.passes.scene",
-    "shadow_map": "rendergraph.render.shadow_map",
-}
-
-_resources: dict[str, ResourceSpec] = {}
+_resources: dict[str, ResourceSpec] = {SCENE.name: SCENE, SHADOW_MAP.name: SHADOW_MAP}
 
 
 def register_resource(spec: ResourceSpec) -> ResourceSpec:
@@ -27,8 +20,5 @@ def register_resource(spec: ResourceSpec) -> ResourceSpec:
 
 
 def known_resources() -> dict[str, ResourceSpec]:
-    """Every resource kind: the built-ins (imported now if need be) and any registered by plugins."""
-    for name, module in BUILTIN_RESOURCES.items():
-        if name not in _resources:
-            importlib.import_module(module)
+    """Every resource kind: the built-ins and any registered by plugins."""
     return dict(_resources)

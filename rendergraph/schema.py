@@ -6,8 +6,8 @@ file is current.
 
 from __future__ import annotations
 
-import typing
 import types
+import typing
 from typing import Any
 
 from .graph import FORMAT, VERSION

@@ -5,13 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_ssao import gbuf, plane_scene
 
 from rendergraph import Executor, Graph
 from rendergraph.errors import ConnectionError_
-from rendergraph.render.blur import bilateral_blur, bilateral_blur_reference, blur, box_blur, box_taps
+from rendergraph.render.blur import (
+    bilateral_blur,
+    bilateral_blur_reference,
+    blur,
+    box_blur,
+    box_taps,
+)
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.scene import builtin_scene
-from test_ssao import gbuf, plane_scene
 
 
 def box_2d_reference(values, cov, size):

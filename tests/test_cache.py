@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from toypasses import CALLS, chain_graph
 
 from rendergraph import Executor
-from rendergraph.cache import MAGIC, CacheWarning, DiskCache, MemoryCache, node_key, output_key
 from rendergraph.buffers import BufferSpec
-from toypasses import CALLS, chain_graph
+from rendergraph.cache import (
+    MAGIC,
+    CacheWarning,
+    DiskCache,
+    MemoryCache,
+    node_key,
+    output_key,
+)
 
 SPEC = BufferSpec("float32", 1, "scalar")
 

@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from toypasses import chain_graph
 
 from rendergraph.cli.main import main
-from toypasses import chain_graph
 
 
 @pytest.fixture

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rendergraph import Executor, Graph, compile_graph
-from rendergraph.buffers import MASK, BufferSpec
-from rendergraph.render.composite import COVERAGE, MODES, composite, composite_reference
+from rendergraph.buffers import COVERAGE, MASK, BufferSpec
+from rendergraph.render.composite import MODES, composite, composite_reference
 
 GRAPHS = Path(__file__).parent.parent / "graphs"
 

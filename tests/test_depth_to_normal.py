@@ -12,7 +12,12 @@ from rendergraph import Executor, Graph
 from rendergraph.cli.bake import bake_normal_map
 from rendergraph.errors import ParameterError
 from rendergraph.imageio import read_png
-from rendergraph.render.depth_to_normal import MODES, depth_to_normal, depth_to_normal_reference, unproject_depth
+from rendergraph.render.depth_to_normal import (
+    MODES,
+    depth_to_normal,
+    depth_to_normal_reference,
+    unproject_depth,
+)
 from rendergraph.render.transforms import orthographic, perspective
 
 FOV = 50.0

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rendergraph import Executor, Graph
-from rendergraph.exr import read_exr
 from rendergraph.errors import ExrError, RenderGraphError
+from rendergraph.exr import read_exr
 
 
 def color_graph():

@@ -7,11 +7,11 @@ import weakref
 
 import numpy as np
 import pytest
-
 import toypasses
+from toypasses import CALLS, chain_graph
+
 from rendergraph import Executor, Graph, compile_graph
 from rendergraph.errors import PassExecutionError
-from toypasses import CALLS, chain_graph
 
 
 def test_runs_and_computes():

@@ -10,9 +10,9 @@ import OpenEXR
 import pytest
 
 from rendergraph import exr
+from rendergraph.cli.inspect import channel_stats, format_stats
 from rendergraph.errors import ExrError
 from rendergraph.exr import ExrFileNotFoundError, ExrImage, read_exr, write_exr
-from rendergraph.cli.inspect import channel_stats, format_stats
 
 # Names the binding would merge into "RGB", "RGBA", "color" ... without separate_channels.
 GBUFFER_NAMES = ["normal.X", "normal.Y", "normal.Z", "depth.Z", "mask.Y", "color.R", "color.G", "color.B",

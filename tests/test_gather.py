@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendergraph.render.raster.gather import gather_per_face, interpolate_fast, shading_normals
+from rendergraph.render.raster.gather import (
+    gather_per_face,
+    interpolate_fast,
+    shading_normals,
+)
 
 
 @pytest.fixture

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_toon import HEAD_ON, sphere_scene
 
 from rendergraph import Executor, Graph
 from rendergraph.errors import ParameterError
-from rendergraph.render.lighting import LUMINANCE, pack_lights
+from rendergraph.passes.halftone import HalftonePass
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.render.halftone import (
-    HalftonePass,
     cell_area_fraction,
     dot_coverage_reference,
     dot_radius,
@@ -23,9 +23,9 @@ from rendergraph.render.halftone import (
     lighting_value_reference,
     screen_distance,
 )
+from rendergraph.render.lighting import LUMINANCE, pack_lights
 from rendergraph.render.phong import shade_phong_reference
 from rendergraph.scene import Light, builtin_scene
-from test_toon import HEAD_ON, sphere_scene
 
 GRAPHS = Path(__file__).parent.parent / "graphs"
 

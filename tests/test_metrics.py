@@ -7,7 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from rendergraph.render.metrics import compare_buffers, max_error, mean_bias, rmse, valid_mask, visibility_confusion
+from rendergraph.render.metrics import (
+    compare_buffers,
+    max_error,
+    mean_bias,
+    rmse,
+    valid_mask,
+    visibility_confusion,
+)
 
 
 def test_closed_forms(errstate):

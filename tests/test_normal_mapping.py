@@ -17,8 +17,12 @@ from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
 from rendergraph.render.gbuffer import GBUFFER_PORTS, render_gbuffer
 from rendergraph.render.phong import shade_phong
+from rendergraph.render.texture import (
+    Texture,
+    TextureFallbackWarning,
+    perturb_normals_reference,
+)
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, load_scene
-from rendergraph.render.texture import Texture, TextureFallbackWarning, perturb_normals_reference
 
 ROOT = Path(__file__).parent.parent
 MODEL = ROOT / "scenes" / "textured"

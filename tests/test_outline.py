@@ -12,10 +12,11 @@ from perlin_noise import PerlinNoise
 
 from rendergraph import Executor, Graph, compile_graph
 from rendergraph.errors import ParameterError
+from rendergraph.passes.line_art import LineArtPass
+from rendergraph.passes.outline import OutlinePass
 from rendergraph.render.gbuffer import render_gbuffer
-from rendergraph.render.line_art import LineArtPass, render_line_art
+from rendergraph.render.line_art import render_line_art
 from rendergraph.render.outline import (
-    OutlinePass,
     inverted_hull,
     perlin_noise,
     render_outline,
@@ -23,9 +24,9 @@ from rendergraph.render.outline import (
     thickness_factor,
 )
 from rendergraph.render.raster import rasterize
+from rendergraph.render.transforms import transform_points
 from rendergraph.scene import Camera, Material, MeshObject, Scene
 from rendergraph.scene.primitives import box, sphere
-from rendergraph.render.transforms import transform_points
 
 GRAPHS = Path(__file__).parent.parent / "graphs"
 

@@ -12,8 +12,8 @@ from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from rendergraph import Graph  # noqa: E402
-from rendergraph.render.tonemap import tonemap  # noqa: E402
 from rendergraph.render.raster import rasterize  # noqa: E402
+from rendergraph.render.tonemap import tonemap  # noqa: E402
 
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True)
 coord = st.floats(-1.5, 1.5, allow_nan=False, allow_infinity=False)

@@ -20,7 +20,12 @@ import trimesh
 
 from rendergraph.errors import ParameterError, RenderGraphError
 from rendergraph.render.raster import Fragments, interpolate, rasterize
-from rendergraph.render.transforms import look_at, orthographic, perspective, transform_points
+from rendergraph.render.transforms import (
+    look_at,
+    orthographic,
+    perspective,
+    transform_points,
+)
 
 # ----------------------------------------------------------------------------- helpers
 

@@ -17,7 +17,12 @@ import numpy as np
 import pytest
 
 from rendergraph.render.raster import kernels
-from rendergraph.render.raster.clip import NEAR_PLANE, clip_polygons, clip_triangles, guard_planes
+from rendergraph.render.raster.clip import (
+    NEAR_PLANE,
+    clip_polygons,
+    clip_triangles,
+    guard_planes,
+)
 from rendergraph.render.transforms import ndc_to_screen
 
 S = kernels.SUBPIXEL

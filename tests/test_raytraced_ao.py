@@ -5,15 +5,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_ssao import SQRT_HALF, crease_buffers, gbuf, groove_scene, plane_scene
 
 from rendergraph import Executor, Graph
-from rendergraph.render import raytrace
 from rendergraph.errors import ParameterError
+from rendergraph.render import raytrace
 from rendergraph.render.gbuffer import render_gbuffer
-from rendergraph.render.raytraced_ao import ao_rays, ao_rays_reference, hammersley, raytraced_ao
+from rendergraph.render.raytraced_ao import (
+    ao_rays,
+    ao_rays_reference,
+    hammersley,
+    raytraced_ao,
+)
 from rendergraph.scene import builtin_scene
 from rendergraph.scene.geometry import flatten
-from test_ssao import SQRT_HALF, crease_buffers, gbuf, groove_scene, plane_scene
 
 
 def random_soup(n_tri=300, seed=0):

@@ -4,15 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from rendergraph.compile import validate_params
-from rendergraph.errors import ParameterError, RenderGraphError
-from rendergraph.render.gbuffer import render_gbuffer
-from rendergraph.render.raytraced_shadow import RaytracedShadowPass, raytraced_visibility
-from rendergraph.render.raytrace import ray_triangle_reference
-from rendergraph.render.shadow_map import shadow_light
-from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
-from rendergraph.scene.primitives import plane
 from test_shadow import (
     box_on_plane,
     convex_hull,
@@ -23,6 +14,16 @@ from test_shadow import (
     inside_and_distance,
     world_positions,
 )
+
+from rendergraph.compile import validate_params
+from rendergraph.errors import ParameterError, RenderGraphError
+from rendergraph.passes.raytraced_shadow import RaytracedShadowPass
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.raytrace import ray_triangle_reference
+from rendergraph.render.raytraced_shadow import raytraced_visibility
+from rendergraph.render.shadow_map import shadow_light
+from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
+from rendergraph.scene.primitives import plane
 
 
 def traced(scene: Scene, g: dict, **kw) -> np.ndarray:

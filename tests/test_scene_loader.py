@@ -14,7 +14,14 @@ from PIL import Image
 
 from rendergraph.errors import SceneFileNotFoundError
 from rendergraph.scene import load_scene, scene_from_json
-from rendergraph.scene.placement import compose, rotation_x, rotation_xyz, rotation_y, rotation_z, translation
+from rendergraph.scene.placement import (
+    compose,
+    rotation_x,
+    rotation_xyz,
+    rotation_y,
+    rotation_z,
+    translation,
+)
 
 SCENES = Path(__file__).parent / "data" / "scenes"
 HEADER = {"format": "rendergraph.scene", "version": 1}

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rendergraph.render import transforms
 from rendergraph.errors import SceneError
+from rendergraph.render import transforms
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, SceneGeometry
 from rendergraph.scene.placement import compose, rotation_y, scaling
 from rendergraph.scene.primitives import box, sphere

@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from rendergraph.errors import SceneError
-from rendergraph.scene.primitives import box, cone, cylinder, disk, make_primitive, plane, sphere
+from rendergraph.scene.primitives import (
+    box,
+    cone,
+    cylinder,
+    disk,
+    make_primitive,
+    plane,
+    sphere,
+)
 
 CASES = {
     "plane": (plane(size=[4, 2], subdivisions=3), [[-2, 0, -1], [2, 0, 1]]),

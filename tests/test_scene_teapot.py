@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendergraph.render import transforms
 from rendergraph.errors import SceneError
+from rendergraph.render import transforms
 from rendergraph.scene import builtin_scene, load_scene, teapot_mesh
 from rendergraph.scene.teapot import DEFAULT_RESOLUTION
 

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from rendergraph.errors import SceneError
-from rendergraph.scene import MeshObject, MeshRepairWarning, load_scene, prepare_mesh, smooth_vertex_normals
+from rendergraph.scene import (
+    MeshObject,
+    MeshRepairWarning,
+    load_scene,
+    prepare_mesh,
+    smooth_vertex_normals,
+)
 from rendergraph.scene.validate import SceneWarning
 
 TEAPOT_OBJ = Path(__file__).parents[1].parent / "shared" / "data" / "meshes" / "teapot.obj"

@@ -13,13 +13,17 @@ import pytest
 
 from rendergraph import Executor, Graph
 from rendergraph.errors import RenderGraphError
-from rendergraph.render.gbuffer import render_gbuffer
-from rendergraph.render.shadow import PCF_SIZES, shadow_visibility, shadow_visibility_reference
 from rendergraph.passes.stack import stack_visibility
-from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
-from rendergraph.scene.primitives import box, plane
+from rendergraph.render.gbuffer import render_gbuffer
+from rendergraph.render.shadow import (
+    PCF_SIZES,
+    shadow_visibility,
+    shadow_visibility_reference,
+)
 from rendergraph.render.shadow_map import ShadowMap, render_shadow_map
 from rendergraph.render.transforms import look_at, orthographic
+from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
+from rendergraph.scene.primitives import box, plane
 
 # -- a box on a plane, seen from straight above, and its analytic shadow ----------------------
 

@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+from test_shadow import box_on_plane
 
 from rendergraph import Executor, Graph
 from rendergraph.cli.main import main
@@ -17,12 +18,16 @@ from rendergraph.dump import read_dump
 from rendergraph.errors import ParameterError, RenderGraphError
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.render.shadow import shadow_visibility
+from rendergraph.render.shadow_map import (
+    EDGE_TEXELS,
+    MAX_POINT_FOV_DEG,
+    ShadowMap,
+    render_shadow_map,
+)
+from rendergraph.render.transforms import transform_points
 from rendergraph.resources import known_resources
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
 from rendergraph.scene.primitives import box, plane
-from rendergraph.render.shadow_map import EDGE_TEXELS, MAX_POINT_FOV_DEG, ShadowMap, render_shadow_map
-from rendergraph.render.transforms import transform_points
-from test_shadow import box_on_plane
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
 

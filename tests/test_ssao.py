@@ -12,7 +12,13 @@ import pytest
 from rendergraph import Executor, Graph
 from rendergraph.errors import ParameterError
 from rendergraph.render.gbuffer import render_gbuffer
-from rendergraph.render.ssao import ssao, ssao_kernel, ssao_noise, ssao_reference, tbn_frame
+from rendergraph.render.ssao import (
+    ssao,
+    ssao_kernel,
+    ssao_noise,
+    ssao_reference,
+    tbn_frame,
+)
 from rendergraph.scene import Camera, Material, MeshObject, Scene, builtin_scene
 from rendergraph.scene.primitives import plane
 

@@ -10,8 +10,14 @@ import pytest
 
 from rendergraph import Executor, Graph, compile_graph
 from rendergraph.errors import ParameterError
+from rendergraph.passes.toon import ToonPass
 from rendergraph.render.gbuffer import render_gbuffer
-from rendergraph.render.toon import ToonPass, band_index, check_bands, shade_toon, shade_toon_reference
+from rendergraph.render.toon import (
+    band_index,
+    check_bands,
+    shade_toon,
+    shade_toon_reference,
+)
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, builtin_scene
 from rendergraph.scene.primitives import sphere
 

@@ -121,8 +121,9 @@ def test_ok_graph_compiles():
 
 
 def test_set_override_validated():
-    from rendergraph.compile import apply_overrides
     from toypasses import chain_graph
+
+    from rendergraph.compile import apply_overrides
 
     g = apply_overrides(chain_graph(1), ["add1.k=200"])
     with pytest.raises(ParameterError, match="must be <= 100"):

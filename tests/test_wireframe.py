@@ -10,9 +10,10 @@ import pytest
 
 from rendergraph import Executor, Graph, compile_graph
 from rendergraph.errors import ParameterError
-from rendergraph.render.lines import bresenham_reference, scene_topology
+from rendergraph.passes.wireframe import WireframePass
 from rendergraph.render.gbuffer import render_gbuffer
-from rendergraph.render.wireframe import WireframePass, render_wireframe
+from rendergraph.render.lines import bresenham_reference, scene_topology
+from rendergraph.render.wireframe import render_wireframe
 from rendergraph.scene import Camera, Material, MeshObject, Scene
 from rendergraph.scene.primitives import box
 

@@ -5,17 +5,15 @@ from __future__ import annotations
 import os
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TYPE_CHECKING
 
-from ..buffers import ResourceSpec
+from ..buffers import SCENE
 from ..errors import SceneError
 from ..passdef import Output, Pass, param
 from ..registry import register_pass
-from ..resources import register_resource
-from ..scene.model import Scene
 
-SCENE = register_resource(ResourceSpec("scene", Scene, doc="camera, lights, materials and meshes"))
-
+if TYPE_CHECKING:
+    from ..scene.model import Scene
 
 # Scenes already loaded in this process, by source: (stat signature of every file read, scene).
 # Re-running a graph keys its scene node on the scene's content; without this, every run

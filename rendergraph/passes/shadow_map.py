@@ -7,13 +7,15 @@ and the projection fits); this module is the pass that adapts it to the graph.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
+from ..buffers import SCENE, SHADOW_MAP
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
-from ..scene.model import Scene
-from ..render.shadow_map import SHADOW_MAP, render_shadow_map
-from .scene import SCENE
+from ..render.shadow_map import render_shadow_map
+
+if TYPE_CHECKING:
+    from ..scene.model import Scene
 
 
 @register_pass("shadow_map")
@@ -28,8 +30,6 @@ class ShadowMapPass(Pass):
     scene = Input(SCENE, doc="the geometry that casts shadows and the light")
     map = Output(SHADOW_MAP, doc="depth (R, R) float32, +inf where empty, with the light's view and projection")
 
-    source_modules = ("rendergraph.render.shadow_map", "rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels",
-                      "rendergraph.render.raster.clip", "rendergraph.render.raster.gather")
 
     @dataclass(frozen=True)
     class Params:

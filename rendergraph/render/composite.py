@@ -22,21 +22,17 @@ inputs clipped to [0, 1] (unclipped, two HDR values above 1 would *darken*).  ``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numba import njit, prange
+from typing import TYPE_CHECKING
 
-from ..buffers import COLOR, BufferSpec
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 MODES = ("over", "multiply", "screen", "mix")
 
 #: Any single-channel float coverage: ``mask``, ``lines``, ``ao``, ...
-COVERAGE = BufferSpec("float32", 1, "any", "any")
 
 _F32_MAX = float(np.finfo(np.float32).max)
 
@@ -127,27 +123,3 @@ def composite(a: np.ndarray | Sequence[float], b: np.ndarray, *, mask: np.ndarra
     _composite_kernel(fa, b, np.zeros((1, 1, 1), np.float32) if mask is None else mask, MODES.index(mode),
                       float(opacity), constant, mask is not None, out)
     return out
-
-
-@register_pass("composite")
-class CompositePass(Pass):
-    """Over, multiply, screen or masked mix of two colour images (straight alpha from a mask).
-
-    Cost: one fused pass over the pixels (numba, rows split across threads).
-    """
-
-    a = Input(COLOR, optional=True, default="the constant `a_color`", doc="foreground / blend colour")
-    b = Input(COLOR, doc="base image")
-    mask = Input(COVERAGE, optional=True, default="1 everywhere", doc="coverage of a, [0, 1] (mask, lines, ...)")
-    color = Output(COLOR, doc="composited linear colour")
-
-    @dataclass(frozen=True)
-    class Params:
-        mode: str = param("over", choices=MODES, doc="over: a over b; multiply; screen; mix: mask picks b over a")
-        opacity: float = param(1.0, range=(0.0, 1.0), doc="multiplies the mask (unitless)")
-        a_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
-                                                  doc="linear RGB used as a when a is not connected")
-
-    def run(self, a, b, mask) -> dict[str, Any]:
-        p = self.params
-        return {"color": composite(p.a_color if a is None else a, b, mask=mask, mode=p.mode, opacity=p.opacity)}

@@ -24,19 +24,15 @@ numpy over shifted copies of the buffer.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
-from numpy.typing import NDArray
 
-from ..buffers import DEPTH, NORMAL_VIEW
 from ..errors import ParameterError
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
-from ..scene.model import Scene
-from ..passes.scene import SCENE
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 MODES = ("central", "one_sided", "sobel")
 
@@ -263,26 +259,3 @@ def depth_to_normal(depth: NDArray, projection: NDArray, *, mode: str = "one_sid
     out = np.empty(pos.shape, dtype=np.float32)
     _normals_kernel(np.ascontiguousarray(pos), np.ascontiguousarray(covered), MODES.index(mode), out)
     return out
-
-
-@register_pass("depth_to_normal")
-class DepthToNormalPass(Pass):
-    """View-space normals from linear depth by neighbouring differences (the seed's normal map).
-
-    Cost: a few whole-buffer numpy passes (shifted copies), linear in pixels.
-    """
-
-    scene = Input(SCENE, doc="its camera's projection unprojects the pixels")
-    depth = Input(DEPTH, doc="linear view depth; +inf where empty")
-    normal = Output(NORMAL_VIEW, doc="view-space unit normal facing the eye; 0 where empty")
-
-    @dataclass(frozen=True)
-    class Params:
-        mode: str = param("one_sided", choices=MODES,
-                          doc="central | one_sided (keeps depth edges sharp) | sobel (3x3, smoother)")
-
-    def run(self, scene: Scene, depth) -> dict[str, Any]:
-        h, w = depth.shape[:2]
-        # The projection for this buffer's aspect: a depth rendered at another size is still right.
-        projection = scene.camera.with_resolution(w, h).projection_matrix()
-        return {"normal": depth_to_normal(depth, projection, mode=self.params.mode)}

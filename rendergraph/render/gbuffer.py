@@ -11,38 +11,24 @@ stylized pass downstream sees it.  A scene without textures takes none of that p
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
-from ..buffers import (
-    ALBEDO,
-    DEPTH,
-    MASK,
-    NORMAL_VIEW,
-    OBJECT_ID,
-    POSITION_VIEW,
-    SHININESS,
-    SPECULAR,
-    UV,
-    BufferSpec,
-)
-from ..passdef import Input, Output, Pass, param
-from .raster import rasterize
 from ..errors import SceneError, SceneFileNotFoundError
+from .raster import rasterize
 from .raster.gather import gather_per_face, interpolate_fast, shading_normals
-from ..registry import register_pass
-from ..scene.model import Material, Scene
 from .transforms import transform_points
-from ..passes.scene import SCENE
+
+if TYPE_CHECKING:
+    from ..scene.model import Material, Scene
+    from collections.abc import Iterable
 
 GBUFFER_PORTS = ("position", "normal", "depth", "albedo", "ambient", "specular", "shininess", "object_id",
                  "material_id", "mask", "uv")
 #: Outputs computed only when asked for by name (not part of the default set).
 OPTIONAL_PORTS = ("tangent",)
-TANGENT_VIEW = BufferSpec("float32", 4, "tangent", "view")
 
 
 def material_table(scene: Scene) -> dict[str, np.ndarray]:
@@ -244,38 +230,3 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     if "uv" in want:
         out["uv"] = interpolate_fast(geo.uv, faces, fid, bary)
     return out
-
-
-@register_pass("gbuffer")
-class GBufferPass(Pass):
-    """Deferred-shading geometry buffer: view-space position, normal and depth, materials, ids, uv.
-
-    Cost: one rasterization (numba) plus one gather per demanded output; only the outputs
-    the graph consumes are computed.
-    """
-
-    scene = Input(SCENE)
-    position = Output(POSITION_VIEW, doc="view-space position; 0 where empty")
-    normal = Output(NORMAL_VIEW, doc="view-space unit normal; 0 where empty")
-    depth = Output(DEPTH, doc="linear view depth (-z_view); +inf where empty")
-    albedo = Output(ALBEDO, doc="diffuse reflectance; 0 where empty")
-    ambient = Output(BufferSpec("float32", 3, "albedo"), doc="ambient reflectance (material ambient, else diffuse)")
-    specular = Output(SPECULAR, doc="specular reflectance; 0 where empty")
-    shininess = Output(SHININESS, doc="Phong exponent; 0 where empty")
-    object_id = Output(OBJECT_ID, doc="index into the scene's objects; -1 where empty")
-    material_id = Output(OBJECT_ID, doc="index into the scene's materials; -1 where empty")
-    mask = Output(MASK, doc="1 where a surface covers the pixel centre, else 0")
-    uv = Output(UV, doc="texture coordinates; 0 where empty")
-    tangent = Output(TANGENT_VIEW, doc="unit tangent xyz and handedness w (MikkTSpace); computed only when wired")
-
-    source_modules = ("rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels", "rendergraph.render.raster.clip",
-                      "rendergraph.render.raster.gather", "rendergraph.render.texture", "rendergraph.scene.tangents")
-
-    @dataclass(frozen=True)
-    class Params:
-        cull: str = param("back", choices=("none", "back", "front"), doc="which faces to discard")
-        two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
-
-    def run(self, scene: Scene) -> dict[str, np.ndarray]:
-        p = self.params
-        return render_gbuffer(scene, outputs=self.demanded, cull=p.cull, two_sided=p.two_sided)

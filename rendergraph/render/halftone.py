@@ -56,29 +56,31 @@ parallel numba kernel tested against it.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
 
 import numpy as np
 from numba import njit, prange
 
-from ..buffers import ALBEDO, AO, COLOR, MASK, NORMAL_VIEW, POSITION_VIEW
-from .lighting import DIRECTIONAL, LUMINANCE, MIN_LIGHT_DISTANCE, PackedLights, direct_terms_reference, pack_lights
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
-from ..scene.model import Light, Scene
-from ..passes.scene import SCENE
+from .lighting import (
+    DIRECTIONAL,
+    LUMINANCE,
+    MIN_LIGHT_DISTANCE,
+    PackedLights,
+    direct_terms_reference,
+    pack_lights,
+)
 from .toon import (
     DEFAULT_SHADES,
     DEFAULT_THRESHOLDS,
-    VISIBILITY_ANY,
-    _params_check,
     band_index,
     check_bands,
     check_sizes,
 )
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..scene.model import Light
+    from collections.abc import Sequence
 
 #: Entries of the darkness -> radius table (darkness ``k / (N - 1)``).  Linear interpolation
 #: between them moves a hard dot's area by at most ``1 / (4 (N - 1))`` = 6.1e-5 of a cell, at
@@ -393,50 +395,3 @@ def halftone(position, normal, albedo, lights, view, *, mask=None, ao=None, visi
                      bool(antialias), np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
                      visibility is not None, out)
     return out
-
-
-@register_pass("halftone")
-class HalftonePass(Pass):
-    """Halftone: ink dots on a rotated screen, sized so a cell's inked area is its darkness.
-
-    Cost: one fused pass over the pixels (numba, rows split across threads), linear in
-    pixels x lights; plus, once per (cell, angle, antialias) in a process, a ~10 ms
-    calibration of the radius table.
-    """
-
-    scene = Input(SCENE, doc="lights and camera")
-    position = Input(POSITION_VIEW)
-    normal = Input(NORMAL_VIEW)
-    albedo = Input(ALBEDO, doc="ink base colour")
-    mask = Input(MASK, optional=True, default="every pixel covered", doc="paper where 0")
-    ao = Input(AO, optional=True, default="1 (unoccluded)", doc="ambient occlusion, scales the ambient lighting")
-    visibility = Input(VISIBILITY_ANY, optional=True, default="1 (fully lit)",
-                       doc="channel k: visibility of the k-th shadow-casting light")
-    color = Output(COLOR, doc="linear colour: ink dots on paper")
-
-    source_modules = ("rendergraph.render.lighting", "rendergraph.render.toon")
-
-    @dataclass(frozen=True)
-    class Params:
-        cell: float = param(8.0, range=(1.0, 512.0), doc="screen cell side in pixels (one dot per cell)")
-        angle: float = param(45.0, range=(-360.0, 360.0), doc="screen angle in degrees, counter-clockwise")
-        antialias: bool = param(True, doc="ramp the dot edges over one pixel, radius compensated to keep the tone")
-        white: float = param(1.0, range=(0.0, None), open_range=True,
-                             doc="lighting value (luminance of irradiance) printed as bare paper")
-        thresholds: tuple[float, ...] = param(DEFAULT_THRESHOLDS, range=(0.0, 1.0),
-                                              doc="n-1 increasing band edges of the ink colour on the tone "
-                                                  "(unitless); an edge goes to the band above")
-        shades: tuple[float, ...] = param(DEFAULT_SHADES, range=(0.0, None),
-                                          doc="n ink values multiplying the albedo (unitless), dark to bright")
-        background: tuple[float, float, float] = param((1.0, 1.0, 1.0), range=(0.0, None),
-                                                       doc="paper colour, linear RGB, between dots and where mask is 0")
-
-        def __post_init__(self) -> None:
-            _params_check(self, "halftone")
-
-    def run(self, scene: Scene, position, normal, albedo, mask, ao, visibility) -> dict[str, Any]:
-        p = self.params
-        color = halftone(position, normal, albedo, scene.lights, scene.camera.view_matrix(), mask=mask, ao=ao,
-                         visibility=visibility, cell=p.cell, angle=p.angle, antialias=p.antialias,
-                         thresholds=p.thresholds, shades=p.shades, white=p.white, background=p.background)
-        return {"color": color}

@@ -18,12 +18,14 @@ each kernel keeps its few lines of per-light math beside it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import NamedTuple
+from typing import NamedTuple, TYPE_CHECKING
 
 import numpy as np
 
-from ..scene.model import Light
+
+if TYPE_CHECKING:
+    from ..scene.model import Light
+    from collections.abc import Sequence
 
 #: Light kinds in :attr:`PackedLights.kinds`, as every shading kernel sees them.
 DIRECTIONAL, POINT = 1, 2

@@ -8,19 +8,16 @@ thickness varied smoothly by Perlin noise like a free-hand stroke.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
-import numpy as np
 
-from ..buffers import COLOR, DEPTH
-from .lines import compose_lines
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
-from ..scene.model import Scene
 from .gbuffer import render_gbuffer
-from .outline import HullParams, hull_kwargs, render_outline
-from ..passes.scene import SCENE
+from .lines import compose_lines
+from .outline import render_outline
+
+if TYPE_CHECKING:
+    from ..scene.model import Scene
+    import numpy as np
 
 
 def render_line_art(scene: Scene, *, surface_depth: np.ndarray | None = None,
@@ -45,34 +42,3 @@ def render_line_art(scene: Scene, *, surface_depth: np.ndarray | None = None,
         surface_depth = render_gbuffer(scene, outputs=("depth",))["depth"]
     mask = render_outline(scene, surface_depth=surface_depth, **hull)["mask"]
     return compose_lines(mask, line_color, background)
-
-
-@register_pass("line_art")
-class LineArtPass(Pass):
-    """Line art: front faces in the background colour, the Perlin-varied inverted hull in the line colour.
-
-    Cost: the outline pass's (one hull rasterization), plus one depth-only G-buffer
-    rasterization when no ``depth`` is connected.
-    """
-
-    scene = Input(SCENE, doc="geometry and camera")
-    depth = Input(DEPTH, optional=True, default="rendered here (front faces)",
-                  doc="surface depth from a G-buffer of the same scene")
-    color = Output(COLOR, doc="lines over the background colour")
-
-    source_modules = ("rendergraph.render.outline", "rendergraph.render.gbuffer", "rendergraph.render.lines",
-                      "rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels", "rendergraph.render.raster.clip",
-                      "rendergraph.render.raster.gather")
-
-    @dataclass(frozen=True)
-    class Params(HullParams):
-        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
-                                                       doc="line colour, linear RGB")
-        background_color: tuple[float, float, float] = param((1.0, 1.0, 1.0), range=(0.0, None),
-                                                             doc="colour of the front faces and the background, "
-                                                                 "linear RGB")
-
-    def run(self, scene: Scene, depth) -> dict[str, Any]:
-        p = self.params
-        return {"color": render_line_art(scene, surface_depth=depth, line_color=p.line_color,
-                                         background=p.background_color, **hull_kwargs(p))}

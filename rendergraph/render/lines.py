@@ -35,17 +35,17 @@ pixels (the textbook loop is not symmetric where ``k d / n`` is exactly half-int
 from __future__ import annotations
 
 import weakref
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
-from numpy.typing import ArrayLike, NDArray
 
-from ..buffers import BufferSpec
 from ..errors import ParameterError
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
+
 #: Line coverage in [0, 1] (the ``lines`` semantic); the wireframe and outline masks.
-LINES = BufferSpec("float32", 1, "lines")
 
 GUARD_PX = 1 << 17
 """Half-width of the guard band, in pixels: projected endpoints are clipped to within

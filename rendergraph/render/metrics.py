@@ -15,10 +15,12 @@ Results are plain floats and dicts of floats and ints, ready for ``json.dumps``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["KINDS", "compare_buffers", "max_error", "mean_bias", "rmse", "valid_mask", "visibility_confusion"]
 

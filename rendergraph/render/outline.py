@@ -29,21 +29,20 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
-from numpy.typing import ArrayLike, NDArray
 
-from ..buffers import COLOR, DEPTH
 from ..errors import ParameterError
-from .lines import LINES, compose_lines, object_positions, scene_topology, to_clip
-from ..passdef import Input, Output, Pass, param
+from ..passdef import param
+from .lines import object_positions, scene_topology, to_clip
 from .raster import rasterize
 from .raster.gather import interpolate_fast
-from ..registry import register_pass
-from ..scene.model import Scene
-from ..passes.scene import SCENE
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
+    from ..scene.model import Scene
 
 UNITS = ("world", "pixels")
 
@@ -325,46 +324,3 @@ def hull_kwargs(p: HullParams) -> dict[str, Any]:
     """The :func:`render_outline` keyword arguments of a params instance."""
     return {"thickness": p.thickness, "units": p.units, "noise_amount": p.noise_amount,
             "noise_scale": p.noise_scale, "seed": p.seed}
-
-
-@register_pass("outline")
-class OutlinePass(Pass):
-    """Inverted-hull outlines: back faces pushed out along smoothed normals, Perlin-varied thickness.
-
-    Cost: the welding and noise once per scene and parameters (cached), one push per
-    vertex, one rasterization of the hull (back faces only) and one depth interpolation.
-    """
-
-    scene = Input(SCENE, doc="geometry and camera")
-    surface_depth = Input(DEPTH, optional=True, default="no surfaces: the whole hull shows",
-                          doc="surface depth (G-buffer); hull pixels show where nearer than it")
-    background = Input(COLOR, optional=True, default="background_color",
-                       doc="colour image the lines are drawn over (e.g. toon shading)")
-    mask = Output(LINES, doc="1 where the hull shows (after the depth test when depth is given)")
-    depth = Output(DEPTH, doc="linear view depth of the hull's back faces; +inf where empty")
-    color = Output(COLOR, doc="line colour where mask, else the background")
-
-    source_modules = ("rendergraph.render.lines", "rendergraph.render.raster.rasterize", "rendergraph.render.raster.kernels",
-                      "rendergraph.render.raster.clip", "rendergraph.render.raster.gather")
-
-    @dataclass(frozen=True)
-    class Params(HullParams):
-        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
-                                                       doc="outline colour, linear RGB")
-        background_color: tuple[float, float, float] = param(
-            (1.0, 1.0, 1.0), range=(0.0, None), doc="linear RGB behind the lines without a background input")
-
-    def run(self, scene: Scene, surface_depth, background) -> dict[str, Any]:
-        p = self.params
-        res = render_outline(scene, surface_depth=surface_depth, **hull_kwargs(p))
-        out: dict[str, Any] = {}
-        if "mask" in self.demanded:
-            out["mask"] = res["mask"][..., None].astype(np.float32)
-        if "depth" in self.demanded:
-            out["depth"] = res["depth"]
-        if "color" in self.demanded:
-            if background is not None and background.shape[:2] != res["mask"].shape:
-                raise ParameterError("background and camera resolutions differ", param="background")
-            out["color"] = compose_lines(res["mask"], p.line_color, p.background_color if background is None
-                                         else background)
-        return out

@@ -27,11 +27,13 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
-from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["ENGINES", "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
            "ray_triangle_reference"]

@@ -21,20 +21,16 @@ Rays are cast with :mod:`rendergraph.render.raytrace` (``engine="numba"``, a flo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
-from numpy.typing import NDArray
 
 from . import raytrace
-from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
-from ..scene.model import Scene
-from ..passes.scene import SCENE
 from .ssao import DEFAULT_RADIUS, covered_pixels
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 #: Ray start offset along the normal, as a fraction of the scene's bounding-box diagonal.
 RAY_EPSILON = 1e-4
@@ -199,39 +195,3 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
         visible[s:e] = samples - hit.reshape(e - s, samples).sum(axis=1)
     out[ii, jj, 0] = visible / samples
     return out
-
-
-@register_pass("raytraced_ao")
-class RaytracedAOPass(Pass):
-    """Ground-truth ambient occlusion: cosine-weighted rays of length ``radius`` per pixel.
-
-    Same inputs and output as ``ssao``; shares ``samples``, ``radius``, ``bias`` and ``seed``.
-    Cost: ``H * W * samples`` rays; about 2-3 Mrays/s with the numba BVH and 6-7 Mrays/s with
-    Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).
-    """
-
-    scene = Input(SCENE, doc="geometry to cast rays against, and the camera")
-    position = Input(POSITION_VIEW, doc="view-space positions")
-    normal = Input(NORMAL_VIEW, doc="view-space unit normals")
-    depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")
-    ao = Output(AO, doc="fraction of unoccluded rays, 1 = unoccluded; 1 on empty pixels")
-
-    source_modules = ("rendergraph.render.raytrace", "rendergraph.render.ssao")
-
-    @dataclass(frozen=True)
-    class Params:
-        samples: int = param(64, range=(1, MAX_SAMPLES), doc="rays per pixel; std error <= sqrt(ao(1-ao)/samples)")
-        radius: float = param(DEFAULT_RADIUS, range=(0.0, None), open_range=True,
-                              doc="ray length in scene units (= view units)")
-        bias: float = param(0.0, range=(0.0, None),
-                            doc="extra ray start offset along the normal, scene units (a scene-scaled epsilon "
-                                "is always added)")
-        seed: int = param(0, range=(0, None), doc="seed of the per-pixel sample rotation")
-        engine: str = param("numba", choices=raytrace.ENGINES,
-                            doc="numba BVH (float64, always there) or embree (pip install rendergraph[embree])")
-
-    def run(self, scene: Scene, position, normal, depth) -> dict[str, Any]:
-        p = self.params
-        return {"ao": raytraced_ao(position, normal, scene.camera.view_matrix(), scene.geometry(),
-                                   samples=p.samples, radius=p.radius, bias=p.bias, seed=p.seed, engine=p.engine,
-                                   depth=depth)}

@@ -14,19 +14,15 @@ needs the optional ``embreex`` package).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 
-from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, VISIBILITY
 from ..errors import ParameterError
-from ..passdef import Input, Output, Pass, param
 from .raytrace import ENGINES, cast_any_hit
-from ..registry import register_pass
-from ..scene.model import Scene
 from .shadow_map import shadow_light
-from ..passes.scene import SCENE
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..scene.model import Scene
 
 
 def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray, light: int = 0, *,
@@ -84,35 +80,3 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
     blocked = cast_any_hit(scene.geometry(), origins, to_light, dist, engine=engine)
     vis[idx[blocked]] = 0.0
     return vis.reshape(h, w, 1)
-
-
-@register_pass("raytraced_shadow")
-class RaytracedShadowPass(Pass):
-    """Ground-truth visibility of one light: a shadow ray per pixel (same output as ``shadow``).
-
-    Swapping ``shadow`` for it: rename the pass, drop the ``shadow_map`` input and the bias
-    and PCF parameters, and set ``light`` to the shadow map's ``light``.  Cost: one ray per
-    covered pixel facing the light (:func:`rendergraph.render.raytrace.cast_any_hit`: a BVH built
-    once per scene geometry, rays split across threads).
-    """
-
-    scene = Input(SCENE, doc="camera, lights and the occluding geometry")
-    position = Input(POSITION_VIEW)
-    normal = Input(NORMAL_VIEW)
-    mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
-    visibility = Output(VISIBILITY, doc="1 = lit, 0 = shadowed; 1 where empty")
-
-    source_modules = ("rendergraph.render.shadow_map", "rendergraph.render.raytrace")
-
-    @dataclass(frozen=True)
-    class Params:
-        light: int = param(0, range=(0, 255), doc="index among the scene's shadow-casting lights (phong's channel)")
-        offset: float = param(1e-4, range=(0.0, 0.1),
-                              doc="ray origin offset along the normal, as a fraction of the scene's bounding radius")
-        engine: str = param("numba", choices=ENGINES,
-                            doc="ray caster: numba (float64 BVH) or embree (float32, needs embreex)")
-
-    def run(self, scene: Scene, position, normal, mask) -> dict[str, Any]:
-        p = self.params
-        return {"visibility": raytraced_visibility(scene, position, normal, p.light, mask=mask, offset=p.offset,
-                                                   engine=p.engine)}

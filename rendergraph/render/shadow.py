@@ -24,18 +24,10 @@ the same arithmetic as whole-buffer numpy in float64, which the tests compare it
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 from numba import njit, prange
 
-from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, VISIBILITY
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
-from ..scene.model import Scene
-from .shadow_map import SHADOW_MAP, ShadowMap
-from ..passes.scene import SCENE
+from .shadow_map import ShadowMap
 
 #: Largest PCF kernel side, in texels (the directional fit pads the map for it).
 MAX_PCF = 9
@@ -261,39 +253,3 @@ def shadow_visibility_reference(position: np.ndarray, normal: np.ndarray, shadow
     vis = np.where(inside, vis, 1.0)
     vis = np.where(covered & ~facing, 0.0, vis)
     return vis[..., None].astype(np.float32)
-
-
-@register_pass("shadow")
-class ShadowPass(Pass):
-    """Shadow-map visibility of one light per G-buffer pixel (hard or PCF), biases in texels.
-
-    Swap it for ``raytraced_shadow`` (the ground truth, same output) by renaming the pass,
-    dropping the ``shadow_map`` input and these parameters, and giving ``raytraced_shadow`` the
-    ``light`` the map was made for.  Cost: one pass over the pixels (numba, rows split across
-    threads), ``pcf**2`` texel reads each.
-    """
-
-    scene = Input(SCENE, doc="the camera that made the G-buffer")
-    shadow_map = Input(SHADOW_MAP, doc="the light's depth map (shadow_map pass)")
-    position = Input(POSITION_VIEW)
-    normal = Input(NORMAL_VIEW)
-    mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
-    visibility = Output(VISIBILITY, doc="1 = lit, 0 = shadowed; 1 where empty or outside the light's frustum")
-
-    source_modules = ("rendergraph.render.shadow_map",)
-
-    @dataclass(frozen=True)
-    class Params:
-        bias: float = param(1.0, range=(0.0, 1000.0), doc="constant depth bias, in shadow-map texels")
-        slope_bias: float = param(1.0, range=(0.0, 1000.0), doc="depth bias per unit tan(theta), in texels")
-        normal_offset: float = param(0.0, range=(0.0, 1000.0),
-                                     doc="move receivers along their normal first, in texels")
-        pcf: int = param(3, choices=PCF_SIZES, doc="PCF kernel side in texels (1 = hard shadow)")
-        receiver_plane: bool = param(True, doc="compare texels with the receiver's tangent plane along their ray")
-
-    def run(self, scene: Scene, shadow_map: ShadowMap, position, normal, mask) -> dict[str, Any]:
-        p = self.params
-        vis = shadow_visibility(position, normal, shadow_map, scene.camera.view_matrix(), mask=mask, bias=p.bias,
-                                slope_bias=p.slope_bias, normal_offset=p.normal_offset, pcf=p.pcf,
-                                receiver_plane=p.receiver_plane)
-        return {"visibility": vis}

@@ -24,18 +24,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
-from numpy.typing import NDArray
 
-from ..buffers import ResourceSpec
 from ..errors import ParameterError
 from .raster import rasterize
-from ..resources import register_resource
-from ..scene.model import Light, Scene
 from .transforms import look_at, orthographic, perspective, transform_points
+
+if TYPE_CHECKING:
+    from ..scene.model import Light, Scene
+    from numpy.typing import NDArray
 
 #: Padding of a directional map's box on each side, in texels: the widest PCF kernel
 #: (:data:`rendergraph.render.shadow.MAX_PCF`) centred on a receiver at the very edge of the
@@ -152,10 +152,6 @@ class ShadowMap:
 
     def __repr__(self) -> str:
         return f"ShadowMap({self.kind}, light {self.light_index}, {self.resolution}x{self.resolution})"
-
-
-SHADOW_MAP = register_resource(ResourceSpec(
-    "shadow_map", ShadowMap, doc="light-space linear depth (R, R) and the light's view and projection"))
 
 
 def shadow_casters(scene: Scene) -> list[tuple[int, Light]]:

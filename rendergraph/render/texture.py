@@ -38,14 +38,16 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
-from numpy.typing import ArrayLike, NDArray
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "MISSING_TEXTURE_MODES",

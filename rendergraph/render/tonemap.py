@@ -2,15 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numba import njit, prange
 
-from ..buffers import COLOR, SRGB8
 from ..imageio import srgb_to_linear
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
 
 #: Code ``k + 1`` starts where ``255 * srgb(x) + 0.5`` reaches ``k + 1``: at the linear value
 #: whose sRGB encoding is ``(k + 0.5) / 255``.  Counting thresholds <= x therefore gives
@@ -55,22 +50,3 @@ def tonemap(color: np.ndarray, *, exposure: float = 0.0, operator: str = "clip")
     out = np.empty(color.shape, dtype=np.uint8)
     _encode(color, 2.0 ** float(exposure), operator == "reinhard", SRGB8_THRESHOLDS, out)
     return out
-
-
-@register_pass("tonemap")
-class TonemapPass(Pass):
-    """Exposure, optional Reinhard compression, and the exact sRGB transfer to 8 bits.
-
-    Cost: one parallel pass over the pixels (a bisection over 255 thresholds per channel).
-    """
-
-    color = Input(COLOR)
-    image = Output(SRGB8, doc="display-ready sRGB")
-
-    @dataclass(frozen=True)
-    class Params:
-        exposure: float = param(0.0, range=(-20.0, 20.0), doc="stops")
-        operator: str = param("clip", choices=("clip", "reinhard"), doc="highlight handling")
-
-    def run(self, color) -> dict[str, np.ndarray]:
-        return {"image": tonemap(color, exposure=self.params.exposure, operator=self.params.operator)}

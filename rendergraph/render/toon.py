@@ -22,20 +22,22 @@ parallel numba kernel tested against it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
 
-from ..buffers import ALBEDO, AO, COLOR, MASK, NORMAL_VIEW, POSITION_VIEW, BufferSpec
 from ..errors import ParameterError
-from .lighting import DIRECTIONAL, MIN_LIGHT_DISTANCE, direct_terms_reference, pack_lights
-from ..passdef import Input, Output, Pass, param
-from ..registry import register_pass
-from ..scene.model import Light, Scene
-from ..passes.scene import SCENE
+from .lighting import (
+    DIRECTIONAL,
+    MIN_LIGHT_DISTANCE,
+    direct_terms_reference,
+    pack_lights,
+)
+
+if TYPE_CHECKING:
+    from ..scene.model import Light
+    from collections.abc import Sequence
 
 #: Default band edges on ``max(N.L, 0) * visibility`` and the three band values (dark,
 #: light, bright).
@@ -230,7 +232,7 @@ def shade_toon(position, normal, albedo, lights, view, *, mask=None, ao=None, vi
     return out
 
 
-def _params_check(params: Any, pass_name: str) -> None:
+def check_band_params(params: Any, pass_name: str) -> None:
     """Cross-field check of ``thresholds``/``shades`` for a ``Params.__post_init__``."""
     why = check_bands(params.thresholds, params.shades)
     if why:
@@ -240,46 +242,3 @@ def _params_check(params: Any, pass_name: str) -> None:
 
 
 #: Per-light visibility with any number of channels (the ``phong`` pass's ``visibility`` input).
-VISIBILITY_ANY = BufferSpec("float32", None, "visibility")
-
-
-@register_pass("toon")
-class ToonPass(Pass):
-    """Cel shading: each light's ``N.L`` (times its visibility) quantized to flat bands.
-
-    Cost: one fused pass over the pixels (numba, rows split across threads), linear in
-    pixels x lights x bands.
-    """
-
-    scene = Input(SCENE, doc="lights and camera")
-    position = Input(POSITION_VIEW)
-    normal = Input(NORMAL_VIEW)
-    albedo = Input(ALBEDO, doc="base colour; also reflects the ambient light")
-    mask = Input(MASK, optional=True, default="every pixel covered", doc="background where 0")
-    ao = Input(AO, optional=True, default="1 (no AO term)", doc="ambient occlusion, banded like N.L")
-    visibility = Input(VISIBILITY_ANY, optional=True, default="1 (fully lit)",
-                       doc="channel k: visibility of the k-th shadow-casting light")
-    color = Output(COLOR, doc="linear radiance, flat bands")
-
-    source_modules = ("rendergraph.render.lighting",)
-
-    @dataclass(frozen=True)
-    class Params:
-        thresholds: tuple[float, ...] = param(DEFAULT_THRESHOLDS, range=(0.0, 1.0),
-                                              doc="n-1 increasing band edges on max(N.L,0)*visibility "
-                                                  "(unitless); a value on an edge goes to the band above")
-        shades: tuple[float, ...] = param(DEFAULT_SHADES, range=(0.0, None),
-                                          doc="n band values multiplying albedo*radiance (unitless), dark to bright")
-        quantize_ao: bool = param(True, doc="band the AO with the same table before it scales the ambient term")
-        background: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
-                                                       doc="linear RGB where mask is 0")
-
-        def __post_init__(self) -> None:
-            _params_check(self, "toon")
-
-    def run(self, scene: Scene, position, normal, albedo, mask, ao, visibility) -> dict[str, Any]:
-        p = self.params
-        color = shade_toon(position, normal, albedo, scene.lights, scene.camera.view_matrix(), mask=mask, ao=ao,
-                           visibility=visibility, thresholds=p.thresholds, shades=p.shades,
-                           quantize_ao=p.quantize_ao, background=p.background)
-        return {"color": color}

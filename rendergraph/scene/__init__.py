@@ -20,7 +20,12 @@ from rendergraph.scene.geometry import SceneGeometry
 from rendergraph.scene.loader import load_scene, load_scene_file, scene_from_json
 from rendergraph.scene.model import Camera, Light, Material, MeshObject, Scene
 from rendergraph.scene.teapot import teapot_mesh, teapot_scene
-from rendergraph.scene.validate import MeshRepairWarning, SceneWarning, prepare_mesh, smooth_vertex_normals
+from rendergraph.scene.validate import (
+    MeshRepairWarning,
+    SceneWarning,
+    prepare_mesh,
+    smooth_vertex_normals,
+)
 
 __all__ = [
     "BUILTIN_SCENES",

@@ -311,9 +311,9 @@ def load_gltf_scene(path: str | Path, *, display: str | None = None, width: int 
             (square without one).
         missing_textures: ``"error"`` or ``"flat"`` (see :class:`~rendergraph.render.texture.TexturePolicy`).
     """
+    from rendergraph.render.texture import TexturePolicy
     from rendergraph.scene.framing import default_lights, frame_bounds
     from rendergraph.scene.geometry import flatten
-    from rendergraph.render.texture import TexturePolicy
 
     shown = display or str(path)
     policy = TexturePolicy(missing_textures)

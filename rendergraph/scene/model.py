@@ -26,8 +26,9 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..render import transforms
 from rendergraph.errors import SceneError
+
+from ..render import transforms
 
 if TYPE_CHECKING:
     from rendergraph.scene.geometry import SceneGeometry

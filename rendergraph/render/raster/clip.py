@@ -21,7 +21,10 @@ else passes through untouched.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 NEAR_PLANE = np.array([0.0, 0.0, 1.0, 1.0])
 

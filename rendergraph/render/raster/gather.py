@@ -12,9 +12,14 @@ from __future__ import annotations
 import numba
 import numpy as np
 from numba import njit, prange
-from numpy.typing import ArrayLike, NDArray
 
-from .kernels import interpolate_attribute  # the rasterizer's own gather: one kernel serves both
+from .kernels import (
+    interpolate_attribute,  # the rasterizer's own gather: one kernel serves both
+)
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
 
 def interpolate_fast(attr: ArrayLike, faces: NDArray, face_id: NDArray, bary: NDArray, *,

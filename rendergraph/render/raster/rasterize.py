@@ -22,17 +22,19 @@ its origin top-left, y down, pixel centres at +0.5.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numba
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
 from ...errors import ParameterError
 from . import kernels
 from .clip import clip_triangles, guard_planes
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
+    from collections.abc import Callable
 
 MAX_SIZE = 1 << 16
 """Largest accepted image width or height, in pixels."""

@@ -1,0 +1,64 @@
+"""``gbuffer``: rasterize the scene once into per-pixel geometry and material buffers.
+
+The math lives in :mod:`rendergraph.render.gbuffer`; this module only declares the pass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+from ..buffers import (
+    ALBEDO,
+    DEPTH,
+    MASK,
+    NORMAL_VIEW,
+    OBJECT_ID,
+    POSITION_VIEW,
+    SCENE,
+    SHININESS,
+    SPECULAR,
+    TANGENT_VIEW,
+    UV,
+    BufferSpec,
+)
+from ..passdef import Input, Output, Pass, param
+from ..registry import register_pass
+from ..render.gbuffer import render_gbuffer
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..scene.model import Scene
+    import numpy as np
+
+
+@register_pass("gbuffer")
+class GBufferPass(Pass):
+    """Deferred-shading geometry buffer: view-space position, normal and depth, materials, ids, uv.
+
+    Cost: one rasterization (numba) plus one gather per demanded output; only the outputs
+    the graph consumes are computed.
+    """
+
+    scene = Input(SCENE)
+    position = Output(POSITION_VIEW, doc="view-space position; 0 where empty")
+    normal = Output(NORMAL_VIEW, doc="view-space unit normal; 0 where empty")
+    depth = Output(DEPTH, doc="linear view depth (-z_view); +inf where empty")
+    albedo = Output(ALBEDO, doc="diffuse reflectance; 0 where empty")
+    ambient = Output(BufferSpec("float32", 3, "albedo"), doc="ambient reflectance (material ambient, else diffuse)")
+    specular = Output(SPECULAR, doc="specular reflectance; 0 where empty")
+    shininess = Output(SHININESS, doc="Phong exponent; 0 where empty")
+    object_id = Output(OBJECT_ID, doc="index into the scene's objects; -1 where empty")
+    material_id = Output(OBJECT_ID, doc="index into the scene's materials; -1 where empty")
+    mask = Output(MASK, doc="1 where a surface covers the pixel centre, else 0")
+    uv = Output(UV, doc="texture coordinates; 0 where empty")
+    tangent = Output(TANGENT_VIEW, doc="unit tangent xyz and handedness w (MikkTSpace); computed only when wired")
+
+
+    @dataclass(frozen=True)
+    class Params:
+        cull: str = param("back", choices=("none", "back", "front"), doc="which faces to discard")
+        two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
+
+    def run(self, scene: Scene) -> dict[str, np.ndarray]:
+        p = self.params
+        return render_gbuffer(scene, outputs=self.demanded, cull=p.cull, two_sided=p.two_sided)

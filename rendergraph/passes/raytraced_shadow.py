@@ -1,0 +1,48 @@
+"""``raytraced_shadow``: ground-truth visibility of one light, one shadow ray per G-buffer pixel.
+
+The math lives in :mod:`rendergraph.render.raytraced_shadow`; this module only declares the pass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, TYPE_CHECKING
+
+from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, SCENE, VISIBILITY
+from ..passdef import Input, Output, Pass, param
+from ..registry import register_pass
+from ..render.raytrace import ENGINES
+from ..render.raytraced_shadow import raytraced_visibility
+
+if TYPE_CHECKING:
+    from ..scene.model import Scene
+
+
+@register_pass("raytraced_shadow")
+class RaytracedShadowPass(Pass):
+    """Ground-truth visibility of one light: a shadow ray per pixel (same output as ``shadow``).
+
+    Swapping ``shadow`` for it: rename the pass, drop the ``shadow_map`` input and the bias
+    and PCF parameters, and set ``light`` to the shadow map's ``light``.  Cost: one ray per
+    covered pixel facing the light (:func:`rendergraph.render.raytrace.cast_any_hit`: a BVH built
+    once per scene geometry, rays split across threads).
+    """
+
+    scene = Input(SCENE, doc="camera, lights and the occluding geometry")
+    position = Input(POSITION_VIEW)
+    normal = Input(NORMAL_VIEW)
+    mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
+    visibility = Output(VISIBILITY, doc="1 = lit, 0 = shadowed; 1 where empty")
+
+
+    @dataclass(frozen=True)
+    class Params:
+        light: int = param(0, range=(0, 255), doc="index among the scene's shadow-casting lights (phong's channel)")
+        offset: float = param(1e-4, range=(0.0, 0.1),
+                              doc="ray origin offset along the normal, as a fraction of the scene's bounding radius")
+        engine: str = param("numba", choices=ENGINES,
+                            doc="ray caster: numba (float64 BVH) or embree (float32, needs embreex)")
+
+    def run(self, scene: Scene, position, normal, mask) -> dict[str, Any]:
+        p = self.params
+        return {"visibility": raytraced_visibility(scene, position, normal, p.light, mask=mask, offset=p.offset,
+                                                   engine=p.engine)}

@@ -1,0 +1,39 @@
+"""``resolve``: filter a supersampled colour buffer down to the display resolution.
+
+The math lives in :mod:`rendergraph.render.resolve`; this module only declares the pass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+from ..buffers import COLOR
+from ..passdef import Input, Output, Pass, param
+from ..registry import register_pass
+from ..render.resolve import resolve
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+
+
+@register_pass("resolve")
+class ResolvePass(Pass):
+    """Anti-aliasing resolve: box or tent filter from a supersampled colour buffer.
+
+    Render with the scene node's ``supersample`` set to the same factor; shade at the high
+    resolution, then resolve. Passes that must stay crisp (halftone dots, hard lines) are
+    resolved after shading like everything else, so their edges are filtered once.
+    Cost: linear in input pixels (taps per axis: ``factor`` for box, ``2 * factor`` for tent).
+    """
+
+    color = Input(COLOR)
+    out = Output(COLOR, doc="resolved linear colour")
+
+    @dataclass(frozen=True)
+    class Params:
+        factor: int = param(2, choices=(1, 2, 4, 8, 16), doc="samples per pixel along each axis")
+        filter: str = param("box", choices=("box", "tent"), doc="reconstruction filter")
+
+    def run(self, color) -> dict[str, np.ndarray]:
+        return {"out": resolve(color, self.params.factor, self.params.filter)}
