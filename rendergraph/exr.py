@@ -21,14 +21,25 @@ Conventions written into every file (other EXR tools just see extra attributes):
 * Channel order.  EXR sorts channels by name, so the order the caller gave is stored as a
   string-vector attribute :data:`ORDER_ATTRIBUTE`; :func:`read_exr` restores it.  Files
   written by other tools come back in the file's (alphabetical) order.
-* Custom header attributes.  Every user key ``k`` is stored as ``rendergraph:k`` (see
-  :data:`HEADER_PREFIX`), so no user key can clash with a standard attribute such as
-  ``compression``, ``comment`` or ``owner``.  Values may be ``str`` (exact), ``int``
+* Custom header attributes.  Every user key ``k`` is stored as ``rendergraph/k`` (see
+  :data:`HEADER_PREFIX`; the slash is the namespace separator other renderers use too:
+  ``arnold/...``, ``cryptomatte/...``), so no user key can clash with a standard attribute
+  such as ``compression``, ``comment`` or ``owner``.  Values may be ``str`` (exact), ``int``
   (stored as EXR ``int``: must fit in int32) or ``float`` (stored as EXR ``float``: the
   binding has no way to write a ``double``, so the value read back is rounded to
   float32).  ``bool`` is refused: it would come back as an ``int``.  The full stored
-  name must be at most 255 bytes of UTF-8.  Internal attributes live under
-  ``rendergraph.`` (a dot, not a colon) and are never reported as user header.
+  name must be at most 255 bytes of UTF-8.  The two internal attributes
+  (:data:`ORDER_ATTRIBUTE`, :data:`INT32_ATTRIBUTE`) share the prefix; their names are
+  reserved and never reported as user header.  Files written before the prefix was unified
+  (user keys under ``rendergraph:``, internal ones under ``rendergraph.``) still read.
+* Standard attributes (``attributes=``): unprefixed, for what other tools understand:
+  ``worldToCamera`` / ``worldToNDC`` (a ``(4, 4)`` matrix, stored as ``M44f``),
+  ``screenWindowWidth`` (float), ``screenWindowCenter`` (a 2-vector, ``V2f``),
+  ``cryptomatte/<key>/name`` (str) ...
+* Multi-part files (:func:`write_exr_parts`, :func:`read_exr_parts`): each part is one
+  :class:`ExrPart` / :class:`ExrImage` with its own name, channels, size and header.
+  OpenEXR requires parts to share their display window, so every part's display window is
+  the first part's size; a part of another size keeps its own data window.
 
 Quirks of the OpenEXR 3.5 Python binding (``OpenEXR.File``) that this module works around:
 
@@ -43,6 +54,9 @@ Quirks of the OpenEXR 3.5 Python binding (``OpenEXR.File``) that this module wor
   bytes are silently dropped.  We check all three before writing.
 * ``File(header, channels)`` replaces the arrays in the ``channels`` dict it is given by
   ``Channel`` objects, and adds ``dataWindow`` to ``header``; we pass throw-away dicts.
+* Parts of a multi-part file must agree on ``displayWindow``; the binding otherwise sets
+  each part's display window to its data window and the library refuses to read the file
+  ("Conflicting attributes found for header").  We set it explicitly.
 * A file whose pixel data is truncated or corrupt does not raise: the constructor prints
   ``Warning: Exception raised reading pixel data ...`` to ``sys.stdout`` and returns a
   file with zero parts, and the C core prints its own diagnosis on file descriptor 2.  We
@@ -63,9 +77,9 @@ import sys
 import tempfile
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Union
+from typing import IO, Any, Union
 
 import numpy as np
 import OpenEXR
@@ -81,20 +95,31 @@ __all__ = [
     "ORDER_ATTRIBUTE",
     "ExrFileNotFoundError",
     "ExrImage",
+    "ExrPart",
     "HeaderValue",
     "read_exr",
+    "read_exr_parts",
     "write_exr",
+    "write_exr_parts",
 ]
 
 HeaderValue = Union[str, int, float]
 
 #: User header key ``k`` is stored as attribute ``HEADER_PREFIX + k``.
-HEADER_PREFIX = "rendergraph:"
+HEADER_PREFIX = "rendergraph/"
 #: String-vector attribute: the channel names in the order the writer gave them.
-ORDER_ATTRIBUTE = "rendergraph.channelOrder"
+ORDER_ATTRIBUTE = HEADER_PREFIX + "channelOrder"
 #: String-vector attribute: channels whose UINT bits are to be read back as int32.
-INT32_ATTRIBUTE = "rendergraph.int32Channels"
+INT32_ATTRIBUTE = HEADER_PREFIX + "int32Channels"
+_RESERVED_KEYS = frozenset({ORDER_ATTRIBUTE[len(HEADER_PREFIX):], INT32_ATTRIBUTE[len(HEADER_PREFIX):]})
+# Files written before the prefix was unified: user keys and internal attributes.
+_LEGACY_HEADER_PREFIX = "rendergraph:"
+_LEGACY_ORDER_ATTRIBUTE = "rendergraph.channelOrder"
+_LEGACY_INT32_ATTRIBUTE = "rendergraph.int32Channels"
 MAX_ATTRIBUTE_NAME_BYTES = 255  # longer names are silently dropped by the library
+#: Attributes the library manages per part; ``attributes=`` may not set them.
+_STRUCTURAL = frozenset({"channels", "compression", "dataWindow", "displayWindow", "lineOrder", "type", "name",
+                         "tiles", "version", "chunkCount", "pixelAspectRatio"})
 
 _INT32 = np.iinfo(np.int32)
 _UINT32 = np.iinfo(np.uint32)
@@ -135,12 +160,29 @@ class ExrImage:
             ``str``, ``int`` or ``float`` (or whatever another tool stored under the prefix).
         shape: ``(H, W)``.
         dtypes: name -> dtype of ``channels[name]``, in the same order.
+        attributes: every other attribute except the structural ones (channels,
+            compression, windows, ...), as the binding returns them: ``worldToCamera`` is a
+            ``(4, 4) float32`` array, ``screenWindowWidth`` a ``float``, strings ``str``.
+        name: the part's name (``""`` for a single-part file without one).
     """
 
     channels: dict[str, np.ndarray]
     header: dict[str, HeaderValue]
     shape: tuple[int, int]
     dtypes: dict[str, np.dtype]
+    attributes: dict[str, Any] = field(default_factory=dict)
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class ExrPart:
+    """One part to write with :func:`write_exr_parts` (arguments as for :func:`write_exr`)."""
+
+    name: str
+    channels: Mapping[str, np.ndarray]
+    header: Mapping[str, HeaderValue] = field(default_factory=dict)
+    attributes: Mapping[str, Any] = field(default_factory=dict)
+    half: Iterable[str] = ()
 
 
 def write_exr(
@@ -148,6 +190,7 @@ def write_exr(
     channels: Mapping[str, np.ndarray],
     *,
     header: Mapping[str, HeaderValue] | None = None,
+    attributes: Mapping[str, Any] | None = None,
     half: Iterable[str] = (),
     compression: str = "zip",
 ) -> None:
@@ -160,6 +203,10 @@ def write_exr(
             any non-empty strings without NUL (``normal.X``, ``gbuffer.albedo.R``); their
             order is kept.  See the module docstring for how each dtype is stored.
         header: custom attributes, stored under :data:`HEADER_PREFIX`.
+        attributes: standard (unprefixed) attributes: ``str``, ``int``, ``float``, a
+            ``(4, 4)`` matrix (``M44f``) or a 2-vector (``V2f``).  Names the library manages
+            (``channels``, ``compression``, the windows ...) and names under
+            :data:`HEADER_PREFIX` are refused.
         half: names of float channels to store as half (float16); a single ``str`` is one name.
         compression: a key of :data:`COMPRESSIONS`; the default ``"zip"`` is lossless.
 
@@ -167,22 +214,56 @@ def write_exr(
         ExrError: bad channel names, shapes, dtypes or header values (nothing is
             written), or the library failed to write (no file is left behind).
     """
+    write_exr_parts(path, [ExrPart("", channels, header or {}, attributes or {}, half)], compression=compression)
+
+
+def write_exr_parts(path: str | os.PathLike[str], parts: Iterable[ExrPart], *, compression: str = "zip") -> None:
+    """Write ``parts`` to ``path``: one part as a single-part file, several as a multi-part
+    file (each part needs a unique non-empty name then).  Atomic, as :func:`write_exr`.
+
+    Every part's display window is the first part's size (OpenEXR requires parts to share
+    it); each part's data window is its own size.
+    """
     where = os.fspath(path)
-    arrays, int32_names = _encode_channels(channels, {half} if isinstance(half, str) else set(half), where)
-    attrs = _encode_header(header or {}, where)
+    parts = list(parts)
+    if not parts:
+        raise ExrError("no parts to write", file=where, hint="pass at least one ExrPart")
     if compression not in COMPRESSIONS:
         raise ExrError(f"unknown EXR compression {compression!r}", file=where,
                        hint=f"use one of {', '.join(sorted(COMPRESSIONS))}")
-    attrs["compression"] = COMPRESSIONS[compression]
-    attrs["type"] = OpenEXR.scanlineimage
-    attrs[ORDER_ATTRIBUTE] = list(arrays)
-    if int32_names:
-        attrs[INT32_ATTRIBUTE] = int32_names
+    if len(parts) > 1:
+        names = [p.name for p in parts]
+        if any(not isinstance(n, str) or not n for n in names) or len(set(names)) != len(names):
+            raise ExrError(f"the parts of a multi-part file need unique non-empty names, got {names}", file=where)
+    encoded = []
+    display = None
+    for part in parts:
+        half = part.half
+        arrays, int32_names = _encode_channels(part.channels, {half} if isinstance(half, str) else set(half), where)
+        attrs = _encode_attributes(part.attributes, where)
+        attrs.update(_encode_header(part.header, where))
+        attrs["compression"] = COMPRESSIONS[compression]
+        attrs["type"] = OpenEXR.scanlineimage
+        attrs[ORDER_ATTRIBUTE] = list(arrays)
+        if int32_names:
+            attrs[INT32_ATTRIBUTE] = int32_names
+        h, w = next(iter(arrays.values())).shape
+        if display is None:
+            display = (np.array([0, 0], np.int32), np.array([w - 1, h - 1], np.int32))
+        attrs["displayWindow"] = (display[0].copy(), display[1].copy())
+        encoded.append((part.name, attrs, arrays))
 
     with atomic_path(where) as tmp:
         with _native_output() as said:
             try:
-                OpenEXR.File(attrs, dict(arrays)).write(str(tmp))
+                if len(encoded) == 1:
+                    name, attrs, arrays = encoded[0]
+                    if name:
+                        attrs["name"] = name
+                    OpenEXR.File(attrs, dict(arrays)).write(str(tmp))
+                else:
+                    OpenEXR.File([OpenEXR.Part(attrs, dict(arrays), name) for name, attrs, arrays in encoded]
+                                 ).write(str(tmp))
             except Exception as exc:
                 raise ExrError(f"could not write the EXR file: {exc}{_quote(said())}", file=where,
                                hint="check the disk space and permissions of the directory") from exc
@@ -197,47 +278,74 @@ def read_exr(path: str | os.PathLike[str]) -> ExrImage:
     Raises:
         ExrFileNotFoundError: ``path`` does not exist.
         ExrError: ``path`` is not an EXR file, is truncated or corrupt, has several parts
-            or deep data, or its channels are not all ``(H, W)`` (subsampled channels).
+            (read those with :func:`read_exr_parts`) or deep data, or its channels are not all
+            ``(H, W)`` (subsampled channels).
+    """
+    parts = read_exr_parts(path)
+    if len(parts) > 1:
+        raise ExrError(f"the file has {len(parts)} parts; only single-part EXR files are supported here",
+                       file=os.fspath(path),
+                       hint="read it with rendergraph.exr.read_exr_parts, or pick a node with the exr "
+                            "pass's 'node' parameter")
+    return parts[0]
+
+
+def read_exr_parts(path: str | os.PathLike[str]) -> list[ExrImage]:
+    """Read every part of a flat EXR file (one for a single-part file), in file order.
+
+    Raises:
+        As :func:`read_exr`, except that several parts are fine.
     """
     where = os.fspath(path)
     _check_is_exr(Path(where), where)
+    raw = []
     with _native_output() as said:
         try:
             with OpenEXR.File(where, separate_channels=True) as exr_file:
-                n_parts = len(exr_file.parts)
-                if n_parts == 0:
+                if len(exr_file.parts) == 0:
                     raise _Truncated()
-                attrs = dict(exr_file.header())  # the live dict is emptied on __exit__
-                found = {name: ch.pixels for name, ch in exr_file.channels().items()}
-                sampling = {name: (ch.xSampling, ch.ySampling) for name, ch in exr_file.channels().items()}
+                for part in exr_file.parts:
+                    attrs = dict(part.header)  # the live dict is emptied on __exit__
+                    found = {name: ch.pixels for name, ch in part.channels.items()}
+                    sampling = {name: (ch.xSampling, ch.ySampling) for name, ch in part.channels.items()}
+                    raw.append((attrs, found, sampling))
         except _Truncated:
             raise ExrError(f"the pixel data cannot be read (truncated or corrupt file){_quote(said())}",
                            file=where, hint="write the file again") from None
         except Exception as exc:
             raise ExrError(f"the header cannot be read (truncated or corrupt file): {exc}{_quote(said())}",
                            file=where, hint="write the file again") from exc
+    return [_decode_part(attrs, found, sampling, where) for attrs, found, sampling in raw]
 
-    if n_parts > 1:
-        raise ExrError(f"the file has {n_parts} parts; only single-part EXR files are supported", file=where,
-                       hint="split it into single-part files (e.g. with exrmultipart -separate)")
+
+def _decode_part(attrs: dict[str, Any], found: dict[str, np.ndarray], sampling: dict[str, tuple[int, int]],
+                 where: str) -> ExrImage:
     if str(attrs.get("type", "")).endswith(("deepscanline", "deeptile")):
         raise ExrError("the file holds deep data; only flat images are supported", file=where)
     shape = _data_window_shape(attrs)
     for name, pixels in found.items():
-        if pixels.shape != shape or sampling[name] != (1, 1):
+        if pixels is None or pixels.shape != shape or sampling[name] != (1, 1):
+            got = "no pixels" if pixels is None else "x".join(map(str, pixels.shape))
             raise ExrError(
-                f"channel '{name}' is {'x'.join(map(str, pixels.shape))} (sampling {sampling[name][0]}x"
+                f"channel '{name}' is {got} (sampling {sampling[name][0]}x"
                 f"{sampling[name][1]}) but the image is {shape[0]}x{shape[1]}; all channels must be full size",
                 file=where, hint="write the file without subsampled channels")
 
-    for name in _string_list(attrs.get(INT32_ATTRIBUTE)):
+    int32 = _string_list(attrs.get(INT32_ATTRIBUTE)) or _string_list(attrs.get(_LEGACY_INT32_ATTRIBUTE))
+    for name in int32:
         if name in found and found[name].dtype == np.uint32:
             found[name] = found[name].view(np.int32)
-    written = [n for n in _string_list(attrs.get(ORDER_ATTRIBUTE)) if n in found]
+    order = _string_list(attrs.get(ORDER_ATTRIBUTE)) or _string_list(attrs.get(_LEGACY_ORDER_ATTRIBUTE))
+    written = [n for n in order if n in found]
     ordered = {n: found[n] for n in dict.fromkeys(written + list(found))}
-    custom = {k[len(HEADER_PREFIX):]: v for k, v in attrs.items() if k.startswith(HEADER_PREFIX)}
-    return ExrImage(channels=ordered, header=custom, shape=shape,
-                    dtypes={n: a.dtype for n, a in ordered.items()})
+    internal = {ORDER_ATTRIBUTE, INT32_ATTRIBUTE, _LEGACY_ORDER_ATTRIBUTE, _LEGACY_INT32_ATTRIBUTE}
+    custom: dict[str, Any] = {}
+    for prefix in (_LEGACY_HEADER_PREFIX, HEADER_PREFIX):  # the current prefix wins
+        custom.update({k[len(prefix):]: v for k, v in attrs.items() if k.startswith(prefix) and k not in internal})
+    other = {k: v for k, v in attrs.items()
+             if k not in _STRUCTURAL and k not in internal and not k.startswith((HEADER_PREFIX, _LEGACY_HEADER_PREFIX))}
+    return ExrImage(channels=ordered, header=custom, shape=shape, dtypes={n: a.dtype for n, a in ordered.items()},
+                    attributes=other, name=str(attrs.get("name", "")))
 
 
 # -- writing helpers ----------------------------------------------------------------------------
@@ -308,6 +416,9 @@ def _encode_header(header: Mapping[str, HeaderValue], where: str) -> dict[str, o
     for key, value in header.items():
         if not isinstance(key, str) or not key or "\0" in key:
             raise ExrError(f"header key {key!r} is not a non-empty string without NUL", file=where)
+        if key in _RESERVED_KEYS:
+            raise ExrError(f"header key '{key}' is reserved for rendergraph's own bookkeeping", file=where,
+                           hint="use another key")
         stored = HEADER_PREFIX + key
         if len(stored.encode("utf-8")) > MAX_ATTRIBUTE_NAME_BYTES:
             raise ExrError(f"header key {key[:40]!r}... is too long: EXR attribute names are at most "
@@ -330,6 +441,38 @@ def _encode_header(header: Mapping[str, HeaderValue], where: str) -> dict[str, o
         else:
             raise ExrError(f"header value for '{key}' is a {type(value).__name__}; use str, int or float",
                            file=where, hint="encode other values as a string, e.g. with json.dumps")
+    return out
+
+
+def _encode_attributes(attributes: Mapping[str, Any], where: str) -> dict[str, object]:
+    """Check standard (unprefixed) attributes and convert them to what the binding writes."""
+    out: dict[str, object] = {}
+    for key, value in attributes.items():
+        if not isinstance(key, str) or not key or "\0" in key:
+            raise ExrError(f"attribute name {key!r} is not a non-empty string without NUL", file=where)
+        if key in _STRUCTURAL or key.startswith((HEADER_PREFIX, _LEGACY_HEADER_PREFIX)):
+            raise ExrError(f"attribute '{key}' cannot be set directly", file=where,
+                           hint="pass custom keys with header=, and let the writer manage the structure")
+        if len(key.encode("utf-8")) > MAX_ATTRIBUTE_NAME_BYTES:
+            raise ExrError(f"attribute name {key[:40]!r}... is longer than {MAX_ATTRIBUTE_NAME_BYTES} bytes",
+                           file=where)
+        if isinstance(value, (bool, np.bool_)):
+            raise ExrError(f"attribute '{key}' is a bool, which EXR would store as an int", file=where)
+        if isinstance(value, str):
+            out[key] = value
+        elif isinstance(value, (int, np.integer)) and _INT32.min <= int(value) <= _INT32.max:
+            out[key] = int(value)
+        elif isinstance(value, (float, np.floating)) and not abs(float(value)) > _FLOAT32_MAX:
+            out[key] = float(value)
+        else:
+            a = np.asarray(value) if isinstance(value, (list, tuple, np.ndarray)) else None
+            if a is not None and a.shape in ((4, 4), (2,)) and a.dtype.kind in "fiu" and np.isfinite(a).all() \
+                    and np.abs(a).max(initial=0.0) <= _FLOAT32_MAX:
+                out[key] = np.ascontiguousarray(a, dtype=np.float32)
+            else:
+                raise ExrError(f"attribute '{key}' cannot be stored: {type(value).__name__} "
+                               f"{getattr(a, 'shape', '')}".rstrip(), file=where,
+                               hint="use str, a 32-bit int or float, a finite (4, 4) matrix or a 2-vector")
     return out
 
 

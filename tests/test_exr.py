@@ -179,7 +179,7 @@ def test_file_is_a_plain_exr_for_other_tools(tmp_path):
     assert types == {"depth.Z": OpenEXR.FLOAT, "mask.Y": OpenEXR.HALF, "id": OpenEXR.UINT}
     attrs = raw.header()
     assert attrs["compression"] == OpenEXR.PIZ_COMPRESSION
-    assert attrs["rendergraph:camera"] == "persp"
+    assert attrs["rendergraph/camera"] == "persp"
     assert attrs[exr.ORDER_ATTRIBUTE] == ["depth.Z", "mask.Y", "id"]
 
 
@@ -386,12 +386,80 @@ def test_subsampled_channel_is_refused(tmp_path):
     assert str(path) in str(info.value)
 
 
-def test_multi_part_file_is_refused(tmp_path):
+def test_multi_part_file_is_refused_by_read_exr(tmp_path):
     path = tmp_path / "multi.exr"
     parts = [OpenEXR.Part({}, {"Z": np.zeros((2, 2), np.float32)}, name) for name in ("left", "right")]
     OpenEXR.File(parts).write(str(path))
-    with pytest.raises(ExrError, match="2 parts"):
+    with pytest.raises(ExrError, match="2 parts.*read_exr_parts"):
         read_exr(path)
+
+
+def test_multi_part_round_trip_with_different_sizes(tmp_path):
+    # Rule: each part keeps its name, size, channels, header and attributes; the display
+    # window is shared (OpenEXR requires it), the data window is each part's own.
+    path = tmp_path / "multi.exr"
+    a = np.arange(6, dtype=np.float32).reshape(2, 3)
+    b = np.full((4, 4), 0.5, np.float32)
+    exr.write_exr_parts(path, [exr.ExrPart("main", {"x.Y": a}, {"node": "x"}, {"screenWindowWidth": 2.0}),
+                               exr.ExrPart("big", {"y.Y": b}, {"node": "y"}, half=["y.Y"])])
+    main, big = exr.read_exr_parts(path)
+    assert (main.name, main.shape, main.header, big.name, big.shape, big.header) == (
+        "main", (2, 3), {"node": "x"}, "big", (4, 4), {"node": "y"})
+    np.testing.assert_array_equal(main.channels["x.Y"], a)
+    assert big.dtypes["y.Y"] == np.float16 and main.attributes["screenWindowWidth"] == 2.0
+    with OpenEXR.File(str(path)) as raw:
+        windows = [(tuple(p.header["displayWindow"][1]), tuple(p.header["dataWindow"][1])) for p in raw.parts]
+    assert windows == [((2, 1), (2, 1)), ((2, 1), (3, 3))]
+
+
+def test_multi_part_needs_unique_names(tmp_path):
+    with pytest.raises(ExrError, match="unique non-empty names"):
+        exr.write_exr_parts(tmp_path / "m.exr", [exr.ExrPart("a", {"v": np.zeros((1, 1))}),
+                                                 exr.ExrPart("a", {"w": np.zeros((1, 1))})])
+    assert _files_in(tmp_path) == []
+
+
+def test_standard_attributes_are_stored_unprefixed_with_their_exr_types(tmp_path):
+    # Rule: a (4, 4) matrix is an M44f, a 2-vector a V2f, floats and strings as themselves.
+    m = np.arange(16, dtype=np.float64).reshape(4, 4) / 7.0
+    img = _round_trip(tmp_path, {"v": np.zeros((1, 1))},
+                      attributes={"worldToCamera": m, "screenWindowCenter": (0.25, -0.5),
+                                  "screenWindowWidth": 1.5, "cryptomatte/abc1234/name": "CryptoObject"})
+    np.testing.assert_array_equal(img.attributes["worldToCamera"], m.astype(np.float32))
+    np.testing.assert_array_equal(img.attributes["screenWindowCenter"], [0.25, -0.5])
+    assert img.attributes["screenWindowWidth"] == 1.5
+    assert img.attributes["cryptomatte/abc1234/name"] == "CryptoObject" and img.header == {}
+
+
+@pytest.mark.parametrize(("attributes", "fragment"), [
+    ({"compression": "zip"}, "cannot be set directly"),
+    ({"rendergraph/x": "y"}, "cannot be set directly"),
+    ({"m": np.full((4, 4), np.nan)}, "cannot be stored"),
+    ({"m": np.zeros((3, 3))}, "cannot be stored"),
+    ({"b": True}, "is a bool"),
+])
+def test_bad_standard_attributes_are_refused(tmp_path, attributes, fragment):
+    with pytest.raises(ExrError, match=fragment):
+        write_exr(tmp_path / "bad.exr", {"v": np.zeros((1, 1))}, attributes=attributes)
+    assert _files_in(tmp_path) == []
+
+
+def test_reserved_header_keys_are_refused(tmp_path):
+    with pytest.raises(ExrError, match="reserved"):
+        write_exr(tmp_path / "bad.exr", {"v": np.zeros((1, 1))}, header={"channelOrder": "x"})
+
+
+def test_files_with_the_legacy_prefixes_still_read(tmp_path):
+    # Rule: dumps written before the prefix was unified ("rendergraph:" user keys,
+    # "rendergraph." internal attributes) read back with their header, order and int32 ids.
+    path = tmp_path / "old.exr"
+    ids = np.array([[-1, 3]], np.int32)
+    OpenEXR.File({"rendergraph:node": "gb", "rendergraph.channelOrder": ["z", "id"],
+                  "rendergraph.int32Channels": ["id"]},
+                 {"id": ids.view(np.uint32), "z": np.zeros((1, 2), np.float32)}).write(str(path))
+    img = read_exr(path)
+    assert img.header == {"node": "gb"} and list(img.channels) == ["z", "id"]
+    np.testing.assert_array_equal(img.channels["id"], ids)
 
 
 def test_library_output_of_a_successful_call_is_passed_through(capfd):
