@@ -275,3 +275,5 @@ COVERAGE = BufferSpec("float32", 1, "any", "any")
 SCENE = ResourceSpec("scene", "rendergraph.scene.model:Scene", doc="camera, lights, materials and meshes")
 SHADOW_MAP = ResourceSpec("shadow_map", "rendergraph.render.shadow_map:ShadowMap",
                           doc="light-space linear depth (R, R) and the light's view and projection")
+CRYPTOMATTE = ResourceSpec("cryptomatte", "rendergraph.render.cryptomatte:Cryptomatte",
+                           doc="ranked (id, coverage) pairs of object or material names (Cryptomatte)")

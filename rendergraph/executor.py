@@ -31,6 +31,7 @@ import numpy as np
 from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
+from .dump import make_dump
 from .errors import PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
 
@@ -143,6 +144,8 @@ class Executor:
         scene: str | None = None,
         dump_dir: str | Path | None = None,
         dump_nodes: Iterable[str] | None = None,
+        dump_file: str | Path | None = None,
+        dump_precision: str = "auto",
         progress: ProgressFn | None = None,
         force: Iterable[str] = (),
     ) -> RunResult:
@@ -154,6 +157,8 @@ class Executor:
             scene: scene override (``--scene``).
             dump_dir: write each executed node's outputs to ``dump_dir/<node>.exr``.
             dump_nodes: restrict dumping to these node ids.
+            dump_file: write every dumped node into this one multi-layer EXR instead.
+            dump_precision: ``"auto"``, ``"half"`` or ``"float"`` (see :mod:`rendergraph.dump`).
             progress: called after each node with ``(i, n, node, pass, status, seconds)``.
             force: node ids to run even when their outputs are cached (for timing them).
         """
@@ -163,15 +168,7 @@ class Executor:
             graph = apply_overrides(graph, overrides)
         context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene)
         plan = self._compile(graph, outputs, context)
-        if dump_nodes is not None:
-            dump_nodes = list(dump_nodes)
-            unknown = [n for n in dump_nodes if n not in graph.nodes]
-            if unknown:
-                raise RenderGraphError(f"--dump-nodes names unknown node(s) {', '.join(unknown)}",
-                                       file=graph.source, hint=f"the nodes are: {', '.join(graph.nodes)}")
-        to_dump = set()
-        if dump_dir is not None:
-            to_dump = {n.id for n in plan.order} if dump_nodes is None else set(dump_nodes) & {n.id for n in plan.order}
+        dumper = make_dump(dump_dir=dump_dir, dump_file=dump_file, nodes=dump_nodes, precision=dump_precision)
 
         instances = {n.id: n.pass_cls(n.params, node_id=n.id, demanded=n.demanded, context=context)
                      for n in plan.order}
@@ -181,9 +178,8 @@ class Executor:
 
         # 2. Backward: which outputs are needed, which nodes must run.
         needed: set[PortRef] = set(plan.requested)
-        for nid in to_dump:
-            node = plan.node(nid)
-            needed |= {PortRef(nid, p) for p in node.demanded}
+        if dumper is not None:
+            needed |= dumper.start(plan, graph)
         cached_values: dict[PortRef, Any] = {}
         must_run: set[str] = set()
         for n in reversed(plan.order):
@@ -235,12 +231,9 @@ class Executor:
                     else:
                         rep.reason = "outputs not needed: every consumer was served from the cache"
                 rep.outputs = {ref.port: _describe_value(v) for ref, v in values.items() if ref.node == n.id}
-                if n.id in to_dump and dump_dir is not None:
-                    from .dump import dump_node
-
-                    dumped.append(str(dump_node(Path(dump_dir), n, {r.port: v for r, v in values.items()
-                                                                   if r.node == n.id},
-                                                key=node_keys[n.id], graph=graph)))
+                if dumper is not None:
+                    dumper.node_done(n, {r.port: v for r, v in values.items() if r.node == n.id},
+                                     key=node_keys[n.id])
                 # Release buffers whose last consumer has now run.
                 for ref in n.inputs.values():
                     if plan.last_use.get(ref) == n.id and ref not in plan.requested:
@@ -251,6 +244,8 @@ class Executor:
                 reports.append(rep)
                 if progress is not None:
                     progress(i + 1, len(plan.order), n.id, n.pass_cls.name, rep.status, rep.seconds)
+            if dumper is not None:
+                dumped = dumper.close()
         finally:
             if tracing_here:
                 tracemalloc.stop()

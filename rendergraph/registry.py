@@ -33,6 +33,7 @@ BUILTIN_PASSES: dict[str, str] = {
     "blur": "rendergraph.passes.blur",
     "composite": "rendergraph.passes.composite",
     "constant": "rendergraph.passes.constant",
+    "cryptomatte": "rendergraph.passes.cryptomatte",
     "depth_to_normal": "rendergraph.passes.depth_to_normal",
     "exr": "rendergraph.passes.exr_source",
     "gbuffer": "rendergraph.passes.gbuffer",

@@ -8,9 +8,10 @@ restored); plugins add theirs with :func:`register_resource`.
 
 from __future__ import annotations
 
-from .buffers import SCENE, SHADOW_MAP, ResourceSpec
+from .buffers import CRYPTOMATTE, SCENE, SHADOW_MAP, ResourceSpec
 
-_resources: dict[str, ResourceSpec] = {SCENE.name: SCENE, SHADOW_MAP.name: SHADOW_MAP}
+_resources: dict[str, ResourceSpec] = {SCENE.name: SCENE, SHADOW_MAP.name: SHADOW_MAP,
+                                       CRYPTOMATTE.name: CRYPTOMATTE}
 
 
 def register_resource(spec: ResourceSpec) -> ResourceSpec:

@@ -33,7 +33,8 @@ def test_gbuffer_debug_dumps_every_channel(tmp_path):
     for expected in ["position.X", "normal.Z", "depth.Z", "albedo.R", "specular.B", "shininess.Y", "object_id.Y",
                      "material_id.Y", "mask.Y", "uv.U", "uv.V"]:
         assert expected in names
-    assert im.dtypes["object_id.Y"] == np.int32
+    assert im.dtypes["object_id.Y"] == np.float32  # exact integers, -1 background (read by any tool)
+    np.testing.assert_array_equal(im.channels["object_id.Y"], r["gb.object_id"][..., 0])
     np.testing.assert_array_equal(im.channels["depth.Z"], r["gb.depth"][..., 0])
 
 

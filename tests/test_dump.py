@@ -22,7 +22,7 @@ def color_graph():
 
 
 def test_dump_channels_header_and_values(tmp_path):
-    r = Executor().run(color_graph(), dump_dir=tmp_path)
+    r = Executor().run(color_graph(), dump_dir=tmp_path, dump_precision="float")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.exr", "src.exr", "w.exr"]
     im = read_exr(tmp_path / "c.exr")
     assert list(im.channels) == ["normal.X", "normal.Y", "normal.Z", "depth.Z", "half.Y"]

@@ -154,7 +154,7 @@ def test_entry_point_plugin_is_discovered(plugin_site):
 def test_entry_point_plugin_runs_in_a_graph(plugin_site, tmp_path):
     graph = {"format": "rendergraph.graph", "version": 1,
              "nodes": [{"id": "e", "pass": "exr", "params": {"path": "c.exr"}},
-                       {"id": "s", "pass": "sepia", "inputs": {"color": "e.image"}, "params": {"amount": 0.5}}],
+                       {"id": "s", "pass": "sepia", "inputs": {"color": "e.color"}, "params": {"amount": 0.5}}],
              "outputs": ["s.out"]}
     import numpy as np
 
@@ -168,4 +168,4 @@ def test_entry_point_plugin_runs_in_a_graph(plugin_site, tmp_path):
 
     im = read_exr(tmp_path / "o.exr")
     expected_r = 0.5 * 0.5 + 0.5 * 0.5 * (0.393 + 0.769 + 0.189)
-    assert abs(float(im.channels["image.R"][0, 0]) - expected_r) < 1e-6
+    assert abs(float(im.channels["R"][0, 0]) - expected_r) < 1e-6

@@ -229,12 +229,12 @@ def replay_graph(path) -> dict:
 
 
 def test_exr_dump_and_replay(tmp_path):
-    # --dump writes the map to sm.map.exr; the exr source pass loads it back whole, and a
+    # --dump writes the map to sm.exr; the exr source pass loads it back whole, and a
     # shadow pass on the replayed map gives exactly the visibility of the original.
     graph_file = tmp_path / "maps.json"
     map_graph().save(graph_file)
     assert main(["run", str(graph_file), "--dump", str(tmp_path / "dump"), "-q"]) == 0
-    path = tmp_path / "dump" / "sm.map.exr"
+    path = tmp_path / "dump" / "sm.exr"
     specs, values, header = read_dump(path, known_resources())
     original = Executor().run(map_graph())["sm.map"]
     back = values["map"]
@@ -259,7 +259,7 @@ def test_exr_replay_in_a_fresh_process(tmp_path):
     map_graph().save(graph_file)
     assert main(["run", str(graph_file), "--dump", str(tmp_path / "dump"), "-q"]) == 0
     replay = tmp_path / "replay.json"
-    replay.write_text(json.dumps(replay_graph(tmp_path / "dump" / "sm.map.exr")))
+    replay.write_text(json.dumps(replay_graph(tmp_path / "dump" / "sm.exr")))
     r = subprocess.run([sys.executable, "-m", "rendergraph", "run", str(replay), "-q"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr

@@ -21,14 +21,17 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="validate and run a graph",
                        description="Validate, prune, schedule and run a graph file.")
     p.add_argument("graph", help="graph JSON file")
-    p.add_argument("-o", "--out", metavar="FILE", help="write the first requested output (PNG: sRGB 8-bit; EXR: linear)")
+    p.add_argument("-o", "--out", metavar="FILE", help="write the first requested output (PNG: sRGB 8-bit; EXR: linear float)")
     p.add_argument("--output", action="append", default=[], metavar="NODE.PORT",
                    help="request this output instead of the graph's own (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", dest="overrides",
                    help="override a parameter; VALUE is parsed as JSON when it can be (repeatable)")
     p.add_argument("--scene", metavar="FILE", help="render this scene instead of the graph's (file or builtin:NAME)")
     p.add_argument("--dump", metavar="DIR", help="write each executed node's outputs as DIR/<node>.exr")
-    p.add_argument("--dump-nodes", metavar="A,B", help="with --dump: only these nodes")
+    p.add_argument("--dump-nodes", metavar="A,B", help="with --dump or --dump-file: only these nodes")
+    p.add_argument("--dump-file", metavar="FILE.exr", help="write every dumped node into one multi-layer EXR")
+    p.add_argument("--dump-precision", default="auto", choices=("auto", "half", "float"),
+                   help="auto: half for colour, albedo, normals, AO and masks, float for the rest (default)")
     p.add_argument("--cache", metavar="DIR", help="on-disk cache that survives across runs")
     p.add_argument("--report", metavar="FILE.json", help="write the JSON run report (with per-node peak memory)")
     p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for -o PNG of a linear colour")
@@ -147,21 +150,26 @@ def _dispatch(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..executor import Executor, terminal_progress, write_report
     from ..graph import Graph
-    from .output import save_output
+    from .output import exr_companions, save_output
 
     graph = Graph.load(args.graph)
     ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
-    if dump_nodes is not None and args.dump is None:
-        raise RenderGraphError("--dump-nodes needs --dump DIR", hint="add --dump DIR")
-    result = ex.run(graph, outputs=args.output or None, overrides=args.overrides, scene=args.scene,
-                    dump_dir=args.dump, dump_nodes=dump_nodes,
+    requested = args.output or [str(r) for r in graph.outputs]
+    extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
+    result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
+                    overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
+                    dump_file=args.dump_file, dump_precision=args.dump_precision,
                     progress=None if args.quiet else terminal_progress())
     if args.out:
         ref = result.plan.requested[0]
         node = result.plan.node(ref.node)
+        linear = None
+        if extra:
+            src = result.plan.node(extra[0].node)
+            linear = (result.outputs[str(extra[0])], src.output_specs[extra[0].port], str(extra[0]))
         save_output(result.outputs[str(ref)], node.output_specs[ref.port], args.out, exposure=args.exposure,
-                    where=f"output '{ref}'")
+                    where=f"output '{ref}'", linear=linear)
     if args.report:
         write_report(result, args.report)
     if not args.quiet:
@@ -175,7 +183,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.out:
             print(f"wrote {args.out}", file=sys.stderr)
         if result.dumped:
-            print(f"dumped {len(result.dumped)} node(s) to {args.dump}", file=sys.stderr)
+            print(f"dumped to {args.dump_file}" if args.dump_file else
+                  f"dumped {len(result.dumped)} file(s) to {args.dump}", file=sys.stderr)
     return 0
 
 

@@ -21,11 +21,15 @@ def _resources() -> dict[str, Any]:
 
 @register_pass("exr")
 class ExrSourcePass(Pass):
-    """Load a dumped node (``--dump DIR`` writes ``DIR/<node>.exr``) and output its buffers.
+    """Load a dumped node and output its buffers: ``--dump DIR`` writes ``DIR/<node>.exr``;
+    ``--dump-file run.exr`` writes every node into one multi-layer file, of which ``node``
+    picks one.
 
-    The outputs are the ports recorded in the file, with their exact types, so a graph wires
-    ``"depth": "rec.depth"`` just as it would wire the original node.  Files from other tools
-    are read generically (see :func:`rendergraph.dump.read_dump`).
+    The outputs are the ports recorded in the file, with their exact types (ids and sRGB
+    bytes exactly, float32 bit for bit, half-stored buffers within half's rounding), so a
+    graph wires ``"depth": "rec.depth"`` just as it would wire the original node.  Files
+    from other tools are read generically: top-level ``R, G, B`` is the port ``color``
+    (see :func:`rendergraph.dump.read_dump`).
     """
 
     dynamic_outputs: ClassVar[bool] = True
@@ -34,6 +38,7 @@ class ExrSourcePass(Pass):
     @dataclass(frozen=True)
     class Params:
         path: str = param("", doc="the EXR file; relative paths are relative to the graph file")
+        node: str = param("", doc="the node to read from a multi-layer --dump-file (empty: its only node)")
 
     @classmethod
     def _path(cls, params: Any, context: RunContext | None) -> Any:
@@ -43,7 +48,7 @@ class ExrSourcePass(Pass):
 
     @classmethod
     def resolve_outputs(cls, params: Any, context: Any) -> dict[str, Output]:
-        specs, _, _ = read_dump(cls._path(params, context), _resources())
+        specs, _, _ = read_dump(cls._path(params, context), _resources(), node=params.node or None)
         outs = {}
         for port, spec in specs.items():
             o = Output(spec, doc="recorded")
@@ -55,5 +60,5 @@ class ExrSourcePass(Pass):
         return hashlib.sha256(self._path(self.params, self.context).read_bytes()).hexdigest()
 
     def run(self) -> dict[str, Any]:
-        _, values, _ = read_dump(self._path(self.params, self.context), _resources())
+        _, values, _ = read_dump(self._path(self.params, self.context), _resources(), node=self.params.node or None)
         return {port: v for port, v in values.items() if port in self.demanded}
