@@ -1,7 +1,9 @@
 """Per-channel statistics of an EXR image and their text table, for ``rendergraph inspect``.
 
 Pure functions: :func:`channel_stats` takes an :class:`~rendergraph.exr.ExrImage` (from
-:func:`~rendergraph.exr.read_exr`), :func:`format_stats` returns the text to print.
+:func:`~rendergraph.exr.read_exr`), :func:`format_stats` returns the text to print, and
+:func:`format_file` the whole report of a (possibly multi-part) file: its layers, per part,
+then each part's statistics and attributes.
 """
 
 from __future__ import annotations
@@ -12,9 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..cryptomatte import decode_matte, find_layers
+from ..errors import RenderGraphError
 from ..exr import ExrImage
 
-__all__ = ["ChannelStats", "channel_stats", "format_stats"]
+__all__ = ["ChannelStats", "channel_stats", "format_file", "format_stats", "layers", "matte_of"]
 
 
 @dataclass(frozen=True)
@@ -113,3 +117,63 @@ def _attribute(value: object) -> str:
     if isinstance(value, float):
         return f"{value:.9g}"
     return repr(value)
+
+
+def layers(image: ExrImage) -> dict[str, list[str]]:
+    """``{layer: [channel suffixes]}``: channels grouped by the name before their last dot
+    (``gb.normal.X`` is channel ``X`` of layer ``gb.normal``; a bare ``R`` is in layer ``""``)."""
+    out: dict[str, list[str]] = {}
+    for name in image.channels:
+        layer, _, suffix = name.rpartition(".")
+        out.setdefault(layer, []).append(suffix)
+    return out
+
+
+def format_file(parts: Sequence[ExrImage], path: str | os.PathLike[str]) -> str:
+    """The report ``rendergraph inspect`` prints: for a multi-part file first the list of every
+    part's layers, then per part the :func:`format_stats` table, its standard camera
+    attributes and its Cryptomatte layers (with their manifests' names)."""
+    lines = []
+    if len(parts) > 1:
+        lines.append(f"{os.fspath(path)}: {len(parts)} parts")
+        for part in parts:
+            lines.append(f"part '{part.name}' ({part.shape[0]}x{part.shape[1]}):")
+            lines += [f"  {layer or '(top level)'}: {' '.join(chans)}" for layer, chans in layers(part).items()]
+        lines.append("")
+    for i, part in enumerate(parts):
+        where = f"{os.fspath(path)} part '{part.name}'" if len(parts) > 1 else os.fspath(path)
+        lines.append(format_stats(channel_stats(part), where, part.header))
+        standard = {k: v for k, v in part.attributes.items() if not k.startswith("cryptomatte/")}
+        if standard:
+            lines.append("attributes:")
+            lines += [f"  {key} = {_standard(value)}" for key, value in sorted(standard.items())]
+        for typename, names in find_layers(part.attributes).items():
+            shown = ", ".join(list(names)[:20]) + (f", ... ({len(names)} names)" if len(names) > 20 else "")
+            lines.append(f"cryptomatte: {typename} ({len(names)} names: {shown})")
+        if i + 1 < len(parts):
+            lines.append("")
+    return "\n".join(lines)
+
+
+def _standard(value: object) -> str:
+    a = np.asarray(value) if isinstance(value, np.ndarray) else None
+    if a is not None and a.ndim == 2:
+        return "[" + "; ".join(" ".join(f"{x:.6g}" for x in row) for row in a) + "]"
+    if a is not None:
+        return "(" + ", ".join(f"{x:.6g}" for x in a.ravel()) + ")"
+    return _attribute(value)
+
+
+def matte_of(parts: Sequence[ExrImage], name: str, path: str | os.PathLike[str]) -> np.ndarray:
+    """``(H, W) uint8`` picture of the Cryptomatte matte of ``name``: its coverage times 255,
+    from the first part whose Cryptomatte manifest lists the name."""
+    known = []
+    for part in parts:
+        for typename, names in find_layers(part.attributes).items():
+            known += list(names)
+            if name in names:
+                cover = decode_matte(part.channels, typename, name)
+                return np.round(np.clip(cover, 0.0, 1.0) * 255.0).astype(np.uint8)
+    raise RenderGraphError(f"no Cryptomatte layer of {os.fspath(path)} lists '{name}'",
+                           hint=f"its names are: {', '.join(known)}" if known else
+                           "the file has no Cryptomatte layer; dump a cryptomatte node")

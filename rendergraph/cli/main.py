@@ -57,6 +57,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     p.add_argument("--png", metavar="OUT.png", help="write a preview of one channel")
     p.add_argument("--channel", help="the channel for --png (default: the first)")
+    p.add_argument("--matte", metavar="NAME", help="with --png: the Cryptomatte matte of this object or material")
     p = sub.add_parser("compare", help="error metrics between two EXR files (e.g. SSAO vs ray-traced AO)")
     p.add_argument("test", help="EXR under test")
     p.add_argument("reference", help="reference EXR")
@@ -233,23 +234,29 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from ..exr import read_exr
+    from ..exr import read_exr_parts
     from ..imageio import preview_channel, write_png
-    from .inspect import channel_stats, format_stats
+    from .inspect import format_file, matte_of
 
-    image = read_exr(args.file)
-    print(format_stats(channel_stats(image), args.file, image.header))
+    parts = read_exr_parts(args.file)
+    print(format_file(parts, args.file))
     if args.png:
-        names = list(image.channels)
-        name = args.channel or names[0]
-        if name not in image.channels:
-            import difflib
+        if args.matte:
+            picture, what = matte_of(parts, args.matte, args.file), f"matte '{args.matte}'"
+            write_png(args.png, picture)
+        else:
+            channels = {n: a for part in parts for n, a in part.channels.items()}
+            names = list(channels)
+            name = args.channel or names[0]
+            if name not in channels:
+                import difflib
 
-            close = difflib.get_close_matches(name, names, n=1)
-            raise RenderGraphError(f"{args.file} has no channel '{name}'", file=None,
-                                   hint=f"did you mean '{close[0]}'?" if close else f"channels: {', '.join(names)}")
-        write_png(args.png, preview_channel(image.channels[name]))
-        print(f"wrote {args.png} ({name})", file=sys.stderr)
+                close = difflib.get_close_matches(name, names, n=1)
+                raise RenderGraphError(f"{args.file} has no channel '{name}'", file=None,
+                                       hint=f"did you mean '{close[0]}'?" if close else f"channels: {', '.join(names)}")
+            write_png(args.png, preview_channel(channels[name]))
+            what = name
+        print(f"wrote {args.png} ({what})", file=sys.stderr)
     return 0
 
 
