@@ -249,6 +249,7 @@ class Dump:
         self._graph: Graph | None = None
         self._view_source: dict[str, PortRef | None] = {}
         self._view_camera: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+        self._requested: list[tuple[str, str]] = []
 
     def start(self, plan: Plan, graph: Graph) -> set[PortRef]:
         scheduled = [n.id for n in plan.order]
@@ -259,6 +260,7 @@ class Dump:
                                        file=graph.source, hint=f"the nodes are: {', '.join(graph.nodes)}")
         self.to_dump = set(scheduled) if self.only is None else set(self.only) & set(scheduled)
         self._graph = graph
+        self._requested = [(r.node, r.port) for r in plan.requested]
         needed = set()
         for node in plan.order:
             self._view_source[node.id] = src = _view_source(plan, node)
@@ -380,9 +382,9 @@ class DirectoryDump(Dump):
 class MultiLayerDump(Dump):
     """``--dump-file run.exr``: every dumped node in one multi-layer EXR, written by :meth:`close`.
 
-    Layers are ``<node>.<port>.<channel>``.  One part per (size, camera): the first holds
-    everything at the first dumped layer's size and camera and is named ``main``; any other
-    is named after its first layer (``sm.map``).  Each node's header keys are
+    Layers are ``<node>.<port>.<channel>``.  One part per (size, camera): the one holding
+    the run's first requested output (else the first dumped layer's) comes first and is
+    named ``main``; any other is named after its first layer (``sun_map.map``).  Each node's header keys are
     ``rendergraph/<node>/<key>`` in every part that holds one of its layers.
     """
 
@@ -405,8 +407,14 @@ class MultiLayerDump(Dump):
         groups: dict[tuple[Any, ...], list[tuple[PlannedNode, Layer, list[str], str]]] = {}
         for entry in self._layers:
             groups.setdefault((entry[1].shape, _camera_id(entry[1].camera)), []).append(entry)
+        # The part holding the run's first requested output comes first and is "main": it
+        # is what a viewer (and OIIO, subimage 0) shows when it opens the file.
+        ordered = list(groups.values())
+        first = next((i for i, entries in enumerate(ordered)
+                      if any((n.id, layer.port) in self._requested[:1] for n, layer, _, _ in entries)), 0)
+        ordered.insert(0, ordered.pop(first))
         parts = []
-        for i, entries in enumerate(groups.values()):
+        for i, entries in enumerate(ordered):
             std, custom = _camera_parts(entries[0][1].camera)
             channels: dict[str, np.ndarray] = {}
             half: list[str] = []
