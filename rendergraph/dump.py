@@ -66,7 +66,6 @@ __all__ = [
     "Dump",
     "MultiLayerDump",
     "buffer_channels",
-    "dump_node",
     "encode_port",
     "make_dump",
     "read_dump",
@@ -451,17 +450,6 @@ def make_dump(*, dump_dir: str | Path | None = None, dump_file: str | Path | Non
     return None
 
 
-def dump_node(directory: str | Path, node: PlannedNode, values: Mapping[str, Any], *, key: str,
-              graph: Graph | None = None, precision: str = "auto") -> list[str]:
-    """Write one node's ``values`` (``{port: value}``) as :class:`DirectoryDump` would (without
-    camera attributes, which come from the run's scene); return the paths written."""
-    d = DirectoryDump(directory, precision=precision)
-    d.to_dump = {node.id}
-    d._graph = graph
-    d.node_done(node, values, key=key)
-    return d.close()
-
-
 # -- reading back ----------------------------------------------------------------------------------
 
 
@@ -532,7 +520,8 @@ def _multi_layer_nodes(parts: list[Any]) -> list[str]:
 
 
 def _decode_ports(ports: Mapping[str, Any], channels: Mapping[str, np.ndarray],
-                  resources: Mapping[str, ResourceSpec] | None, where: str) -> tuple[dict[str, TypeSpec], dict[str, Any]]:
+                  resources: Mapping[str, ResourceSpec] | None,
+                  where: str) -> tuple[dict[str, TypeSpec], dict[str, Any]]:
     specs: dict[str, TypeSpec] = {}
     values: dict[str, Any] = {}
     for port, info in ports.items():

@@ -86,7 +86,8 @@ def test_replay_missing_file_is_a_clear_error(tmp_path):
 
 from pathlib import Path  # noqa: E402
 
-from rendergraph.buffers import ALBEDO, COLOR, DEPTH, MASK, NORMAL_VIEW, OBJECT_ID, POSITION_VIEW, SRGB8, UV  # noqa: E402
+from rendergraph.buffers import (  # noqa: E402
+    ALBEDO, COLOR, DEPTH, MASK, NORMAL_VIEW, OBJECT_ID, POSITION_VIEW, SRGB8, UV)
 from rendergraph.dump import HALF_SEMANTICS, ID_EXACT_LIMIT, encode_port, read_dump  # noqa: E402
 from rendergraph.exr import read_exr_parts  # noqa: E402
 from rendergraph.resources import known_resources  # noqa: E402

@@ -21,7 +21,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="validate and run a graph",
                        description="Validate, prune, schedule and run a graph file.")
     p.add_argument("graph", help="graph JSON file")
-    p.add_argument("-o", "--out", metavar="FILE", help="write the first requested output (PNG: sRGB 8-bit; EXR: linear float)")
+    p.add_argument("-o", "--out", metavar="FILE",
+                   help="write the first requested output (PNG: sRGB 8-bit; EXR: linear float)")
     p.add_argument("--output", action="append", default=[], metavar="NODE.PORT",
                    help="request this output instead of the graph's own (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", dest="overrides",
