@@ -14,12 +14,12 @@
 
 from __future__ import annotations
 
-from rendergraph.scene.builtin import BUILTIN_SCENES, builtin_scene
+from rendergraph.scene.builtin import BUILTIN_SCENES, builtin_scene, teapot_scene
 from rendergraph.scene.framing import default_lights, frame_bounds
 from rendergraph.scene.geometry import SceneGeometry
 from rendergraph.scene.loader import load_scene, load_scene_file, scene_from_json
 from rendergraph.scene.model import Camera, Light, Material, MeshObject, Scene
-from rendergraph.scene.teapot import teapot_mesh, teapot_scene
+from rendergraph.scene.teapot import teapot_mesh
 from rendergraph.scene.validate import (
     MeshRepairWarning,
     SceneWarning,

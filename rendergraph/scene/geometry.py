@@ -5,15 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING
-
 import numpy as np
 from numpy.typing import NDArray
 
-from ..render import transforms
-
-if TYPE_CHECKING:
-    from rendergraph.scene.tangents import TangentFrames
+from rendergraph.render import transforms
+from rendergraph.scene.tangents import TangentFrames, compute_tangents
 
 __all__ = ["SceneGeometry", "flatten"]
 
@@ -70,8 +66,6 @@ class SceneGeometry:
 
     @cached_property
     def _tangent_frames(self) -> TangentFrames:
-        from rendergraph.scene.tangents import compute_tangents
-
         return compute_tangents(self.positions, self.normals, self.uv, self.faces)
 
     @property

@@ -22,8 +22,12 @@ import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.jsonfile import parse_json
-from rendergraph.scene import placement
+from rendergraph.render.texture import MISSING_TEXTURE_MODES, TexturePolicy
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
+from rendergraph.scene.framing import default_lights, frame_bounds
+from rendergraph.scene.geometry import flatten
+from rendergraph.scene.gltf import load_gltf_scene, read_gltf
+from rendergraph.scene.meshfile import read_mesh_file
 from rendergraph.scene.model import (
     FALLOFF_MODELS,
     Camera,
@@ -33,7 +37,9 @@ from rendergraph.scene.model import (
     Scene,
     file_sha256,
 )
+from rendergraph.scene.placement import compose
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
+from rendergraph.scene.validate import prepare_mesh
 
 __all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_json"]
 
@@ -53,7 +59,7 @@ _MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess", "diffus
 _OBJECT_KEYS = ("name", "mesh", "primitive", "material", "transform")
 _TRANSFORM_KEYS = ("translate", "rotate", "scale", "matrix")
 #: primitive -> its parameters; "teapot" is the Bezier teapot (``resolution`` = patch subdivisions).
-_PRIMITIVE_PARAMS = {name: params for name, (_, params) in PRIMITIVES.items()} | {"teapot": ("resolution",)}
+_PRIMITIVE_PARAMS = {name: params for name, (_, params) in PRIMITIVES.items()}
 _MAX_RESOLUTION = 16384
 
 
@@ -83,8 +89,6 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
         elif suffix in (".gltf", ".glb"):
             if not path.is_file():
                 raise SceneFileNotFoundError("scene file not found", file=text, hint="check the path")
-            from rendergraph.scene.gltf import load_gltf_scene
-
             scene = load_gltf_scene(path, display=text, missing_textures=missing_textures or "error")
         elif suffix in _MESH_SCENE_SUFFIXES:
             scene = _mesh_scene(path, text, missing_textures or "error")
@@ -102,9 +106,6 @@ _MESH_SCENE_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 
 def _mesh_scene(path: Path, shown: str, missing_textures: str = "error") -> Scene:
     """One mesh file as a scene: its materials (or a default), a framing camera, default lights."""
-    from rendergraph.scene.framing import default_lights, frame_bounds
-    from rendergraph.scene.geometry import flatten
-
     if not path.is_file():
         raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
     builder = _Builder(path.parent, None, None, missing_textures)
@@ -162,8 +163,6 @@ def _type_name(value: Any) -> str:
 class _Builder:
     def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None,
                  missing_textures: str | None = None) -> None:
-        from rendergraph.render.texture import TexturePolicy
-
         self.base_dir = base_dir
         self.source = source
         self.missing_override = missing_textures
@@ -274,8 +273,6 @@ class _Builder:
             if key in data and not isinstance(data[key], str):
                 raise self.error(key, f"must be a string, got {_type_name(data[key])}")
         if self.missing_override is None and data.get("missing_textures") is not None:
-            from rendergraph.render.texture import MISSING_TEXTURE_MODES, TexturePolicy
-
             mode = data["missing_textures"]
             if mode not in MISSING_TEXTURE_MODES:
                 raise self.error("missing_textures", f"must be \"error\" or \"flat\", got {json.dumps(mode)}",
@@ -291,9 +288,6 @@ class _Builder:
         if data.get("gltf") is not None:
             gltf_camera = self.gltf(data["gltf"], objects, materials)
         if camera is None:
-            from rendergraph.scene.framing import frame_bounds
-            from rendergraph.scene.geometry import flatten
-
             bounds = flatten(objects).bounds()
             camera = gltf_camera(bounds, 512, None) if gltf_camera is not None else frame_bounds(bounds)
         self.textures.warn(stacklevel=5)
@@ -452,14 +446,12 @@ class _Builder:
                 scale: Any = self.vector(scale_value, 3, f"{where}.scale")
             else:
                 scale = self.number(scale_value, f"{where}.scale")
-            m = placement.compose(translate, rotate, scale)
+            m = compose(translate, rotate, scale)
         if abs(np.linalg.det(m[:3, :3])) < 1e-12:
             raise self.error(where, "is singular (a zero scale?)", hint="use non-zero scale factors")
         return m
 
     def objects(self, items: Any, materials: list[Material], by_name: dict[str, int]) -> list[MeshObject]:
-        from rendergraph.scene.validate import prepare_mesh
-
         if not isinstance(items, list):
             raise self.error("objects", f"must be a list of object objects, got {_type_name(items)}")
         out: list[MeshObject] = []
@@ -545,8 +537,6 @@ class _Builder:
                 taken.add(name)
                 continue
 
-            from rendergraph.scene.meshfile import read_mesh_file
-
             path = self.file(obj["mesh"], f"{where}.mesh", "mesh file")
             shown = str(path)
             mesh_file = read_mesh_file(path, display=shown, textures=self.textures)
@@ -572,8 +562,6 @@ class _Builder:
         return out
 
     def gltf(self, value: Any, objects: list[MeshObject], materials: list[Material]) -> Any:
-        from rendergraph.scene.gltf import read_gltf
-
         path = self.file(value, "gltf", "glTF file")
         if path.suffix.lower() not in (".gltf", ".glb"):
             raise self.error("gltf", f"'{value}' is not a .gltf or .glb file",

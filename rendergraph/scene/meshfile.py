@@ -19,16 +19,15 @@ import logging
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
+from rendergraph.render.texture import TexturePolicy
+from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json
 from rendergraph.scene.model import Material
-
-if TYPE_CHECKING:
-    from rendergraph.render.texture import TexturePolicy
 
 __all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "read_mesh_file", "read_mtl"]
 
@@ -81,6 +80,8 @@ class MeshFile:
 
 
 def _trimesh() -> Any:
+    # Imported on first use: trimesh takes ~0.4 s to import, and only mesh files need it (not
+    # built-in scenes, not rendering).
     try:
         import trimesh
     except ImportError:  # pragma: no cover - trimesh is a dependency
@@ -102,8 +103,6 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         SceneError: unsupported format, a file trimesh cannot parse, no triangles in it, or a
             texture that cannot be decoded.
     """
-    from rendergraph.render.texture import TexturePolicy
-
     textures = textures or TexturePolicy()
     p = Path(path)
     shown = display or str(path)
@@ -124,8 +123,6 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
     node_order: dict[str, int] = {}
     gltf_doc = None
     if suffix in (".gltf", ".glb"):
-        from rendergraph.scene.gltf import gltf_dependencies, read_gltf_json
-
         files.extend(gltf_dependencies(p, shown))
         gltf_doc = read_gltf_json(p, shown)
         nodes = gltf_doc.get("nodes", []) or []
@@ -162,8 +159,6 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
     if len(parts) == 1:
         parts[0].name = p.stem
     if gltf_doc is not None:
-        from rendergraph.scene.gltf import gltf_materials
-
         gltf_materials(gltf_doc, p, shown, materials, textures)
     return MeshFile(p, parts, materials, files, scene)
 
@@ -193,7 +188,7 @@ def _part(geom: Any, node: str, transform: NDArray[np.float64], materials: dict[
 def _from_trimesh_material(name: str, mat: Any) -> Material | None:
     """A glTF PBR material approximated as Phong (base colour -> diffuse; roughness -> shininess).
 
-    glTF files then refine it from the file's own JSON (:func:`rendergraph.scene.gltf.gltf_materials`).
+    glTF files then refine it from the file's own JSON (:func:`rendergraph.scene.gltfdoc.gltf_materials`).
     """
     base = getattr(mat, "baseColorFactor", None)
     if base is None:
@@ -236,8 +231,6 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
         SceneFileNotFoundError: a texture it names does not exist (unless ``textures`` is flat).
         SceneError: a texture cannot be decoded (unless ``textures`` is flat).
     """
-    from rendergraph.render.texture import TexturePolicy
-
     policy = textures or TexturePolicy()
     materials: dict[str, Material] = {}
     textures: list[Path] = []

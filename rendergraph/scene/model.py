@@ -21,17 +21,15 @@ import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rendergraph.errors import SceneError
-
-from ..render import transforms
-
-if TYPE_CHECKING:
-    from rendergraph.scene.geometry import SceneGeometry
+from rendergraph.render import transforms
+from rendergraph.scene.geometry import SceneGeometry, flatten
+from rendergraph.scene.validate import prepare_mesh
 
 __all__ = ["Camera", "Light", "Material", "MeshObject", "Scene", "LightKind", "FALLOFF_MODELS", "file_sha256"]
 
@@ -399,8 +397,6 @@ class MeshObject:
         one :class:`~rendergraph.scene.validate.MeshRepairWarning`; unrepairable data raises
         :class:`~rendergraph.errors.SceneError`.
         """
-        from rendergraph.scene.validate import prepare_mesh
-
         m = prepare_mesh(positions, faces, normals, uv, name=name, file=source)
         return cls(name, m.positions, m.faces, m.normals, m.uv,
                    np.eye(4) if transform is None else np.asarray(transform, dtype=np.float64),
@@ -480,8 +476,6 @@ class Scene:
 
     @cached_property
     def _geometry(self) -> SceneGeometry:
-        from rendergraph.scene.geometry import flatten
-
         return flatten(self.objects)
 
     def content_key(self) -> str:

@@ -1,40 +1,27 @@
-"""Analytic meshes: plane, box, sphere, cylinder, cone, disk.
+"""Analytic meshes: plane, box, sphere, cylinder, cone, disk; and the registry the loader uses.
 
 Each function returns :class:`MeshArrays` in object space, Y up, centred on the origin (the
 plane and disk lie in ``y = 0`` facing +Y), with exact unit normals, uv in ``[0, 1]`` and
 counter-clockwise faces seen from outside.  Curved surfaces are smooth-shaded; the box and
 the caps are flat.  Pole and apex vertices are duplicated per segment (so uv has no
 singular seam) and triangles that collapse there are not emitted.
+
+:data:`PRIMITIVES` also lists the Bezier teapot (:mod:`rendergraph.scene.teapot`), which
+stands on ``y = 0`` instead of being centred.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rendergraph.errors import SceneError
+from rendergraph.scene.mesharrays import MeshArrays
+from rendergraph.scene.teapot import teapot_mesh
 
 __all__ = ["MeshArrays", "PRIMITIVES", "plane", "box", "sphere", "cylinder", "cone", "disk", "make_primitive"]
-
-
-class MeshArrays(NamedTuple):
-    """Raw mesh arrays.
-
-    Attributes:
-        positions: ``(V, 3) float64`` object space.
-        faces: ``(F, 3) int32`` counter-clockwise seen from outside.
-        normals: ``(V, 3) float64`` unit.
-        uv: ``(V, 2) float64`` or ``None``.
-    """
-
-    positions: NDArray[np.float64]
-    faces: NDArray[np.int32]
-    normals: NDArray[np.float64]
-    uv: NDArray[np.float64] | None
 
 
 def _grid_faces(rows: int, cols: int, offset: int = 0) -> NDArray[np.int64]:
@@ -202,6 +189,7 @@ def cone(radius: float = 0.5, height: float = 1.0, segments: int = 32, cap: bool
 
 
 #: name -> (builder, parameter names it accepts); the scene loader checks keys against these.
+#: ``"teapot"`` is the Bezier teapot (``resolution`` = patch subdivisions).
 PRIMITIVES: dict[str, tuple[Callable[..., MeshArrays], tuple[str, ...]]] = {
     "plane": (plane, ("size", "subdivisions")),
     "box": (box, ("size",)),
@@ -209,14 +197,11 @@ PRIMITIVES: dict[str, tuple[Callable[..., MeshArrays], tuple[str, ...]]] = {
     "cylinder": (cylinder, ("radius", "height", "segments", "caps")),
     "cone": (cone, ("radius", "height", "segments", "cap")),
     "disk": (disk, ("radius", "segments")),
+    "teapot": (teapot_mesh, ("resolution",)),
 }
 
 
 def make_primitive(kind: str, **params: object) -> MeshArrays:
-    """Build primitive ``kind`` (a key of :data:`PRIMITIVES`, or ``"teapot"``) with ``params``."""
-    if kind == "teapot":
-        from rendergraph.scene.teapot import teapot_mesh
-
-        return teapot_mesh(**params)  # type: ignore[arg-type]
+    """Build primitive ``kind`` (a key of :data:`PRIMITIVES`) with ``params``."""
     builder, _ = PRIMITIVES[kind]
     return builder(**params)

@@ -1,4 +1,4 @@
-"""The Utah teapot, tessellated from Newell's Bezier patches, and the built-in ``teapot`` scene.
+"""The Utah teapot, tessellated from Newell's Bezier patches (the ``teapot`` primitive).
 
 Each of the 32 bicubic patches (:mod:`rendergraph.scene._teapot_data`) is evaluated on an
 ``(n + 1) x (n + 1)`` grid of its parameters ``(u, v)``.  Normals are analytic, the
@@ -22,9 +22,9 @@ from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError
 from rendergraph.scene._teapot_data import PATCHES, VERTICES
-from rendergraph.scene.primitives import MeshArrays
+from rendergraph.scene.mesharrays import MeshArrays
 
-__all__ = ["teapot_mesh", "teapot_scene", "DEFAULT_RESOLUTION"]
+__all__ = ["teapot_mesh", "DEFAULT_RESOLUTION"]
 
 #: Patch subdivisions per side by default: 16256 triangles, 9248 vertices.
 DEFAULT_RESOLUTION = 16
@@ -103,51 +103,3 @@ def teapot_mesh(resolution: int = DEFAULT_RESOLUTION) -> MeshArrays:
         raise SceneError(f"teapot resolution must be an integer in [1, 256], got {resolution!r}",
                          hint=f"the default is {DEFAULT_RESOLUTION}")
     return _tessellate(int(resolution))
-
-
-def teapot_scene(resolution: int = DEFAULT_RESOLUTION, width: int = 512, height: int = 512):  # -> Scene
-    """The built-in ``teapot`` scene (Fig. 4.2 of the seed report).
-
-    The teapot stands on a 16 x 16 ground plane, seen in three-quarter view from slightly
-    above so it fills about two thirds of the image width; one directional light from the
-    upper left casts its shadow to the right of the teapot onto the ground, and a dim ambient
-    light fills the shade.
-
-    Args:
-        resolution: patch subdivisions (:func:`teapot_mesh`).
-        width, height: image size in pixels.
-    
-    """
-    from rendergraph.scene.model import Camera, Light, Material, MeshObject, Scene
-    from rendergraph.scene.primitives import plane
-
-    pot = teapot_mesh(resolution)
-    ground = plane(16.0)
-    materials = (
-        Material("porcelain", diffuse=(0.80, 0.78, 0.74), specular=0.6, shininess=64.0),
-        Material("ground", diffuse=(0.55, 0.55, 0.58), specular=0.05, shininess=8.0),
-    )
-    objects = (
-        MeshObject("teapot", pot.positions, pot.faces, pot.normals, pot.uv, material_index=0,
-                   source="builtin:teapot"),
-        MeshObject("ground", ground.positions, ground.faces, ground.normals, ground.uv, material_index=1,
-                   source="builtin:teapot"),
-    )
-    lights = (
-        Light("ambient", color=(1.0, 1.0, 1.0), intensity=0.15, name="fill"),
-        Light("directional", color=(1.0, 0.97, 0.92), intensity=1.0, direction=_SUN_DIRECTION,
-              casts_shadows=True, name="sun"),
-    )
-    camera = Camera(position=_CAMERA_POSITION, target=_CAMERA_TARGET, up=(0.0, 1.0, 0.0), fov_y_deg=_CAMERA_FOV,
-                    near=0.5, far=60.0, width=width, height=height)
-    return Scene(camera, lights, objects, materials, name="teapot")
-
-
-# Framing (checked in tests/test_scene_teapot.py): 13 units from the teapot's middle, 25 degrees
-# round from the front (+Z) towards the spout and 22 degrees above the horizon; with a 40 degree
-# fov the teapot spans about 64% of the width.  The sun comes from the upper left, slightly in
-# front, so the lit side faces the camera and the shadow lies to the right, behind the spout.
-_CAMERA_TARGET = (0.3, 1.3, 0.0)
-_CAMERA_POSITION = (5.4, 6.2, 10.9)
-_CAMERA_FOV = 40.0
-_SUN_DIRECTION = (0.55, -1.0, -0.15)
