@@ -33,7 +33,7 @@ def main() -> None:
 
     from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.render.raster import rasterize
-    from rendergraph.render.texture import (
+    from rendergraph.scene.textures import (
         sample,
         tangent_frames,
         texture_lod,

@@ -9,7 +9,7 @@ Everything is procedural (no third-party assets), so the output may be redistrib
   hemispherical dimple in every square in ``tiles_normal.png`` (normal scale 1.0).
 
 Normal maps are derived from analytic height fields with
-:func:`rendergraph.render.texture.height_to_normal_map`, so each one matches its colour map.  The
+:func:`rendergraph.scene.textures.height_to_normal_map`, so each one matches its colour map.  The
 glTF JSON, its ``.bin`` buffer (positions, normals, uv, indices) and the PNGs are written
 directly, no exporter needed.  Deterministic: running it again gives identical bytes.
 
@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from rendergraph.imageio import linear_to_srgb  # noqa: E402
-from rendergraph.render.texture import height_to_normal_map  # noqa: E402
+from rendergraph.scene.textures import height_to_normal_map  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "textured"
 SIZE = 256  # texels per side of the brick maps

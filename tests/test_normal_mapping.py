@@ -17,7 +17,7 @@ from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
 from rendergraph.render.gbuffer import GBUFFER_PORTS, render_gbuffer
 from rendergraph.render.phong import shade_phong
-from rendergraph.render.texture import (
+from rendergraph.scene.textures import (
     Texture,
     TextureFallbackWarning,
     perturb_normals_reference,
@@ -125,7 +125,7 @@ def test_kernel_matches_the_numpy_formula(errstate):
     scene = wall(nmap=nmap, scale=1.3, w=24, h=20)
     plain = render_gbuffer(wall(w=24, h=20), outputs=["normal"])["normal"]
     g = render_gbuffer(scene, outputs=["normal", "tangent", "uv"])
-    from rendergraph.render.texture import sample_reference
+    from rendergraph.scene.textures import sample_reference
 
     # At magnification the LOD is 0; sample the map at the G-buffer's uv and apply the formula.
     texel = sample_reference(nmap, g["uv"].astype(np.float64), np.zeros(g["uv"].shape[:2]))
@@ -160,7 +160,7 @@ def test_base_colour_texture_multiplies_albedo_and_ambient(errstate):
 def test_base_colour_follows_uv(errstate):
     # A 2 x 1 texture, left red and right blue, clamped: red fades into blue across the wall,
     # each pixel the bilinear sample at its uv (the view is magnified: LOD 0).
-    from rendergraph.render.texture import sample_reference
+    from rendergraph.scene.textures import sample_reference
 
     tex = Texture.from_array(np.array([[[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]]), wrap="clamp")
     g = render_gbuffer(wall(base=tex, diffuse=1.0, w=16, h=8), outputs=["albedo", "uv"])
@@ -410,7 +410,7 @@ def test_a_texture_deleted_after_loading_is_reported_at_render_time(tmp_path):
     Image.new("RGB", (2, 2)).save(tmp_path / "t.png")
     path = _scene_with_textures(tmp_path, None, {"diffuse_texture": "t.png"})
     scene = load_scene(path).with_resolution(8, 8)
-    from rendergraph.render import texture
+    from rendergraph.scene import textures as texture
 
     texture._CACHE.clear()
     (tmp_path / "t.png").unlink()

@@ -9,7 +9,7 @@ from PIL import Image
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
 from rendergraph.render.raster import rasterize
-from rendergraph.render.texture import (
+from rendergraph.scene.textures import (
     Texture,
     _box_weights,
     build_mips,

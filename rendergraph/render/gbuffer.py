@@ -62,7 +62,7 @@ class MaterialTextures:
 
 
 def _resolve_texture(m: Material, slot: str, value: Any, *, normal_map: bool) -> Any:
-    from .texture import TextureDecodeError, load_texture
+    from ..scene.textures import TextureDecodeError, load_texture
 
     if hasattr(value, "levels"):
         return value
@@ -103,7 +103,7 @@ def material_textures(scene: Scene) -> MaterialTextures | None:
 def _sample_per_pixel(textures: tuple[Any, ...], face_texture: np.ndarray, fid: np.ndarray, uv: np.ndarray,
                       duv: np.ndarray, fill: float) -> np.ndarray:
     """``(H, W, 3) float32``: each pixel's face texture sampled trilinearly; ``fill`` where it has none."""
-    from .texture import sample
+    from ..scene.textures import sample
 
     h, w = fid.shape
     select = gather_per_face(fid, np.arange(len(face_texture)), face_texture, fill=-1, dtype=np.int32)[..., 0]
@@ -163,7 +163,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     nmap_on = tex is not None and "normal" in want and bool((tex.normal >= 0).any())
     uvp = duv = None
     if base_on or nmap_on:
-        from .texture import uv_footprint
+        from ..scene.textures import uv_footprint
 
         textured = geo.face_has_uv & ((tex.base >= 0) | (tex.normal >= 0))[geo.face_material]
         uvp, duv = uv_footprint(fid, bary, faces, geo.uv, clip, w, h, face_select=textured)
@@ -175,7 +175,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view,
                                            two_sided=two_sided)
         if nmap_on or "tangent" in want:
-            from .texture import tangent_frames
+            from ..scene.textures import tangent_frames
 
             kw: dict[str, Any] = {}
             if nmap_on:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from rendergraph.errors import SceneError
-from rendergraph.render.texture import TexturePolicy
+from rendergraph.scene.textures import TexturePolicy
 from rendergraph.scene.framing import default_lights, frame_bounds
 from rendergraph.scene.geometry import flatten
 from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json
@@ -142,7 +142,7 @@ def load_gltf_scene(path: str | Path, *, display: str | None = None, width: int 
         display: how to name the file in messages.
         width, height: resolution; ``height=None`` follows the glTF camera's aspect ratio
             (square without one).
-        missing_textures: ``"error"`` or ``"flat"`` (see :class:`~rendergraph.render.texture.TexturePolicy`).
+        missing_textures: ``"error"`` or ``"flat"`` (see :class:`~rendergraph.scene.textures.TexturePolicy`).
     """
     shown = display or str(path)
     policy = TexturePolicy(missing_textures)

@@ -20,7 +20,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
-from rendergraph.render.texture import GLTF_WRAP, Texture, TextureDecodeError, TexturePolicy
+from rendergraph.scene.textures import GLTF_WRAP, Texture, TextureDecodeError, TexturePolicy
 from rendergraph.scene.model import Material
 
 __all__ = ["read_gltf_json", "gltf_dependencies", "gltf_materials"]

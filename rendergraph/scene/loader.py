@@ -22,7 +22,7 @@ import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.jsonfile import parse_json
-from rendergraph.render.texture import MISSING_TEXTURE_MODES, TexturePolicy
+from rendergraph.scene.textures import MISSING_TEXTURE_MODES, TexturePolicy
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
 from rendergraph.scene.framing import default_lights, frame_bounds
 from rendergraph.scene.geometry import flatten
@@ -71,7 +71,7 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
         source: ``"builtin:teapot"``, or a path ending in ``.json``, ``.gltf`` or ``.glb``.
         resolution: ``(width, height)`` overriding the scene's own.
         missing_textures: ``"error"`` or ``"flat"`` (render the flat colour, with one
-            :class:`~rendergraph.render.texture.TextureFallbackWarning`); overrides the scene file's
+            :class:`~rendergraph.scene.textures.TextureFallbackWarning`); overrides the scene file's
             ``missing_textures``, whose default is ``"error"``.
 
     Raises:

@@ -10,7 +10,7 @@ Nothing here repairs anything: :func:`read_mesh_file` returns raw arrays and
 :func:`rendergraph.scene.validate.prepare_mesh` checks them.  Every file referred to must
 exist: a missing MTL is an error naming the file that refers to it; a missing or unreadable
 texture is an error naming the file and the material, unless the load's
-:class:`~rendergraph.render.texture.TexturePolicy` says ``"flat"``.
+:class:`~rendergraph.scene.textures.TexturePolicy` says ``"flat"``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
-from rendergraph.render.texture import TexturePolicy
+from rendergraph.scene.textures import TexturePolicy
 from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json
 from rendergraph.scene.model import Material
 

@@ -265,7 +265,7 @@ class Material:
         shininess: Phong exponent, ``> 0`` (about 1 = rough, 100+ = glossy).
         diffuse_texture: base-colour image (sRGB-encoded) that multiplies ``diffuse`` and
             ``ambient``: a file (decoded when rendered, wrap ``repeat``), a decoded
-            :class:`rendergraph.render.texture.Texture` (glTF images, with their sampler's wrap), or
+            :class:`rendergraph.scene.textures.Texture` (glTF images, with their sampler's wrap), or
             ``None``.
         normal_texture: tangent-space normal map (linear; file or ``Texture``), or ``None``.
         normal_scale: multiplies the normal map's x and y (glTF ``normalTexture.scale``,
@@ -551,7 +551,7 @@ def _file_token(path: Path | Any | None) -> str | None:
     """A texture by content where it exists (so keys survive moving the files), else by path."""
     if path is None:
         return None
-    if hasattr(path, "content_key"):  # a decoded rendergraph.render.texture.Texture
+    if hasattr(path, "content_key"):  # a decoded rendergraph.scene.textures.Texture
         return "texture:" + path.content_key
     try:
         return "sha256:" + file_sha256(path)
