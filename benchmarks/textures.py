@@ -33,12 +33,8 @@ def main() -> None:
 
     from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.render.raster import rasterize
-    from rendergraph.scene.textures import (
-        sample,
-        tangent_frames,
-        texture_lod,
-        uv_footprint,
-    )
+    from rendergraph.render.normal_map import tangent_frames
+    from rendergraph.render.texture import sample, texture_lod, uv_footprint
     from rendergraph.render.transforms import transform_points
     from rendergraph.scene import Material, Scene, load_scene
     from rendergraph.scene.tangents import compute_tangents

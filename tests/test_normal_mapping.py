@@ -16,13 +16,11 @@ from rendergraph import Executor, Graph
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
 from rendergraph.render.gbuffer import GBUFFER_PORTS, render_gbuffer
+from rendergraph.render.normal_map import perturb_normals_reference
 from rendergraph.render.phong import shade_phong
-from rendergraph.scene.textures import (
-    Texture,
-    TextureFallbackWarning,
-    perturb_normals_reference,
-)
+from rendergraph.render.texture import sample_reference
 from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, load_scene
+from rendergraph.scene.textures import Texture, TextureFallbackWarning
 
 ROOT = Path(__file__).parent.parent
 MODEL = ROOT / "scenes" / "textured"
@@ -125,8 +123,6 @@ def test_kernel_matches_the_numpy_formula(errstate):
     scene = wall(nmap=nmap, scale=1.3, w=24, h=20)
     plain = render_gbuffer(wall(w=24, h=20), outputs=["normal"])["normal"]
     g = render_gbuffer(scene, outputs=["normal", "tangent", "uv"])
-    from rendergraph.scene.textures import sample_reference
-
     # At magnification the LOD is 0; sample the map at the G-buffer's uv and apply the formula.
     texel = sample_reference(nmap, g["uv"].astype(np.float64), np.zeros(g["uv"].shape[:2]))
     expect = perturb_normals_reference(plain, g["tangent"], texel, 1.3)
@@ -160,8 +156,6 @@ def test_base_colour_texture_multiplies_albedo_and_ambient(errstate):
 def test_base_colour_follows_uv(errstate):
     # A 2 x 1 texture, left red and right blue, clamped: red fades into blue across the wall,
     # each pixel the bilinear sample at its uv (the view is magnified: LOD 0).
-    from rendergraph.scene.textures import sample_reference
-
     tex = Texture.from_array(np.array([[[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]]), wrap="clamp")
     g = render_gbuffer(wall(base=tex, diffuse=1.0, w=16, h=8), outputs=["albedo", "uv"])
     a = g["albedo"]

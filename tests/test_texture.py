@@ -9,19 +9,9 @@ from PIL import Image
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
 from rendergraph.render.raster import rasterize
-from rendergraph.scene.textures import (
-    Texture,
-    _box_weights,
-    build_mips,
-    height_to_normal_map,
-    load_texture,
-    sample,
-    sample_reference,
-    texture_lod,
-    uv_footprint,
-    uv_footprint_reference,
-)
+from rendergraph.render.texture import sample, sample_reference, texture_lod, uv_footprint, uv_footprint_reference
 from rendergraph.render.transforms import look_at, perspective, transform_points
+from rendergraph.scene.textures import Texture, _box_weights, build_mips, height_to_normal_map, load_texture
 
 RNG = np.random.default_rng(580)
 

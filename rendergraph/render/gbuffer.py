@@ -11,19 +11,21 @@ stylized pass downstream sees it.  A scene without textures takes none of that p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import SceneError, SceneFileNotFoundError
+from .normal_map import tangent_frames
 from .raster import rasterize
 from .raster.gather import gather_per_face, interpolate_fast, shading_normals
+from .texture import sample, uv_footprint
 from .transforms import transform_points
 
 if TYPE_CHECKING:
-    from ..scene.model import Material, Scene
     from collections.abc import Iterable
+
+    from ..scene.model import Scene
+    from ..scene.textures import Texture
 
 GBUFFER_PORTS = ("position", "normal", "depth", "albedo", "ambient", "specular", "shininess", "object_id",
                  "material_id", "mask", "uv")
@@ -44,67 +46,9 @@ def material_table(scene: Scene) -> dict[str, np.ndarray]:
     }
 
 
-@dataclass(frozen=True)
-class MaterialTextures:
-    """The decoded textures of a scene's materials (see :func:`material_textures`).
-
-    Attributes:
-        textures: the distinct textures, each once.
-        base: ``(M,) int64`` index into ``textures`` of each material's base colour, -1 if none.
-        normal: ``(M,) int64`` likewise for the normal map.
-        normal_scale: ``(M,) float64``.
-    """
-
-    textures: tuple[Any, ...]
-    base: np.ndarray
-    normal: np.ndarray
-    normal_scale: np.ndarray
-
-
-def _resolve_texture(m: Material, slot: str, value: Any, *, normal_map: bool) -> Any:
-    from ..scene.textures import TextureDecodeError, load_texture
-
-    if hasattr(value, "levels"):
-        return value
-    try:
-        return load_texture(value, srgb=not normal_map, normal_map=normal_map)
-    except SceneFileNotFoundError:
-        raise SceneFileNotFoundError(f"material '{m.name}': {slot} '{value}' not found", file=str(value),
-                                     hint="restore the file, or reload the scene with missing_textures=\"flat\"") \
-            from None
-    except TextureDecodeError as exc:
-        raise SceneError(f"material '{m.name}': cannot read {slot} '{value}' ({exc.reason})", file=str(value),
-                         hint="re-save it as PNG or JPEG") from None
-
-
-def material_textures(scene: Scene) -> MaterialTextures | None:
-    """Every material's textures, decoded (files through a cache); ``None`` when no material has one."""
-    if not any(m.has_textures for m in scene.materials):
-        return None
-    textures: list[Any] = []
-    index: dict[int, int] = {}
-
-    def add(tex: Any) -> int:
-        if id(tex) not in index:
-            index[id(tex)] = len(textures)
-            textures.append(tex)
-        return index[id(tex)]
-
-    base, normal = [], []
-    for m in scene.materials:
-        base.append(-1 if m.diffuse_texture is None else
-                    add(_resolve_texture(m, "diffuse_texture", m.diffuse_texture, normal_map=False)))
-        normal.append(-1 if m.normal_texture is None else
-                      add(_resolve_texture(m, "normal_texture", m.normal_texture, normal_map=True)))
-    return MaterialTextures(tuple(textures), np.array(base, dtype=np.int64), np.array(normal, dtype=np.int64),
-                            np.array([m.normal_scale for m in scene.materials], dtype=np.float64))
-
-
-def _sample_per_pixel(textures: tuple[Any, ...], face_texture: np.ndarray, fid: np.ndarray, uv: np.ndarray,
+def _sample_per_pixel(textures: tuple[Texture, ...], face_texture: np.ndarray, fid: np.ndarray, uv: np.ndarray,
                       duv: np.ndarray, fill: float) -> np.ndarray:
     """``(H, W, 3) float32``: each pixel's face texture sampled trilinearly; ``fill`` where it has none."""
-    from ..scene.textures import sample
-
     h, w = fid.shape
     select = gather_per_face(fid, np.arange(len(face_texture)), face_texture, fill=-1, dtype=np.int32)[..., 0]
     out = np.full((h, w, 3), fill, dtype=np.float32)
@@ -158,13 +102,13 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     fid, bary, faces = frags.face_id, frags.bary, geo.faces
     out: dict[str, np.ndarray] = {}
 
-    tex = material_textures(scene) if want & {"albedo", "ambient", "normal"} else None
+    # The scene decodes its materials' textures (rendergraph.scene.textures.material_textures);
+    # this module only samples them.
+    tex = scene.material_textures() if want & {"albedo", "ambient", "normal"} else None
     base_on = tex is not None and bool(want & {"albedo", "ambient"}) and bool((tex.base >= 0).any())
     nmap_on = tex is not None and "normal" in want and bool((tex.normal >= 0).any())
     uvp = duv = None
     if base_on or nmap_on:
-        from ..scene.textures import uv_footprint
-
         textured = geo.face_has_uv & ((tex.base >= 0) | (tex.normal >= 0))[geo.face_material]
         uvp, duv = uv_footprint(fid, bary, faces, geo.uv, clip, w, h, face_select=textured)
 
@@ -175,8 +119,6 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view,
                                            two_sided=two_sided)
         if nmap_on or "tangent" in want:
-            from ..scene.textures import tangent_frames
-
             kw: dict[str, Any] = {}
             if nmap_on:
                 face_nmap = np.where(geo.face_has_uv, tex.normal[geo.face_material], -1)

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from rendergraph.errors import SceneError
 from rendergraph.render import transforms
 from rendergraph.scene.geometry import SceneGeometry, flatten
+from rendergraph.scene.textures import MaterialTextures, Texture, material_textures
 from rendergraph.scene.validate import prepare_mesh
 
 __all__ = ["Camera", "Light", "Material", "MeshObject", "Scene", "LightKind", "FALLOFF_MODELS", "file_sha256"]
@@ -280,8 +281,8 @@ class Material:
     diffuse: NDArray[np.float64] = field(default_factory=lambda: np.full(3, 0.8))
     specular: NDArray[np.float64] = field(default_factory=lambda: np.full(3, 0.2))
     shininess: float = 32.0
-    diffuse_texture: Path | Any | None = None
-    normal_texture: Path | Any | None = None
+    diffuse_texture: Path | Texture | None = None
+    normal_texture: Path | Texture | None = None
     normal_scale: float = 1.0
 
     def __post_init__(self) -> None:
@@ -296,7 +297,7 @@ class Material:
         _set(self, "shininess", shininess)
         for name in ("diffuse_texture", "normal_texture"):
             v = getattr(self, name)
-            if v is not None and not hasattr(v, "levels"):  # a decoded Texture stays as it is
+            if v is not None and not isinstance(v, Texture):  # a decoded Texture stays as it is
                 _set(self, name, Path(v))
         scale = float(self.normal_scale)
         if not math.isfinite(scale):
@@ -478,6 +479,11 @@ class Scene:
     def _geometry(self) -> SceneGeometry:
         return flatten(self.objects)
 
+    def material_textures(self) -> MaterialTextures | None:
+        """Every material's textures, decoded now (:func:`rendergraph.scene.textures.material_textures`);
+        ``None`` when no material has one."""
+        return material_textures(self)
+
     def content_key(self) -> str:
         """sha256 hex digest of the scene's content, stable across processes and machines.
 
@@ -547,11 +553,11 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def _file_token(path: Path | Any | None) -> str | None:
+def _file_token(path: Path | Texture | None) -> str | None:
     """A texture by content where it exists (so keys survive moving the files), else by path."""
     if path is None:
         return None
-    if hasattr(path, "content_key"):  # a decoded rendergraph.scene.textures.Texture
+    if isinstance(path, Texture):
         return "texture:" + path.content_key
     try:
         return "sha256:" + file_sha256(path)

@@ -1,4 +1,4 @@
-"""Textures: decoded images, box-filtered mip pyramids, trilinear sampling with wrap modes.
+"""Textures as a scene loads them: decoded images with box-filtered mip pyramids.
 
 * **Decoding** (Pillow): every image becomes linear ``float32`` RGB in ``[0, 1]``.  Base
   colour images are sRGB-encoded and decoded with the exact IEC 61966-2-1 curve
@@ -11,21 +11,15 @@
   footprint covers (a box filter; for odd sizes the footprint is ``n / m`` texels wide and
   the texels it cuts are weighted by the fraction covered), down to ``1 x 1``.  The mean of
   every level equals the mean of the image.
-* **Addressing**: ``uv`` has its origin at the image's **bottom-left** (OBJ, and glTF after
-  trimesh's flip); texel ``(row r, col c)`` of a ``h x w`` level has its centre at
-  ``u = (c + 0.5) / w``, ``v = 1 - (r + 0.5) / h``.  Wrap modes per axis: ``"repeat"``,
-  ``"clamp"`` (to the edge texel) and ``"mirror"`` (mirrored repeat), as glTF samplers.
-* **Filtering**: bilinear within a level and linear between the two levels around the LOD
-  (trilinear).  The LOD is OpenGL's isotropic ``log2(rho)`` with ``rho`` the longer of the
-  pixel's two screen-axis footprints in texels, ``rho_x = |(du/dx * w, dv/dx * h)|``
-  (:func:`texture_lod`), clamped to ``[0, levels - 1]``.  The uv derivatives are analytic per
-  pixel (:func:`uv_footprint`): exact derivatives of the perspective-correct uv of the
-  pixel's own triangle, so there is no finite-difference error and no bleeding across uv
-  seams or silhouettes.
+* **Loading** (:func:`load_texture`): decoded files are kept in a process cache by file
+  version, so a scene loaded and checked once is not decoded again by every render.
+* **Missing textures** (:class:`TexturePolicy`): one scene load either fails on the first
+  unusable texture or renders the flat colour with one :class:`TextureFallbackWarning`.
+* **Materials** (:func:`material_textures`): every texture of a scene's materials, decoded,
+  indexed per material -- what the G-buffer samples.
 
-The sampling and footprint kernels are numba (rows split across threads); each has a plain
-numpy reference here (:func:`sample_reference`, :func:`uv_footprint_reference`) that the tests
-compare against exactly.
+Sampling, level of detail and uv derivatives are render math, in
+:mod:`rendergraph.render.texture`; normal mapping is in :mod:`rendergraph.render.normal_map`.
 """
 
 from __future__ import annotations
@@ -34,24 +28,29 @@ import hashlib
 import io
 import re
 import threading
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numba import njit, prange
+from PIL import Image
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
+from rendergraph.render.texture import WRAP_MODES, pack_levels, sample
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
+    from rendergraph.scene.model import Material, Scene
+
 __all__ = [
+    "GLTF_WRAP",
     "MISSING_TEXTURE_MODES",
-    "WRAP_MODES",
+    "MaterialTextures",
     "TextureDecodeError",
     "TexturePolicy",
     "Texture",
@@ -60,15 +59,9 @@ __all__ = [
     "decode_image",
     "height_to_normal_map",
     "load_texture",
-    "sample",
-    "sample_reference",
-    "texture_lod",
-    "uv_footprint",
-    "uv_footprint_reference",
+    "material_textures",
 ]
 
-#: Wrap modes, in the order the kernels number them.
-WRAP_MODES = ("repeat", "clamp", "mirror")
 #: glTF sampler ``wrapS`` / ``wrapT`` codes.
 GLTF_WRAP = {10497: "repeat", 33071: "clamp", 33648: "mirror"}
 
@@ -81,12 +74,6 @@ class TextureFallbackWarning(UserWarning):
 
 
 # -- decoding --------------------------------------------------------------------------------
-
-
-def _pil() -> Any:
-    from PIL import Image
-
-    return Image
 
 
 def decode_image(image: Any) -> NDArray[np.float64]:
@@ -123,9 +110,8 @@ class TextureDecodeError(SceneError):
 
 def _open(data: bytes, name: str) -> NDArray[np.float64]:
     """Decode an image's bytes; any failure is a :class:`TextureDecodeError` naming it."""
-    image_mod = _pil()
     try:
-        with image_mod.open(io.BytesIO(data)) as img:
+        with Image.open(io.BytesIO(data)) as img:
             img.load()
             return decode_image(img)
     except Exception as exc:  # Pillow raises UnidentifiedImageError, OSError, SyntaxError, ...
@@ -225,8 +211,9 @@ class Texture:
 
     Attributes:
         levels: the pyramid, ``levels[0]`` full size; each ``(h_k, w_k, 3) float32``, linear,
-            read-only (:func:`build_mips`).
-        wrap: ``(u, v)`` wrap modes, each one of :data:`WRAP_MODES`.
+            read-only (:func:`build_mips`); views into :attr:`packed`.
+        wrap: ``(u, v)`` wrap modes, each one of
+            :data:`~rendergraph.render.texture.WRAP_MODES`.
         name: where it came from (a file, ``model.glb: images[2]``), for messages.
         colorspace: how the source was encoded: ``"srgb"`` (decoded) or ``"linear"``.
         source_key: sha256 of the source bytes where known; the content key otherwise hashes
@@ -253,14 +240,11 @@ class Texture:
             if lvl.shape[:2] != (h, w):
                 raise ValueError(f"texture level {k} is {lvl.shape[:2]}, expected {(h, w)}")
             h, w = max(1, h // 2), max(1, w // 2)
-        frozen = []
-        for lvl in levels:
-            lvl = np.ascontiguousarray(lvl)
-            if lvl.flags.writeable:
-                lvl = lvl.copy()
-                lvl.flags.writeable = False
-            frozen.append(lvl)
-        object.__setattr__(self, "levels", tuple(frozen))
+        # One read-only buffer in the sampler's layout; the levels are views of it, so a
+        # sampled texture holds its texels once.
+        data, table = pack_levels(levels)
+        object.__setattr__(self, "_packed", (data, table))
+        object.__setattr__(self, "levels", tuple(data[o:o + lh * lw * 3].reshape(lh, lw, 3) for o, lh, lw in table))
 
     @classmethod
     def from_array(cls, image: ArrayLike, *, wrap: str | tuple[str, str] = "repeat", name: str = "",
@@ -311,24 +295,21 @@ class Texture:
         h.update(f"{self.wrap}{self.colorspace}".encode())
         return h.hexdigest()
 
-    @cached_property
-    def _packed(self) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
-        """All levels in one flat array, and ``(levels, 3)`` rows of (offset, height, width)."""
-        table = np.zeros((self.n_levels, 3), dtype=np.int64)
-        offset = 0
-        for k, lvl in enumerate(self.levels):
-            table[k] = (offset, lvl.shape[0], lvl.shape[1])
-            offset += lvl.size
-        data = np.concatenate([lvl.ravel() for lvl in self.levels]) if self.n_levels > 1 else self.levels[0].ravel()
-        return np.ascontiguousarray(data, dtype=np.float32), table
+    @property
+    def packed(self) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+        """All levels in one flat array and their ``(levels, 3)`` table, as
+        :func:`~rendergraph.render.texture.pack_levels` lays them out for the sampler."""
+        return self._packed  # type: ignore[attr-defined]
 
-    def wrap_codes(self) -> NDArray[np.int64]:
-        return np.array([WRAP_MODES.index(w) for w in self.wrap], dtype=np.int64)
+    @property
+    def nbytes(self) -> int:
+        """Bytes of texel data held (all levels)."""
+        return int(self.packed[0].nbytes)
 
     def sample(self, uv: ArrayLike, lod: ArrayLike | float = 0.0) -> NDArray[np.float32]:
         """Trilinear samples at ``uv`` ``(..., 2)`` with level of detail ``lod`` (``(...)`` or a scalar).
 
-        Returns ``(..., 3) float32``.  See :func:`sample` for the rules.
+        Returns ``(..., 3) float32``.  See :func:`rendergraph.render.texture.sample` for the rules.
         """
         uv_a = np.asarray(uv, dtype=np.float64)
         lead = uv_a.shape[:-1]
@@ -455,8 +436,6 @@ class TexturePolicy:
     def warn(self, stacklevel: int = 3) -> None:
         """Issue the one warning for everything :meth:`report` collected, if anything."""
         if self.problems:
-            import warnings
-
             n = len(self.problems)
             warnings.warn(f"{n} texture{'s' if n != 1 else ''} could not be used; "
                           f"{'their materials render' if n != 1 else 'its material renders'} the flat colour: "
@@ -464,454 +443,68 @@ class TexturePolicy:
             self.problems = []
 
 
-# -- level of detail -------------------------------------------------------------------------
+# -- the textures of a scene's materials -------------------------------------------------------
 
 
-def texture_lod(duv: NDArray[np.float64], width: int, height: int) -> NDArray[np.float64]:
-    """OpenGL's isotropic level of detail for a ``width x height`` texture.
+@dataclass(frozen=True)
+class MaterialTextures:
+    """The decoded textures of a scene's materials (see :func:`material_textures`).
 
-    Args:
-        duv: ``(H, W, 4)`` ``(du/dx, dv/dx, du/dy, dv/dy)`` per pixel (x right, y down).
-
-    Returns:
-        ``(H, W) float64`` ``log2(max(rho_x, rho_y))`` with ``rho_x = |(du/dx w, dv/dx h)|``,
-        ``rho_y`` likewise; at least 0 (magnification uses level 0).  Zero footprints give 0.
+    Attributes:
+        textures: the distinct textures, each once.
+        base: ``(M,) int64`` index into ``textures`` of each material's base colour, -1 if none.
+        normal: ``(M,) int64`` likewise for the normal map.
+        normal_scale: ``(M,) float64``.
     """
-    d = np.asarray(duv, dtype=np.float64)
-    rx = (d[..., 0] * width) ** 2 + (d[..., 1] * height) ** 2
-    ry = (d[..., 2] * width) ** 2 + (d[..., 3] * height) ** 2
-    rho2 = np.maximum(np.maximum(rx, ry), 1.0)  # rho < 1 is magnification: level 0
-    return np.minimum(0.5 * np.log2(rho2), 1e6)
+
+    textures: tuple[Texture, ...]
+    base: NDArray[np.int64]
+    normal: NDArray[np.int64]
+    normal_scale: NDArray[np.float64]
 
 
-# -- sampling --------------------------------------------------------------------------------
+def _resolve_texture(m: Material, slot: str, value: Path | Texture, *, normal_map: bool) -> Texture:
+    """A material's texture slot decoded: a :class:`Texture` as it is, a file through :func:`load_texture`."""
+    if isinstance(value, Texture):
+        return value
+    try:
+        return load_texture(value, srgb=not normal_map, normal_map=normal_map)
+    except SceneFileNotFoundError:
+        raise SceneFileNotFoundError(f"material '{m.name}': {slot} '{value}' not found", file=str(value),
+                                     hint="restore the file, or reload the scene with missing_textures=\"flat\"") \
+            from None
+    except TextureDecodeError as exc:
+        raise SceneError(f"material '{m.name}': cannot read {slot} '{value}' ({exc.reason})", file=str(value),
+                         hint="re-save it as PNG or JPEG") from None
 
 
-@njit(cache=True)
-def _wrap_index(i, n, mode):  # pragma: no cover - compiled
-    if mode == 0:  # repeat
-        return i % n  # numba follows Python: the result has the sign of n
-    if mode == 1:  # clamp to edge
-        return min(max(i, 0), n - 1)
-    p = i % (2 * n)  # mirrored repeat: period 2n, second half reversed
-    return p if p < n else 2 * n - 1 - p
+def material_textures(scene: Scene) -> MaterialTextures | None:
+    """Every material's textures, decoded; ``None`` when no material has one.
 
+    Texture files are decoded when this is called (through :func:`load_texture`'s cache, which
+    checks the file's version each time), so a file deleted or damaged after the scene was
+    loaded is reported here, naming the material and the slot.
 
-@njit(cache=True)
-def _bilinear_add(data, table, level, u, v, wrap_u, wrap_v, weight, acc):  # pragma: no cover - compiled
-    """Bilinear sample of ``level`` at (u, v), all three channels; ``acc = acc + weight (s - acc)``."""
-    off, h, w = table[level, 0], table[level, 1], table[level, 2]
-    # Texel centres at (c + 0.5) / w; v runs up the image, rows down it.  Clamping the
-    # coordinate keeps int64 conversion defined for absurd uv without changing any real sample.
-    x = min(max(u * w - 0.5, -1e15), 1e15)
-    y = min(max((1.0 - v) * h - 0.5, -1e15), 1e15)
-    x0f = np.floor(x)
-    y0f = np.floor(y)
-    fx = x - x0f
-    fy = y - y0f
-    x0 = np.int64(x0f)
-    y0 = np.int64(y0f)
-    c0 = _wrap_index(x0, w, wrap_u)
-    c1 = _wrap_index(x0 + 1, w, wrap_u)
-    r0 = _wrap_index(y0, h, wrap_v)
-    r1 = _wrap_index(y0 + 1, h, wrap_v)
-    i00 = off + (r0 * w + c0) * 3
-    i01 = off + (r0 * w + c1) * 3
-    i10 = off + (r1 * w + c0) * 3
-    i11 = off + (r1 * w + c1) * 3
-    for k in range(3):
-        a = np.float64(data[i00 + k])
-        b = np.float64(data[i01 + k])
-        c = np.float64(data[i10 + k])
-        d = np.float64(data[i11 + k])
-        # a + t (b - a): exact for equal endpoints, so a constant texture samples as that constant.
-        top = a + fx * (b - a)
-        bottom = c + fx * (d - c)
-        s = top + fy * (bottom - top)
-        if weight == 1.0:
-            acc[k] = s
-        else:
-            acc[k] = acc[k] + weight * (s - acc[k])
-
-
-@njit(cache=True, parallel=True)
-def _sample_kernel(uv, lod, duv, from_duv, select, which, data, table, wrap, out):  # pragma: no cover - compiled
-    h, w = uv.shape[0], uv.shape[1]
-    n_levels = table.shape[0]
-    tw, th = np.float64(table[0, 2]), np.float64(table[0, 1])
-    for i in prange(h):
-        acc = np.zeros(3)
-        for j in range(w):
-            if select.shape[0] > 0 and select[i, j] != which:
-                continue
-            u, v = uv[i, j, 0], uv[i, j, 1]
-            if from_duv:  # texture_lod, per pixel
-                ax, ay = duv[i, j, 0] * tw, duv[i, j, 1] * th
-                bx, by = duv[i, j, 2] * tw, duv[i, j, 3] * th
-                rho2 = max(max(ax * ax + ay * ay, bx * bx + by * by), 1.0)
-                lam = min(0.5 * np.log2(rho2), 1e6)
-            else:
-                lam = lod[i, j]
-            lam = min(max(lam, 0.0), n_levels - 1.0)
-            l0 = np.int64(np.floor(lam))
-            f = lam - l0
-            _bilinear_add(data, table, l0, u, v, wrap[0], wrap[1], 1.0, acc)
-            if f > 0.0:
-                _bilinear_add(data, table, l0 + 1, u, v, wrap[0], wrap[1], f, acc)
-            for k in range(3):
-                out[i, j, k] = acc[k]
-
-
-def sample(texture: Texture, uv: ArrayLike, lod: ArrayLike | None = None, *, duv: ArrayLike | None = None,
-           select: NDArray | None = None, which: int = 0, out: NDArray[np.float32] | None = None
-           ) -> NDArray[np.float32]:
-    """Trilinear, wrapped samples of ``texture`` (numba, rows split across threads).
-
-    Args:
-        texture: what to sample.
-        uv: ``(H, W, 2)`` texture coordinates, bottom-left origin (float64 is used).
-        lod: ``(H, W)`` level of detail (:func:`texture_lod`); clamped to ``[0, levels - 1]``.
-        duv: instead of ``lod``, the ``(H, W, 4)`` uv derivatives (:func:`uv_footprint`); the
-            kernel then evaluates :func:`texture_lod` per sampled pixel.
-        select: optional ``(H, W)`` integer map; only pixels where ``select == which`` are
-            sampled, the rest of ``out`` is left as it was.
-        out: ``(H, W, 3) float32`` to write into; a new zero buffer by default.
-
-    Returns:
-        ``out``: per channel, bilinear at ``floor(lod)`` blended linearly with bilinear at
-        ``floor(lod) + 1`` by the fractional part, computed in float64.
+    Raises:
+        SceneFileNotFoundError: a material's texture file is gone.
+        SceneError: a material's texture file cannot be decoded.
     """
-    uv_a = np.ascontiguousarray(uv, dtype=np.float64)
-    if uv_a.ndim != 3 or uv_a.shape[2] != 2:
-        raise ValueError(f"uv must be (H, W, 2), got {uv_a.shape}")
-    h, w = uv_a.shape[:2]
-    if (lod is None) == (duv is None):
-        raise ValueError("give exactly one of lod and duv")
-    lod_a = np.zeros((1, 1)) if lod is None else np.ascontiguousarray(lod, dtype=np.float64)
-    duv_a = np.zeros((1, 1, 4)) if duv is None else np.ascontiguousarray(duv, dtype=np.float64)
-    if (lod is not None and lod_a.shape != (h, w)) or (duv is not None and duv_a.shape != (h, w, 4)):
-        raise ValueError(f"lod must be (H, W) and duv (H, W, 4) for uv {uv_a.shape}")
-    if out is None:
-        out = np.zeros((h, w, 3), dtype=np.float32)
-    sel = np.zeros((0, 0), dtype=np.int32) if select is None else np.ascontiguousarray(select, dtype=np.int32)
-    data, table = texture._packed
-    _sample_kernel(uv_a, lod_a, duv_a, duv is not None, sel, int(which), data, table, texture.wrap_codes(), out)
-    return out
+    if not any(m.has_textures for m in scene.materials):
+        return None
+    textures: list[Texture] = []
+    index: dict[int, int] = {}  # id() of a texture in ``textures``, which keeps it alive meanwhile
 
+    def add(tex: Texture) -> int:
+        if id(tex) not in index:
+            index[id(tex)] = len(textures)
+            textures.append(tex)
+        return index[id(tex)]
 
-def _wrap_reference(i: NDArray[np.int64], n: int, mode: str) -> NDArray[np.int64]:
-    if mode == "repeat":
-        return np.mod(i, n)
-    if mode == "clamp":
-        return np.clip(i, 0, n - 1)
-    p = np.mod(i, 2 * n)
-    return np.where(p < n, p, 2 * n - 1 - p)
-
-
-def _bilinear_reference(level: NDArray[np.float32], u: NDArray[np.float64], v: NDArray[np.float64],
-                        wrap: tuple[str, str]) -> NDArray[np.float64]:
-    h, w = level.shape[:2]
-    x = np.clip(u * w - 0.5, -1e15, 1e15)
-    y = np.clip((1.0 - v) * h - 0.5, -1e15, 1e15)
-    x0f, y0f = np.floor(x), np.floor(y)
-    fx, fy = (x - x0f)[..., None], (y - y0f)[..., None]
-    x0, y0 = x0f.astype(np.int64), y0f.astype(np.int64)
-    c0, c1 = _wrap_reference(x0, w, wrap[0]), _wrap_reference(x0 + 1, w, wrap[0])
-    r0, r1 = _wrap_reference(y0, h, wrap[1]), _wrap_reference(y0 + 1, h, wrap[1])
-    lv = level.astype(np.float64)
-    a, b, c, d = lv[r0, c0], lv[r0, c1], lv[r1, c0], lv[r1, c1]
-    top = a + fx * (b - a)
-    bottom = c + fx * (d - c)
-    return top + fy * (bottom - top)
-
-
-def sample_reference(texture: Texture, uv: ArrayLike, lod: ArrayLike) -> NDArray[np.float32]:
-    """Plain numpy formulation of :func:`sample` (every pixel), the reference it is tested against."""
-    uv_a = np.asarray(uv, dtype=np.float64)
-    lam = np.clip(np.asarray(lod, dtype=np.float64), 0.0, texture.n_levels - 1.0)
-    l0 = np.floor(lam).astype(np.int64)
-    f = (lam - l0)[..., None]
-    out = np.zeros(uv_a.shape[:-1] + (3,))
-    for level in np.unique(l0):
-        m = l0 == level
-        u, v = uv_a[m][:, 0], uv_a[m][:, 1]
-        s = _bilinear_reference(texture.levels[level], u, v, texture.wrap)
-        if level + 1 < texture.n_levels:
-            fm = f[m]
-            s1 = _bilinear_reference(texture.levels[level + 1], u, v, texture.wrap)
-            s = np.where(fm > 0.0, s + fm * (s1 - s), s)
-        out[m] = s
-    return out.astype(np.float32)
-
-
-# -- analytic uv derivatives -----------------------------------------------------------------
-
-
-@njit(cache=True, parallel=True)
-def _footprint_kernel(face_id, bary, faces, uv, clip, face_select, sx, sy, out_uv, out_d):  # pragma: no cover
-    h, w = face_id.shape
-    for i in prange(h):
-        for j in range(w):
-            f = face_id[i, j]
-            if f < 0 or not face_select[f]:
-                for k in range(2):
-                    out_uv[i, j, k] = 0.0
-                for k in range(4):
-                    out_d[i, j, k] = 0.0
-                continue
-            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            b0, b1, b2 = np.float64(bary[i, j, 0]), np.float64(bary[i, j, 1]), np.float64(bary[i, j, 2])
-            u = b0 * uv[a, 0] + b1 * uv[b, 0] + b2 * uv[c, 0]
-            v = b0 * uv[a, 1] + b1 * uv[b, 1] + b2 * uv[c, 1]
-            out_uv[i, j, 0] = u
-            out_uv[i, j, 1] = v
-            # Rows of M = [X; Y; W] (columns are the corners' clip x, y, w).  M^-1 has columns
-            # (Y x W, W x X, X x Y) / det; its first two give d(bary / w)/d(ndc x, ndc y).
-            x0, x1, x2 = clip[a, 0], clip[b, 0], clip[c, 0]
-            y0, y1, y2 = clip[a, 1], clip[b, 1], clip[c, 1]
-            w0, w1, w2 = clip[a, 3], clip[b, 3], clip[c, 3]
-            gx0, gx1, gx2 = y1 * w2 - y2 * w1, y2 * w0 - y0 * w2, y0 * w1 - y1 * w0  # Y x W
-            gy0, gy1, gy2 = w1 * x2 - w2 * x1, w2 * x0 - w0 * x2, w0 * x1 - w1 * x0  # W x X
-            det = x0 * gx0 + x1 * gx1 + x2 * gx2
-            wp = b0 * w0 + b1 * w1 + b2 * w2  # the pixel's clip w (perspective-correct)
-            if det == 0.0 or not np.isfinite(det):
-                for k in range(4):
-                    out_d[i, j, k] = 0.0
-                continue
-            s = wp / det
-            # du/dndc = w * sum_k g_k (u_k - u); then ndc -> pixels (y down).
-            dudx = s * (gx0 * (uv[a, 0] - u) + gx1 * (uv[b, 0] - u) + gx2 * (uv[c, 0] - u)) * sx
-            dvdx = s * (gx0 * (uv[a, 1] - v) + gx1 * (uv[b, 1] - v) + gx2 * (uv[c, 1] - v)) * sx
-            dudy = s * (gy0 * (uv[a, 0] - u) + gy1 * (uv[b, 0] - u) + gy2 * (uv[c, 0] - u)) * sy
-            dvdy = s * (gy0 * (uv[a, 1] - v) + gy1 * (uv[b, 1] - v) + gy2 * (uv[c, 1] - v)) * sy
-            if not (np.isfinite(dudx) and np.isfinite(dvdx) and np.isfinite(dudy) and np.isfinite(dvdy)):
-                dudx, dvdx, dudy, dvdy = 0.0, 0.0, 0.0, 0.0
-            out_d[i, j, 0] = dudx
-            out_d[i, j, 1] = dvdx
-            out_d[i, j, 2] = dudy
-            out_d[i, j, 3] = dvdy
-
-
-def uv_footprint(face_id: NDArray, bary: NDArray, faces: NDArray, uv: ArrayLike, clip: ArrayLike, width: int,
-                 height: int, *, face_select: NDArray | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per-pixel uv and its exact screen-space derivatives.
-
-    Args:
-        face_id, bary: the rasterizer's ``(H, W)`` and ``(H, W, 3)`` result.
-        faces: ``(F, 3)`` the rasterized faces.
-        uv: ``(V, 2)`` per-vertex texture coordinates.
-        clip: ``(V, 4)`` the clip-space positions that were rasterized.
-        width, height: the image size (NDC to pixel scale).
-        face_select: ``(F,) bool``; pixels of other faces get zeros.  Default: all faces.
-
-    Returns:
-        ``(uv, duv)``: ``(H, W, 2) float64`` perspective-correct uv and ``(H, W, 4) float64``
-        ``(du/dx, dv/dx, du/dy, dv/dy)`` in uv units per pixel, x right and y down; zeros
-        where empty or unselected.
-
-    The derivatives are those of the triangle's own rational uv(x, y) (homogeneous
-    rasterization, Olano and Greer 1997): with ``M`` the 3x3 matrix of the corners' clip
-    ``(x, y, w)`` as columns, ``bary / w = M^-1 (x_ndc, y_ndc, 1)``, so
-    ``du/dx_ndc = w * sum_k (M^-1)[k, 0] (u_k - u)``; valid also for triangles clipped by the
-    near plane.  Triangles whose plane passes through the eye (``det M = 0``) get zeros.
-    """
-    fid = np.ascontiguousarray(face_id, dtype=np.int32)
-    h, w = fid.shape
-    f = np.ascontiguousarray(faces, dtype=np.int64)
-    sel = np.ones(len(f), dtype=np.bool_) if face_select is None else np.ascontiguousarray(face_select, dtype=np.bool_)
-    out_uv = np.empty((h, w, 2))
-    out_d = np.empty((h, w, 4))
-    _footprint_kernel(fid, np.ascontiguousarray(bary, dtype=np.float32), f, np.ascontiguousarray(uv, dtype=np.float64),
-                      np.ascontiguousarray(clip, dtype=np.float64), sel, 2.0 / width, -2.0 / height, out_uv, out_d)
-    return out_uv, out_d
-
-
-def uv_footprint_reference(face_id: NDArray, bary: NDArray, faces: NDArray, uv: ArrayLike, clip: ArrayLike,
-                           width: int, height: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """numpy formulation of :func:`uv_footprint` (all faces selected), by explicit matrix inverse."""
-    fid = np.asarray(face_id)
-    h, w = fid.shape
-    out_uv, out_d = np.zeros((h, w, 2)), np.zeros((h, w, 4))
-    covered = fid >= 0
-    corners = np.asarray(faces)[fid[covered]]  # (n, 3)
-    b = np.asarray(bary, dtype=np.float64)[covered]  # (n, 3)
-    uvc = np.asarray(uv, dtype=np.float64)[corners]  # (n, 3, 2)
-    c = np.asarray(clip, dtype=np.float64)[corners]  # (n, 3, 4)
-    m = np.stack([c[..., 0], c[..., 1], c[..., 3]], axis=1)  # rows X, Y, W; columns corners
-    g = np.linalg.inv(m)  # (n, 3, 3); g[:, k, 0] = d(b_k / w)/dx_ndc
-    p_uv = np.einsum("nk,nkc->nc", b, uvc)
-    wp = np.einsum("nk,nk->n", b, c[..., 3])
-    diff = uvc - p_uv[:, None, :]  # (n, 3, 2)
-    ddx = wp[:, None] * np.einsum("nk,nkc->nc", g[:, :, 0], diff) * (2.0 / width)
-    ddy = wp[:, None] * np.einsum("nk,nkc->nc", g[:, :, 1], diff) * (-2.0 / height)
-    out_uv[covered] = p_uv
-    out_d[covered] = np.concatenate([ddx, ddy], axis=1)
-    return out_uv, out_d
-
-
-# -- normal mapping --------------------------------------------------------------------------
-
-
-@njit(cache=True, parallel=True)
-def _frame_kernel(face_id, bary, faces, corner_t, positions, normal, nmap, face_nmap, face_scale, two_sided,
-                  do_normal, do_tangent, out_n, out_t):  # pragma: no cover - compiled
-    h, w = face_id.shape
-    for i in prange(h):
-        for j in range(w):
-            f = face_id[i, j]
-            if f < 0:
-                if do_normal:
-                    for k in range(3):
-                        out_n[i, j, k] = 0.0
-                if do_tangent:
-                    for k in range(4):
-                        out_t[i, j, k] = 0.0
-                continue
-            a, b, d = faces[f, 0], faces[f, 1], faces[f, 2]
-            b0, b1, b2 = np.float64(bary[i, j, 0]), np.float64(bary[i, j, 1]), np.float64(bary[i, j, 2])
-            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
-            tx = b0 * corner_t[f, 0, 0] + b1 * corner_t[f, 1, 0] + b2 * corner_t[f, 2, 0]
-            ty = b0 * corner_t[f, 0, 1] + b1 * corner_t[f, 1, 1] + b2 * corner_t[f, 2, 1]
-            tz = b0 * corner_t[f, 0, 2] + b1 * corner_t[f, 1, 2] + b2 * corner_t[f, 2, 2]
-            tw = b0 * corner_t[f, 0, 3] + b1 * corner_t[f, 1, 3] + b2 * corner_t[f, 2, 3]
-            s = 1.0 if tw >= 0.0 else -1.0
-            if two_sided:
-                # The same test as the G-buffer's shading normals: a visible back face was
-                # shaded as its front, so its whole frame turns round (T and B with N).
-                px = b0 * positions[a, 0] + b1 * positions[b, 0] + b2 * positions[d, 0]
-                py = b0 * positions[a, 1] + b1 * positions[b, 1] + b2 * positions[d, 1]
-                pz = b0 * positions[a, 2] + b1 * positions[b, 2] + b2 * positions[d, 2]
-                e1x = positions[b, 0] - positions[a, 0]
-                e1y = positions[b, 1] - positions[a, 1]
-                e1z = positions[b, 2] - positions[a, 2]
-                e2x = positions[d, 0] - positions[a, 0]
-                e2y = positions[d, 1] - positions[a, 1]
-                e2z = positions[d, 2] - positions[a, 2]
-                gx = e1y * e2z - e1z * e2y
-                gy = e1z * e2x - e1x * e2z
-                gz = e1x * e2y - e1y * e2x
-                gl = np.sqrt(gx * gx + gy * gy + gz * gz)
-                if gl > 0.0:
-                    gx /= gl
-                    gy /= gl
-                    gz /= gl
-                if (gx * -px + gy * -py + gz * -pz) < 0.0:
-                    tx, ty, tz, s = -tx, -ty, -tz, -s
-            # Gram-Schmidt against the shading normal.
-            dot = nx * tx + ny * ty + nz * tz
-            tx, ty, tz = tx - dot * nx, ty - dot * ny, tz - dot * nz
-            tl = np.sqrt(tx * tx + ty * ty + tz * tz)
-            if tl > 1e-12:
-                tx, ty, tz = tx / tl, ty / tl, tz / tl
-            else:  # no usable tangent: any unit perpendicular (Duff et al. 2017)
-                sg = 1.0 if nz >= 0.0 else -1.0
-                aa = -1.0 / (sg + nz)
-                bb = nx * ny * aa
-                tx, ty, tz = 1.0 + sg * nx * nx * aa, sg * bb, -sg * nx
-                s = 1.0
-            if do_tangent:
-                out_t[i, j, 0] = tx
-                out_t[i, j, 1] = ty
-                out_t[i, j, 2] = tz
-                out_t[i, j, 3] = s
-            if not do_normal:
-                continue
-            if face_nmap[f]:
-                mx = 2.0 * np.float64(nmap[i, j, 0]) - 1.0
-                my = 2.0 * np.float64(nmap[i, j, 1]) - 1.0
-                mz = 2.0 * np.float64(nmap[i, j, 2]) - 1.0
-                mx *= face_scale[f]
-                my *= face_scale[f]
-                ml = np.sqrt(mx * mx + my * my + mz * mz)
-                if ml > 0.0:
-                    mx, my, mz = mx / ml, my / ml, mz / ml
-                else:
-                    mx, my, mz = 0.0, 0.0, 1.0
-                bx = s * (ny * tz - nz * ty)
-                by = s * (nz * tx - nx * tz)
-                bz = s * (nx * ty - ny * tx)
-                rx = tx * mx + bx * my + nx * mz
-                ry = ty * mx + by * my + ny * mz
-                rz = tz * mx + bz * my + nz * mz
-                rl = np.sqrt(rx * rx + ry * ry + rz * rz)
-                if rl > 0.0:
-                    nx, ny, nz = rx / rl, ry / rl, rz / rl
-            out_n[i, j, 0] = nx
-            out_n[i, j, 1] = ny
-            out_n[i, j, 2] = nz
-
-
-def tangent_frames(face_id: NDArray, bary: NDArray, faces: NDArray, corner_tangents: ArrayLike,
-                   positions: ArrayLike, normal: NDArray[np.float32], *, normal_map: NDArray[np.float32] | None = None,
-                   face_normal_map: ArrayLike | None = None, face_scale: ArrayLike | None = None,
-                   two_sided: bool = True, outputs: tuple[str, ...] = ("normal", "tangent")
-                   ) -> dict[str, NDArray[np.float32]]:
-    """Per-pixel tangent frames and normal-mapped normals (numba, rows split across threads).
-
-    Args:
-        face_id, bary: the rasterizer's ``(H, W)`` and ``(H, W, 3)`` result.
-        faces: ``(F, 3)`` vertex indices.
-        corner_tangents: ``(F, 3, 4)`` per-corner tangent (xyz in the output space) and
-            handedness (:attr:`~rendergraph.scene.geometry.SceneGeometry.corner_tangents`).
-        positions: ``(V, 3)`` vertex positions in the output space, eye at the origin (for the
-            two-sided test).
-        normal: ``(H, W, 3) float32`` unit shading normals, already turned toward the eye on
-            visible back faces when ``two_sided``.
-        normal_map: ``(H, W, 3) float32`` sampled normal-map texels (``0.5 + 0.5 n``, linear).
-        face_normal_map: ``(F,) bool``, which faces are normal mapped.
-        face_scale: ``(F,) float64`` ``normal_scale`` per face.
-        outputs: any of ``"normal"``, ``"tangent"``.
-
-    Returns:
-        ``"normal"``: ``(H, W, 3) float32``: ``normalize(T m_x + B m_y + N m_z)`` with
-        ``m = normalize((2 t - 1) * (scale, scale, 1))``, ``B = w cross(N, T)``, where the face
-        is normal mapped; ``N`` elsewhere.  ``"tangent"``: ``(H, W, 4) float32``, the unit
-        tangent Gram-Schmidt orthogonalized against ``N`` (unperturbed) and the handedness
-        w = +-1; where the interpolated tangent vanishes, a fixed perpendicular with w = 1.
-        Both 0 where empty.  On a visible back face (``two_sided``) T and w are negated with N,
-        so the whole frame turns round and the normal map keeps its sense.
-    """
-    fid = np.ascontiguousarray(face_id, dtype=np.int32)
-    h, w = fid.shape
-    n_faces = len(faces)
-    do_n, do_t = "normal" in outputs, "tangent" in outputs
-    out_n = np.empty((h, w, 3), dtype=np.float32) if do_n else np.zeros((1, 1, 3), dtype=np.float32)
-    out_t = np.empty((h, w, 4), dtype=np.float32) if do_t else np.zeros((1, 1, 4), dtype=np.float32)
-    nmap = np.zeros((1, 1, 3), dtype=np.float32) if normal_map is None else np.ascontiguousarray(normal_map,
-                                                                                                 np.float32)
-    fmap = np.zeros(n_faces, dtype=np.bool_) if face_normal_map is None or normal_map is None else \
-        np.ascontiguousarray(face_normal_map, dtype=np.bool_)
-    fscale = np.ones(n_faces) if face_scale is None else np.ascontiguousarray(face_scale, dtype=np.float64)
-    _frame_kernel(fid, np.ascontiguousarray(bary, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.int64),
-                  np.ascontiguousarray(corner_tangents, dtype=np.float64), np.ascontiguousarray(positions, np.float64),
-                  np.ascontiguousarray(normal, dtype=np.float32), nmap, fmap, fscale, bool(two_sided), do_n, do_t,
-                  out_n, out_t)
-    out = {}
-    if do_n:
-        out["normal"] = out_n
-    if do_t:
-        out["tangent"] = out_t
-    return out
-
-
-def perturb_normals_reference(normal: NDArray, tangent: NDArray, texel: NDArray, scale: ArrayLike) -> NDArray:
-    """numpy formulation of the normal-map step of :func:`tangent_frames`.
-
-    Args:
-        normal: ``(..., 3)`` unit normals N; tangent: ``(..., 4)`` unit T (perpendicular to N)
-        and w; texel: ``(..., 3)`` normal-map values; scale: ``(...)`` or a scalar.
-
-    Returns:
-        ``(..., 3) float64`` perturbed unit normals.
-    """
-    n = np.asarray(normal, dtype=np.float64)
-    t = np.asarray(tangent, dtype=np.float64)
-    m = 2.0 * np.asarray(texel, dtype=np.float64) - 1.0
-    sc = np.asarray(scale, dtype=np.float64)[..., None]
-    m = np.concatenate([m[..., :2] * sc, m[..., 2:]], axis=-1)
-    ml = np.linalg.norm(m, axis=-1, keepdims=True)
-    m = np.where(ml > 0, m / np.where(ml > 0, ml, 1.0), np.array([0.0, 0.0, 1.0]))
-    b = t[..., 3:4] * np.cross(n, t[..., :3])
-    r = t[..., :3] * m[..., 0:1] + b * m[..., 1:2] + n * m[..., 2:3]
-    rl = np.linalg.norm(r, axis=-1, keepdims=True)
-    return np.where(rl > 0, r / np.where(rl > 0, rl, 1.0), n)
+    base, normal = [], []
+    for m in scene.materials:
+        base.append(-1 if m.diffuse_texture is None else
+                    add(_resolve_texture(m, "diffuse_texture", m.diffuse_texture, normal_map=False)))
+        normal.append(-1 if m.normal_texture is None else
+                      add(_resolve_texture(m, "normal_texture", m.normal_texture, normal_map=True)))
+    return MaterialTextures(tuple(textures), np.array(base, dtype=np.int64), np.array(normal, dtype=np.int64),
+                            np.array([m.normal_scale for m in scene.materials], dtype=np.float64))
