@@ -20,6 +20,7 @@ knows nothing of what it stores.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
@@ -88,7 +89,8 @@ class ProcessMemo:
         self.bytes = 0
 
     def get_or_build(self, kind: str, key: Hashable, build: Callable[[], T], *,
-                     nbytes: int | Callable[[T], int] | None = None) -> T:
+                     nbytes: int | Callable[[T], int] | None = None,
+                     valid: Callable[[T], bool] | None = None) -> T:
         """The memoized value of ``(kind, key)``, building (and keeping) it on a miss.
 
         Args:
@@ -97,8 +99,16 @@ class ProcessMemo:
             build: computes the value; called outside the lock, so builders may themselves
                 use the memo.
             nbytes: the value's size, or a function of it; default :func:`estimate_nbytes`.
+            valid: for a key that cannot name every input (a scene file names the meshes it
+                reads only once parsed), a check of a held value (e.g. by the files' mtimes);
+                a held value that fails it counts as a miss and is rebuilt and replaced.
         """
         full = (kind, key)
+        if valid is not None:
+            with self._lock:
+                held = self._items.get(full)
+            if held is not None and not valid(held[0]):  # checked outside the lock: it may do I/O
+                self.discard(kind, key)  # so the lookup below misses, and the rebuilt value replaces it
         with self._lock:
             stats = self._stats.setdefault(kind, KindStats())
             item = self._items.get(full)
@@ -169,6 +179,27 @@ class ProcessMemo:
             self._items.clear()
             self._stats.clear()
             self.bytes = 0
+
+    def memoize(self, kind: str) -> Callable[[Callable[..., T]], Callable[..., T]]:
+        """Decorator: keep the results of a pure function of hashable arguments under ``kind``.
+
+        The key is the function's qualified name and its arguments, so use it only where they
+        determine the result (small tables computed from a few numbers, say)::
+
+            @MEMO.memoize("halftone_radius")
+            def dot_radius_table(cell: float, angle: float, antialias: bool) -> np.ndarray: ...
+        """
+        def decorate(fn: Callable[..., T]) -> Callable[..., T]:
+            name = f"{fn.__module__}.{fn.__qualname__}"
+
+            @functools.wraps(fn)
+            def memoized(*args: Any, **kwargs: Any) -> T:
+                key = (name, args, tuple(sorted(kwargs.items())))
+                return self.get_or_build(kind, key, lambda: fn(*args, **kwargs))
+
+            return memoized
+
+        return decorate
 
     def __len__(self) -> int:
         return len(self._items)
