@@ -79,7 +79,7 @@ def bench_halftone(scene, g, repeat: int) -> list[dict[str, Any]]:
         _row("halftone", "cell 8, 45 deg, hard",
              _time(lambda: ht.halftone(*args, mask=g["mask"], antialias=False), repeat)),
     ]
-    ht.dot_radius_table.cache_clear()
+    # No row above uses 44 degrees, so its table is not in the process memo yet.
     t = time.perf_counter()
     ht.halftone(*args, mask=g["mask"], angle=44.0)
     cold = 1e3 * (time.perf_counter() - t)

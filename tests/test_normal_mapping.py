@@ -404,9 +404,7 @@ def test_a_texture_deleted_after_loading_is_reported_at_render_time(tmp_path):
     Image.new("RGB", (2, 2)).save(tmp_path / "t.png")
     path = _scene_with_textures(tmp_path, None, {"diffuse_texture": "t.png"})
     scene = load_scene(path).with_resolution(8, 8)
-    from rendergraph.scene import textures as texture
-
-    texture._CACHE.clear()
+    render_gbuffer(scene, outputs=["albedo"])  # the decoded texture is now in the process memo
     (tmp_path / "t.png").unlink()
     with pytest.raises(SceneFileNotFoundError, match="material 'wood': diffuse_texture '.*t.png' not found"):
         render_gbuffer(scene, outputs=["albedo"])

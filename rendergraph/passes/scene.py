@@ -3,23 +3,16 @@
 from __future__ import annotations
 
 import os
-from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any, ClassVar, TYPE_CHECKING
+from typing import Any, ClassVar
 
 from ..buffers import SCENE
 from ..errors import SceneError
+from ..memo import MEMO, estimate_nbytes
 from ..passdef import Output, Pass, param
 from ..registry import register_pass
-
-if TYPE_CHECKING:
-    from ..scene.model import Scene
-
-# Scenes already loaded in this process, by source: (stat signature of every file read, scene).
-# Re-running a graph keys its scene node on the scene's content; without this, every run
-# would re-parse every mesh just to find that nothing changed (~1 s for a 1M-triangle PLY).
-_LOADED: OrderedDict[str, tuple[tuple, Scene]] = OrderedDict()
-_LOADED_MAX = 8
+from ..scene import Scene, load_scene
+from ..scene.builtin import BUILTIN_PREFIX
 
 
 def _signature(scene: Scene) -> tuple | None:
@@ -34,17 +27,33 @@ def _signature(scene: Scene) -> tuple | None:
     return tuple(sig)
 
 
+def _still_valid(entry: tuple[tuple | None, Scene]) -> bool:
+    return entry[0] is not None and _signature(entry[1]) == entry[0]
+
+
+def _nbytes(entry: tuple[tuple | None, Scene]) -> int:
+    # The objects' arrays, and about as much again for the world-space geometry the first
+    # render flattens them into.  Decoded texture files are counted under "texture".
+    return 2 * estimate_nbytes(entry[1].objects)
+
+
 def _loaded(source: str, load: Any) -> Scene:
-    """``load(source)``, reused while none of the files it read has changed (by mtime and size)."""
-    hit = _LOADED.get(source)
-    if hit is not None and hit[0] is not None and _signature(hit[1]) == hit[0]:
-        _LOADED.move_to_end(source)
-        return hit[1]
-    scene = load(source)
-    _LOADED[source] = (_signature(scene), scene)
-    while len(_LOADED) > _LOADED_MAX:
-        _LOADED.popitem(last=False)
-    return scene
+    """``load(source)``, kept in the process memo (kind ``"scene"``) while none of the files it
+    read has changed.
+
+    Re-running a graph keys its scene node on the scene's content; without the memo, every run
+    would re-parse every mesh just to find that nothing changed (~1 s for a 1M-triangle PLY).
+    The key is the source's absolute path; which files a scene reads is known only once it is
+    parsed, so a held scene is checked by the ``(mtime, size)`` of each of them, and one whose
+    files changed (or vanished) is loaded again and replaces it.
+    """
+    key = source if source.startswith(BUILTIN_PREFIX) else os.path.abspath(os.path.expanduser(source))
+
+    def build() -> tuple[tuple | None, Scene]:
+        scene = load(source)
+        return _signature(scene), scene
+
+    return MEMO.get_or_build("scene", key, build, valid=_still_valid, nbytes=_nbytes)[1]
 
 
 @register_pass("scene")
@@ -72,8 +81,6 @@ class ScenePass(Pass):
         cached = getattr(self, "_scene", None)
         if cached is not None:
             return cached
-        from ..scene import load_scene
-
         ctx = self.context
         path = ctx.scene_for(self.params.path) if ctx is not None else self.params.path
         if not path:

@@ -56,7 +56,6 @@ parallel numba kernel tested against it.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import numpy as np
 from numba import njit, prange
@@ -76,6 +75,7 @@ from .toon import (
     check_bands,
     check_sizes,
 )
+from ..memo import MEMO
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -136,7 +136,7 @@ def cell_area_fraction(r: np.ndarray, cell: float) -> np.ndarray:
     return np.where(x <= 0.0, 0.0, out)
 
 
-@lru_cache(maxsize=64)
+@MEMO.memoize("halftone_radius")
 def dot_radius_table(cell: float, angle: float, antialias: bool) -> np.ndarray:
     """Dot radius in pixels for darkness ``k / (N - 1)``, ``N =`` :data:`RADIUS_TABLE_SIZE`.
 
@@ -146,7 +146,7 @@ def dot_radius_table(cell: float, angle: float, antialias: bool) -> np.ndarray:
     ``cell / sqrt 2 + 1/2``.
 
     Returns:
-        ``(N,) float64``, non-decreasing, read-only (cached per arguments).
+        ``(N,) float64``, non-decreasing, read-only (kept in the process memo per arguments).
     """
     d = np.linspace(0.0, 1.0, RADIUS_TABLE_SIZE)
     if not antialias:

@@ -4,7 +4,7 @@ Pipeline of a wireframe (each step a pure function here, numba where it loops):
 
 1. :func:`scene_topology` (:func:`weld_vertices`, :func:`unique_edges`): the undirected
    edges of a scene's triangles, each once, also where faces are split at seams
-   (coincident object-space positions are one vertex); cached per scene geometry.
+   (coincident object-space positions are one vertex); kept in the process memo per geometry.
 2. :func:`to_clip` and :func:`project_edges` / :func:`project_segments`: clip the 3-D
    segments in clip space, before the divide, against the near and far planes and a guard
    band (Liang-Barsky in homogeneous coordinates, so a segment crossing the near plane is
@@ -34,13 +34,13 @@ pixels (the textbook loop is not symmetric where ``k d / n`` is exactly half-int
 
 from __future__ import annotations
 
-import weakref
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
 
 from ..errors import ParameterError
+from ..memo import MEMO
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -342,9 +342,6 @@ def unique_edges(faces: ArrayLike, weld: ArrayLike | None = None) -> NDArray[np.
     return np.stack([key // n, key % n], axis=1)
 
 
-_TOPOLOGY: weakref.WeakKeyDictionary[Any, dict[str, Any]] = weakref.WeakKeyDictionary()
-
-
 def object_positions(scene: Any) -> NDArray[np.float64]:
     """``(V, 3) float64`` object-space positions in the vertex order of ``scene.geometry()``."""
     if not scene.objects:
@@ -360,20 +357,22 @@ def scene_topology(scene: Any) -> dict[str, NDArray[np.int64]]:
     representative vertex indices.  Vertices weld per object and by their **object-space**
     positions: a transform can round two distinct positions to the same world position
     (a sphere's seam, 1 ulp apart, after a translation), which would make the result
-    depend on where the object stands.  The geometry is immutable, so the result is cached
-    on it (weakly) and shared by the wireframe and outline passes, and by every scene
-    derived with another camera.
+    depend on where the object stands.  The result is kept in the process memo (kind
+    ``"topology"``) by the geometry's ``content_key()``, which covers the object-space
+    positions, and shared by the wireframe and outline passes and by every scene derived with
+    another camera.  Its arrays are read-only.
     """
     geometry = scene.geometry()
-    cached = _TOPOLOGY.get(geometry)
-    if cached is None:
+
+    def build() -> dict[str, NDArray[np.int64]]:
         inverse, rep = weld_vertices(object_positions(scene), geometry.vertex_object)
         edges = unique_edges(geometry.faces, rep[inverse])
-        cached = {"inverse": inverse, "representative": rep, "edges": edges}
-        for a in cached.values():
+        topology = {"inverse": inverse, "representative": rep, "edges": edges}
+        for a in topology.values():
             a.flags.writeable = False
-        _TOPOLOGY[geometry] = cached
-    return cached
+        return topology
+
+    return MEMO.get_or_build("topology", geometry.content_key(), build)
 
 
 # ---------------------------------------------------------------------------- projection

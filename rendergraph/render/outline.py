@@ -27,7 +27,6 @@ Method (seed report 6.1 and 6.2):
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
@@ -35,6 +34,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..errors import ParameterError
+from ..memo import MEMO
 from ..passdef import param
 from .lines import object_positions, scene_topology, to_clip
 from .raster import rasterize
@@ -193,47 +193,44 @@ def smooth_normals(normals: ArrayLike, faces: ArrayLike, positions: ArrayLike, i
     return np.divide(acc, length[:, None], out=np.zeros_like(acc), where=length[:, None] > 0.0)
 
 
-_NOISE: weakref.WeakKeyDictionary[Any, dict[tuple[Any, ...], NDArray[np.float64]]] = weakref.WeakKeyDictionary()
-
-
 def thickness_factor(scene: Scene, *, noise_amount: float, noise_scale: float, seed: int) -> NDArray[np.float64]:
     """``(U,) float64`` thickness multiplier per weld class of ``scene.geometry()``.
 
     ``1 + noise_amount * clip(2 n, -1, 1)`` with ``n = perlin_noise(p_object / noise_scale)``
     at the class's object-space position, so it lies in ``[1 - noise_amount, 1 + noise_amount]``
-    and depends only on the mesh, never on the camera.  Cached per (geometry, scale, seed).
+    and depends only on the mesh, never on the camera.  The noise is kept in the process memo
+    (kind ``"outline_noise"``) per (geometry, scale, seed).
     """
     geo = scene.geometry()
     topo = scene_topology(scene)
     n_classes = len(topo["representative"])
     if noise_amount == 0.0:
         return np.ones(n_classes)
-    per_geo = _NOISE.setdefault(geo, {})
-    key = (float(noise_scale), int(seed))
-    noise = per_geo.get(key)
-    if noise is None:
+
+    def build() -> NDArray[np.float64]:
         noise = perlin_noise(object_positions(scene)[topo["representative"]] / float(noise_scale), seed=int(seed))
         noise.flags.writeable = False
-        per_geo[key] = noise
+        return noise
+
+    noise = MEMO.get_or_build("outline_noise", (geo.content_key(), float(noise_scale), int(seed)), build)
     return 1.0 + float(noise_amount) * np.clip(2.0 * noise, -1.0, 1.0)
 
 
-_HULL_BASE: weakref.WeakKeyDictionary[Any, tuple[NDArray[np.float64], ...]] = weakref.WeakKeyDictionary()
-
-
 def _hull_base(scene: Scene) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """World positions, smoothed normals and welded faces of the weld classes (cached per geometry)."""
+    """World positions, smoothed normals and welded faces of the weld classes (in the process
+    memo, kind ``"hull"``, per geometry)."""
     geo = scene.geometry()
-    cached = _HULL_BASE.get(geo)
-    if cached is None:
+
+    def build() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
         topo = scene_topology(scene)
         inv, rep = topo["inverse"], topo["representative"]
-        cached = (geo.positions[rep], smooth_normals(geo.normals, geo.faces, geo.positions, inv, len(rep)),
-                  inv[np.asarray(geo.faces, dtype=np.int64)])
-        for a in cached:
+        base = (geo.positions[rep], smooth_normals(geo.normals, geo.faces, geo.positions, inv, len(rep)),
+                inv[np.asarray(geo.faces, dtype=np.int64)])
+        for a in base:
             a.flags.writeable = False
-        _HULL_BASE[geo] = cached
-    return cached  # type: ignore[return-value]
+        return base
+
+    return MEMO.get_or_build("hull", geo.content_key(), build)
 
 
 def inverted_hull(scene: Scene, *, thickness: float, units: str = "pixels", noise_amount: float = 0.0,

@@ -18,19 +18,21 @@ see ``docs/ao.md`` for the measurements.
 
 Conventions: rays are ``origin + t * unit(direction)``; a ray hits when some triangle is met
 at ``0 < t <= max_distance`` (distances are Euclidean, in scene units, because directions
-are normalized here).  Triangles are hit from either side.  Accelerators are cached per
-geometry object (``scene.geometry()`` returns the same object on every call), so repeated
-queries pay for the build once.
+are normalized here).  Triangles are hit from either side.  Accelerators are kept in the
+process memo (:data:`rendergraph.memo.MEMO`, kinds ``"bvh"`` and ``"embree"``) by the
+geometry's content key, so repeated queries pay for the build once.
 """
 
 from __future__ import annotations
 
-import weakref
+import hashlib
 from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numba import njit, prange
+
+from ..memo import MEMO
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -353,35 +355,32 @@ def _trace_kernel(lo, hi, first, count, tri, depth, origins, dirs, tmax, any_hit
 
 # -- engines and caching -----------------------------------------------------------------------
 
-_bvh_cache: weakref.WeakKeyDictionary[Any, TriangleBVH] = weakref.WeakKeyDictionary()
-_embree_cache: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
-
-
 def _triangles_of(geometry: Any) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     if hasattr(geometry, "geometry") and callable(geometry.geometry):  # a Scene
         geometry = geometry.geometry()
     return np.asarray(geometry.positions, dtype=np.float64), np.asarray(geometry.faces, dtype=np.int64)
 
 
-def _geometry_key(geometry: Any) -> Any:
-    return geometry.geometry() if hasattr(geometry, "geometry") and callable(geometry.geometry) else geometry
+def _geometry_key(geometry: Any) -> str:
+    """The content key of the triangles: a ``SceneGeometry``'s ``content_key()``, else a digest
+    of the positions and faces (for any other object that has them)."""
+    geo = geometry.geometry() if hasattr(geometry, "geometry") and callable(geometry.geometry) else geometry
+    key = getattr(geo, "content_key", None)
+    if callable(key):
+        return str(key())
+    h = hashlib.sha256(b"rendergraph.raytrace.triangles/1")
+    for a in _triangles_of(geo):
+        h.update(f"{a.shape};".encode())
+        h.update(np.ascontiguousarray(a))
+    return h.hexdigest()
 
 
 def bvh_for(geometry: Any) -> TriangleBVH:
-    """The cached :class:`TriangleBVH` of ``geometry`` (a ``SceneGeometry``, a ``Scene`` or a BVH)."""
+    """The :class:`TriangleBVH` of ``geometry`` (a ``SceneGeometry``, a ``Scene`` or a BVH),
+    built once per content and kept in the process memo (kind ``"bvh"``)."""
     if isinstance(geometry, TriangleBVH):
         return geometry
-    key = _geometry_key(geometry)
-    try:
-        return _bvh_cache[key]
-    except (KeyError, TypeError):
-        pass
-    bvh = build_bvh(*_triangles_of(key))
-    try:
-        _bvh_cache[key] = bvh
-    except TypeError:  # not weak-referenceable: just do not cache
-        pass
-    return bvh
+    return MEMO.get_or_build("bvh", _geometry_key(geometry), lambda: build_bvh(*_triangles_of(geometry)))
 
 
 def available_engines() -> tuple[str, ...]:
@@ -404,6 +403,9 @@ class _Embree:
         extent = float(np.max(positions.max(axis=0) - self.origin)) if len(positions) else 0.0
         self.scale = 100.0 / extent if extent > 0 else 1.0
         self.empty = len(faces) == 0
+        # Embree's copy of the geometry and its BVH are not visible from Python; for the memo's
+        # budget, count the float32/int32 copy three times over.
+        self.nbytes = 3 * (12 * len(positions) + 12 * len(faces))
         self.scene = rtcore_scene.EmbreeScene()
         if not self.empty:
             TriangleMesh(scene=self.scene, vertices=((positions - self.origin) * self.scale).astype(np.float32),
@@ -431,17 +433,7 @@ class _Embree:
 def _embree_for(geometry: Any) -> _Embree:
     if "embree" not in available_engines():
         raise ImportError("the 'embree' ray engine needs the embreex package: pip install 'rendergraph[embree]'")
-    key = _geometry_key(geometry)
-    try:
-        return _embree_cache[key]
-    except (KeyError, TypeError):
-        pass
-    eng = _Embree(*_triangles_of(key))
-    try:
-        _embree_cache[key] = eng
-    except TypeError:
-        pass
-    return eng
+    return MEMO.get_or_build("embree", _geometry_key(geometry), lambda: _Embree(*_triangles_of(geometry)))
 
 
 def _rays(origins: ArrayLike, directions: ArrayLike, max_distance: ArrayLike):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -31,6 +32,8 @@ class SceneGeometry:
         face_has_uv: ``(F,) bool``, ``has_uv`` of the face's vertices.
         vertex_object: ``(V,) int32`` index into :attr:`Scene.objects` of each vertex.
         object_names: ``(n_objects,)`` names, so an id buffer can be labelled.
+
+    :meth:`content_key` identifies the geometry for the process memo (BVHs, line topology).
 
     Computed on first use and cached (so untextured renders never pay for them):
         tangents: ``(V, 4) float64`` world-space unit tangent and handedness w (MikkTSpace
@@ -78,6 +81,32 @@ class SceneGeometry:
         """``(F, 3, 4) float64`` per-corner tangent frames (see the class docstring)."""
         return self._tangent_frames.corner
 
+    def content_key(self) -> str:
+        """sha256 hex digest of the geometry's content, computed once.
+
+        For a geometry :func:`flatten` built, the digest covers what it was built from: each
+        object's name, object-space arrays, transform and material index, which determine every
+        array here and also the object-space positions the line topology welds by.  For one
+        built directly, it covers the arrays above.
+        """
+        return self._content_key
+
+    @cached_property
+    def _content_key(self) -> str:
+        h = hashlib.sha256(b"rendergraph.scene.geometry/1")
+        objects = self.__dict__.get("_objects")
+        if objects is not None:
+            for o in objects:
+                h.update(f"{o.name!r} {o.material_index}".encode())
+                for a in (o.positions, o.faces, o.normals, o.uv, o.transform):
+                    _update(h, a)
+        else:
+            for a in (self.positions, self.normals, self.uv, self.has_uv, self.faces, self.face_object,
+                      self.face_material, self.vertex_object):
+                _update(h, a)
+            h.update(repr(self.object_names).encode())
+        return h.hexdigest()
+
     def triangles(self) -> NDArray[np.float64]:
         """``(F, 3, 3) float64`` world-space corner positions per face."""
         return self.positions[self.faces]
@@ -114,7 +143,7 @@ def flatten(objects: Sequence) -> SceneGeometry:
     face_has_uv = all_has_uv[all_faces[:, 0]] if len(all_faces) else np.zeros(0, dtype=bool)
     face_has_uv = np.ascontiguousarray(face_has_uv)
     face_has_uv.flags.writeable = False
-    return SceneGeometry(
+    geometry = SceneGeometry(
         positions=cat(pos, (0, 3), np.float64),
         normals=cat(nrm, (0, 3), np.float64),
         uv=cat(uv, (0, 2), np.float64),
@@ -126,3 +155,15 @@ def flatten(objects: Sequence) -> SceneGeometry:
         vertex_object=cat(v_obj, (0,), np.int32),
         object_names=tuple(o.name for o in objects),
     )
+    # The (immutable) objects, for content_key(): hashing them is what identifies the geometry.
+    geometry.__dict__["_objects"] = tuple(objects)
+    return geometry
+
+
+def _update(h: hashlib._Hash, a: NDArray | None) -> None:
+    """Feed an array (its dtype, shape and bytes) or ``None`` into a digest."""
+    if a is None:
+        h.update(b"none;")
+        return
+    h.update(f"{a.dtype.str}{a.shape};".encode())
+    h.update(np.ascontiguousarray(a))  # the buffer itself: no copy of a contiguous array

@@ -15,12 +15,11 @@ z ``[-2, 2]``.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError
+from rendergraph.memo import MEMO
 from rendergraph.scene._teapot_data import PATCHES, VERTICES
 from rendergraph.scene.mesharrays import MeshArrays
 
@@ -46,7 +45,6 @@ def _unit(v: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float
     return v / np.where(length > 0, length, 1.0), length[..., 0]
 
 
-@lru_cache(maxsize=8)
 def _tessellate(n: int) -> MeshArrays:
     control = (np.asarray(VERTICES) @ _Z_UP_TO_Y_UP.T)[np.asarray(PATCHES)].reshape(-1, 4, 4, 3)
     t = np.linspace(0.0, 1.0, n + 1)
@@ -97,9 +95,12 @@ def teapot_mesh(resolution: int = DEFAULT_RESOLUTION) -> MeshArrays:
 
     Returns:
         :class:`MeshArrays` in object space with unit analytic normals and per-patch uv.
-        The arrays are shared between calls and read-only.
+        The arrays are read-only and shared between calls: each resolution is tessellated once
+        and kept in the process memo (kind ``"teapot"``; the patch data is a constant, so the
+        resolution identifies the mesh).
     """
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or not 1 <= resolution <= 256:
         raise SceneError(f"teapot resolution must be an integer in [1, 256], got {resolution!r}",
                          hint=f"the default is {DEFAULT_RESOLUTION}")
-    return _tessellate(int(resolution))
+    n = int(resolution)
+    return MEMO.get_or_build("teapot", n, lambda: _tessellate(n))

@@ -11,8 +11,9 @@
   footprint covers (a box filter; for odd sizes the footprint is ``n / m`` texels wide and
   the texels it cuts are weighted by the fraction covered), down to ``1 x 1``.  The mean of
   every level equals the mean of the image.
-* **Loading** (:func:`load_texture`): decoded files are kept in a process cache by file
-  version, so a scene loaded and checked once is not decoded again by every render.
+* **Loading** (:func:`load_texture`, :meth:`Texture.from_bytes`): decoded textures are kept in
+  the process memo (:data:`rendergraph.memo.MEMO`, kind ``"texture"``), by file version or by
+  the bytes' digest, so a scene loaded and checked once is not decoded again by every render.
 * **Missing textures** (:class:`TexturePolicy`): one scene load either fails on the first
   unusable texture or renders the flat colour with one :class:`TextureFallbackWarning`.
 * **Materials** (:func:`material_textures`): every texture of a scene's materials, decoded,
@@ -27,9 +28,7 @@ from __future__ import annotations
 import hashlib
 import io
 import re
-import threading
 import warnings
-from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -40,6 +39,7 @@ from PIL import Image
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
+from rendergraph.memo import MEMO
 from rendergraph.render.texture import WRAP_MODES, pack_levels, sample
 
 if TYPE_CHECKING:
@@ -267,9 +267,16 @@ class Texture:
     @classmethod
     def from_bytes(cls, data: bytes, *, srgb: bool, normal_map: bool = False,
                    wrap: str | tuple[str, str] = "repeat", name: str = "") -> Texture:
-        """Decode image bytes (PNG, JPEG, ... anything Pillow reads); see :func:`load_texture`."""
-        return _texture_from_pixels(_open(data, name), srgb=srgb, normal_map=normal_map, wrap=_check_wrap(wrap),
-                                    name=name, source_key=hashlib.sha256(data).hexdigest())
+        """Decode image bytes (PNG, JPEG, ... anything Pillow reads); see :func:`load_texture`.
+
+        Kept in the process memo by the bytes' sha256, the decoding and ``name``, so loading a
+        glTF again after an edit to its buffers does not decode its unchanged images again.
+        """
+        wrap_pair = _check_wrap(wrap)
+        digest = hashlib.sha256(data).hexdigest()
+        key = ("bytes", digest, bool(srgb) and not normal_map, bool(normal_map), wrap_pair, name)
+        return MEMO.get_or_build("texture", key, lambda: _texture_from_pixels(
+            _open(data, name), srgb=srgb, normal_map=normal_map, wrap=wrap_pair, name=name, source_key=digest))
 
     @property
     def height(self) -> int:
@@ -335,16 +342,13 @@ def _texture_from_pixels(pixels: NDArray[np.float64], *, srgb: bool, normal_map:
     return Texture.from_array(pixels, wrap=wrap, name=name, colorspace=colorspace, source_key=source_key)
 
 
-# A small cache of decoded textures, keyed on the file's identity and how it was decoded, so a
-# scene loaded (and checked) once is not decoded again by every render in the same process.
-_CACHE: OrderedDict[tuple[Any, ...], Texture] = OrderedDict()
-_CACHE_LOCK = threading.Lock()
-_CACHE_MAX_BYTES = 1 << 30
-
-
 def load_texture(path: str | Path, *, srgb: bool, normal_map: bool = False,
                  wrap: str | tuple[str, str] = "repeat") -> Texture:
-    """Decode an image file into a :class:`Texture` (cached per file version and decoding).
+    """Decode an image file into a :class:`Texture`, kept in the process memo per file version.
+
+    The memo key is the file's resolved path, mtime and size and how it is decoded; the file
+    is stat'ed on every call, so an edited file is decoded again and a deleted one is an error
+    even while its old texture is held.
 
     Args:
         path: PNG, JPEG, TGA, BMP, TIFF, ... (anything Pillow reads).
@@ -363,25 +367,18 @@ def load_texture(path: str | Path, *, srgb: bool, normal_map: bool = False,
         st = p.stat()
     except OSError:
         raise SceneFileNotFoundError(f"texture '{p}' not found", file=str(p), hint="check the path") from None
-    key = (str(p.resolve()), st.st_mtime_ns, st.st_size, bool(srgb) and not normal_map, bool(normal_map), wrap_pair)
-    with _CACHE_LOCK:
-        hit = _CACHE.get(key)
-        if hit is not None:
-            _CACHE.move_to_end(key)
-            return hit
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise TextureDecodeError(str(p), str(exc)) from None
-    tex = _texture_from_pixels(_open(data, str(p)), srgb=srgb, normal_map=normal_map, wrap=wrap_pair, name=str(p),
-                               source_key=hashlib.sha256(data).hexdigest())
-    with _CACHE_LOCK:
-        _CACHE[key] = tex
-        total = sum(sum(lvl.nbytes for lvl in t.levels) for t in _CACHE.values())
-        while total > _CACHE_MAX_BYTES and len(_CACHE) > 1:
-            _, old = _CACHE.popitem(last=False)
-            total -= sum(lvl.nbytes for lvl in old.levels)
-    return tex
+    key = ("file", str(p.resolve()), st.st_mtime_ns, st.st_size, bool(srgb) and not normal_map, bool(normal_map),
+           wrap_pair)
+
+    def decode() -> Texture:
+        try:
+            data = p.read_bytes()
+        except OSError as exc:
+            raise TextureDecodeError(str(p), str(exc)) from None
+        return _texture_from_pixels(_open(data, str(p)), srgb=srgb, normal_map=normal_map, wrap=wrap_pair,
+                                    name=str(p), source_key=hashlib.sha256(data).hexdigest())
+
+    return MEMO.get_or_build("texture", key, decode)
 
 
 #: What a scene load does with a texture it cannot use: raise, or render the flat colour.
@@ -417,7 +414,7 @@ class TexturePolicy:
 
     def usable(self, path: Path, *, srgb: bool, normal_map: bool, message: str, file: str | None,
                where: str | None = None) -> bool:
-        """Decode ``path`` now (warming :func:`load_texture`'s cache); report it if that fails.
+        """Decode ``path`` now (warming the memo for :func:`load_texture`); report it if that fails.
 
         ``message`` starts the report (it names the material); the decoder's reason follows.
         """
@@ -481,9 +478,9 @@ def _resolve_texture(m: Material, slot: str, value: Path | Texture, *, normal_ma
 def material_textures(scene: Scene) -> MaterialTextures | None:
     """Every material's textures, decoded; ``None`` when no material has one.
 
-    Texture files are decoded when this is called (through :func:`load_texture`'s cache, which
-    checks the file's version each time), so a file deleted or damaged after the scene was
-    loaded is reported here, naming the material and the slot.
+    Texture files are decoded when this is called (through :func:`load_texture`, whose memo
+    entry is checked against the file's version each time), so a file deleted or damaged after
+    the scene was loaded is reported here, naming the material and the slot.
 
     Raises:
         SceneFileNotFoundError: a material's texture file is gone.
