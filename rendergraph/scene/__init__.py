@@ -3,13 +3,20 @@
 * :mod:`~rendergraph.scene.model` -- :class:`Camera`, :class:`Light`, :class:`Material`,
   :class:`MeshObject`, :class:`Scene` (frozen dataclasses).
 * :mod:`~rendergraph.scene.geometry` -- :class:`SceneGeometry`, every object flattened into
-  world space for rasterization (``scene.geometry()``).
+  world space for rasterization (``scene.geometry()``); :mod:`~rendergraph.scene.tangents`.
 * :mod:`~rendergraph.scene.loader` -- :func:`load_scene` for ``.json`` scene files (format in
-  ``docs/scenes.md``), ``.gltf``/``.glb`` and ``builtin:teapot``.
-* :mod:`~rendergraph.scene.meshfile` / :mod:`~rendergraph.scene.gltf` -- mesh files via trimesh.
+  ``docs/scenes.md``), mesh files, ``.gltf``/``.glb`` and ``builtin:teapot``
+  (:mod:`~rendergraph.scene.builtin`).
+* :mod:`~rendergraph.scene.meshfile` / :mod:`~rendergraph.scene.gltf` -- mesh files via
+  trimesh; :mod:`~rendergraph.scene.gltfdoc` -- what a glTF's JSON adds (materials, images).
+* :mod:`~rendergraph.scene.textures` -- texture decoding, mip pyramids, the missing-texture
+  policy (sampling is render math: :mod:`rendergraph.render.texture`).
 * :mod:`~rendergraph.scene.validate` -- mesh checks and repairs, :class:`MeshRepairWarning`.
 * :mod:`~rendergraph.scene.primitives`, :mod:`~rendergraph.scene.teapot` -- analytic meshes
-  and the Bezier Utah teapot.
+  and the Bezier Utah teapot, as :class:`~rendergraph.scene.mesharrays.MeshArrays`.
+
+Nothing here imports a pass or the command line; scene types reach render code only as
+arguments (see ``docs/scenes.md``, "Where the code is").
 """
 
 from __future__ import annotations
