@@ -1,4 +1,4 @@
-"""The Utah teapot, tessellated from Newell's Bezier patches, and the built-in ``teapot`` scene.
+"""The Utah teapot, tessellated from Newell's Bezier patches (the ``teapot`` primitive).
 
 Each of the 32 bicubic patches (:mod:`rendergraph.scene._teapot_data`) is evaluated on an
 ``(n + 1) x (n + 1)`` grid of its parameters ``(u, v)``.  Normals are analytic, the
@@ -15,16 +15,15 @@ z ``[-2, 2]``.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError
+from rendergraph.memo import MEMO
 from rendergraph.scene._teapot_data import PATCHES, VERTICES
-from rendergraph.scene.primitives import MeshArrays
+from rendergraph.scene.mesharrays import MeshArrays
 
-__all__ = ["teapot_mesh", "teapot_scene", "DEFAULT_RESOLUTION"]
+__all__ = ["teapot_mesh", "DEFAULT_RESOLUTION"]
 
 #: Patch subdivisions per side by default: 16256 triangles, 9248 vertices.
 DEFAULT_RESOLUTION = 16
@@ -46,7 +45,6 @@ def _unit(v: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float
     return v / np.where(length > 0, length, 1.0), length[..., 0]
 
 
-@lru_cache(maxsize=8)
 def _tessellate(n: int) -> MeshArrays:
     control = (np.asarray(VERTICES) @ _Z_UP_TO_Y_UP.T)[np.asarray(PATCHES)].reshape(-1, 4, 4, 3)
     t = np.linspace(0.0, 1.0, n + 1)
@@ -97,57 +95,12 @@ def teapot_mesh(resolution: int = DEFAULT_RESOLUTION) -> MeshArrays:
 
     Returns:
         :class:`MeshArrays` in object space with unit analytic normals and per-patch uv.
-        The arrays are shared between calls and read-only.
+        The arrays are read-only and shared between calls: each resolution is tessellated once
+        and kept in the process memo (kind ``"teapot"``; the patch data is a constant, so the
+        resolution identifies the mesh).
     """
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or not 1 <= resolution <= 256:
         raise SceneError(f"teapot resolution must be an integer in [1, 256], got {resolution!r}",
                          hint=f"the default is {DEFAULT_RESOLUTION}")
-    return _tessellate(int(resolution))
-
-
-def teapot_scene(resolution: int = DEFAULT_RESOLUTION, width: int = 512, height: int = 512):  # -> Scene
-    """The built-in ``teapot`` scene (Fig. 4.2 of the seed report).
-
-    The teapot stands on a 16 x 16 ground plane, seen in three-quarter view from slightly
-    above so it fills about two thirds of the image width; one directional light from the
-    upper left casts its shadow to the right of the teapot onto the ground, and a dim ambient
-    light fills the shade.
-
-    Args:
-        resolution: patch subdivisions (:func:`teapot_mesh`).
-        width, height: image size in pixels.
-    
-    """
-    from rendergraph.scene.model import Camera, Light, Material, MeshObject, Scene
-    from rendergraph.scene.primitives import plane
-
-    pot = teapot_mesh(resolution)
-    ground = plane(16.0)
-    materials = (
-        Material("porcelain", diffuse=(0.80, 0.78, 0.74), specular=0.6, shininess=64.0),
-        Material("ground", diffuse=(0.55, 0.55, 0.58), specular=0.05, shininess=8.0),
-    )
-    objects = (
-        MeshObject("teapot", pot.positions, pot.faces, pot.normals, pot.uv, material_index=0,
-                   source="builtin:teapot"),
-        MeshObject("ground", ground.positions, ground.faces, ground.normals, ground.uv, material_index=1,
-                   source="builtin:teapot"),
-    )
-    lights = (
-        Light("ambient", color=(1.0, 1.0, 1.0), intensity=0.15, name="fill"),
-        Light("directional", color=(1.0, 0.97, 0.92), intensity=1.0, direction=_SUN_DIRECTION,
-              casts_shadows=True, name="sun"),
-    )
-    camera = Camera(position=_CAMERA_POSITION, target=_CAMERA_TARGET, up=(0.0, 1.0, 0.0), fov_y_deg=_CAMERA_FOV,
-                    near=0.5, far=60.0, width=width, height=height)
-    return Scene(camera, lights, objects, materials, name="teapot")
-
-
-# Framing (checked in tests/test_scene_teapot.py): 13 units from the teapot's middle, 25 degrees
-# round from the front (+Z) towards the spout and 22 degrees above the horizon; with a 40 degree
-# fov the teapot spans about 64% of the width.  The sun comes from the upper left, slightly in
-# front, so the lit side faces the camera and the shadow lies to the right, behind the spout.
-_CAMERA_TARGET = (0.3, 1.3, 0.0)
-_CAMERA_POSITION = (5.4, 6.2, 10.9)
-_CAMERA_FOV = 40.0
-_SUN_DIRECTION = (0.55, -1.0, -0.15)
+    n = int(resolution)
+    return MEMO.get_or_build("teapot", n, lambda: _tessellate(n))
