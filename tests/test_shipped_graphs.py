@@ -25,11 +25,12 @@ SIZE = 96
 
 # 8-bit images (every graph that ends in `tonemap`). Rule 1: at most 0.5% of the pixels may
 # change at all. A float within a few ulps of an 8-bit rounding boundary lands on either side
-# when numpy's or numba's pow/exp differ in the last bits (CPU dispatch, library versions);
-# perturbing the linear colour of five of these graphs by 16 float32 ulps moves 0 to 4 pixels
-# (<= 0.05%) by one level, so 0.5% is a tenfold margin. Rule 2: no pixel by more than one
-# level -- switching back-face culling off changes only 4 or 5 pixels of the 96x96 teapot,
-# by 100 levels or more, and must fail.
+# when numpy's or numba's pow/exp differ in the last bits (CPU dispatch, library versions):
+# moving the tone mapper's input by 16 float32 ulps moves 0 to 4 pixels (<= 0.05%) by one
+# level in each of these graphs (`python benchmarks/golden_sensitivity.py`), so 0.5% is a
+# tenfold margin. Rule 2: no pixel by more than one level -- switching back-face culling off
+# changes only 4 or 5 pixels of the 96x96 teapot, by 100 levels or more, and must fail. (A
+# toon or halftone band edge that flips between machines would fail rule 2 too: worth seeing.)
 IMAGE_8BIT = [Tolerance(max_fraction=0.005), Tolerance(atol=1)]
 
 # Float buffers are stored as half floats (a few KB each); the comparison adds exactly the
