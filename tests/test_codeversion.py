@@ -39,6 +39,49 @@ def test_version_is_stable_and_distinct():
     assert len(phong.code_version()) == 16
 
 
+def test_a_pass_defined_outside_any_file_gets_a_class_body_version(tmp_path):
+    """``__main__`` of a REPL or notebook, or exec'd code, is in sys.modules with no spec."""
+    import types
+
+    from rendergraph import Executor, Graph
+
+    for name, source_file in (("no_file_module", None), ("script_module", tmp_path / "script.py")):
+        module = types.ModuleType(name)
+        if source_file is not None:
+            source_file.write_text("# a script run as __main__\n")
+            module.__file__ = str(source_file)
+        sys.modules[name] = module
+        try:
+            code = textwrap.dedent("""
+                import numpy as np
+                from rendergraph import BufferSpec, Output, Pass
+
+                class Loose(Pass):
+                    out = Output(BufferSpec("float32", 1, "scalar"))
+
+                    def run(self):
+                        return {"out": np.zeros((1, 1, 1), np.float32)}
+            """)
+            exec(compile(code, "<cell>", "exec"), module.__dict__)
+            cls = module.Loose
+            assert cls.__module__ == name
+            version = cls.code_version()
+            assert len(version) == 16
+            if source_file is not None:  # a script's version follows its file
+                assert version == codeversion.module_version(name)
+            from rendergraph.registry import register_pass, unregister_pass
+
+            register_pass("loose_pass")(cls)
+            g = Graph()
+            g.add("n", "loose_pass")
+            g.request("n.out")
+            assert Executor().run(g)["n.out"].shape == (1, 1, 1)
+        finally:
+            unregister_pass("loose_pass")
+            del sys.modules[name]
+            codeversion.clear()
+
+
 def test_source_modules_is_refused():
     import dataclasses
 
