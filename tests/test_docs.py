@@ -1,27 +1,100 @@
-"""Code in the docs runs: every ```python block of docs/writing-a-pass.md, in order."""
+"""Code in the docs runs.
+
+* docs/writing-a-pass.md and docs/testing.md: every ```python block, in order, in one
+  namespace; then every ``test_*`` function those blocks define is called.
+* docs/testing.md also shows a user's project: a ```python block whose first line is a
+  comment naming a file (``# tests/test_x.py``) is written there, and its ```sh blocks are
+  run line by line in that project (``rendergraph ...`` through the CLI, ``pytest ...``
+  through pytester), so the dump-and-golden walk-through is true end to end.
+"""
 
 from __future__ import annotations
 
 import re
+import shlex
+import shutil
 import sys
 import types
 from pathlib import Path
 
+import pytest
+
+from rendergraph.cli import main as cli_main
 from rendergraph.registry import unregister_pass
 
-DOCS = Path(__file__).parent.parent / "docs"
+ROOT = Path(__file__).parent.parent
+DOCS = ROOT / "docs"
+FILE_BLOCK = re.compile(r"# (\S+\.py)\n")
+
+
+def blocks(doc: str) -> list[tuple[str, str]]:
+    """``(language, code)`` of every fenced block of ``docs/<doc>``, in order."""
+    return re.findall(r"```(\w+)\n(.*?)```", (DOCS / doc).read_text(), flags=re.S)
+
+
+def run_python_blocks(doc: str, codes: list[str]) -> None:
+    module = types.ModuleType(f"docs_{Path(doc).stem.replace('-', '_')}")  # dataclasses look it up
+    sys.modules[module.__name__] = module
+    namespace = module.__dict__
+    try:
+        for code in codes:
+            exec(compile(code, f"docs/{doc}", "exec"), namespace)  # noqa: S102 - our own docs
+        tests = [f for name, f in namespace.items() if name.startswith("test_") and callable(f)]
+        for test in tests:
+            test()
+    finally:
+        del sys.modules[module.__name__]
 
 
 def test_writing_a_pass_examples_run():
-    text = (DOCS / "writing-a-pass.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    assert len(blocks) >= 4
-    module = types.ModuleType("docs_example")  # dataclasses look their module up in sys.modules
-    sys.modules["docs_example"] = module
-    namespace = module.__dict__
+    codes = [code for lang, code in blocks("writing-a-pass.md") if lang == "python"]
+    assert len(codes) >= 5
     try:
-        for block in blocks:
-            exec(compile(block, "docs/writing-a-pass.md", "exec"), namespace)  # noqa: S102 - our own docs
+        run_python_blocks("writing-a-pass.md", codes)
     finally:
         unregister_pass("docs_fog")
-        del sys.modules["docs_example"]
+
+
+def test_testing_examples_run():
+    codes = [code for lang, code in blocks("testing.md") if lang == "python" and not FILE_BLOCK.match(code)]
+    assert len(codes) >= 2
+    try:
+        run_python_blocks("testing.md", codes)
+    finally:
+        unregister_pass("docs_rim")
+
+
+def test_testing_walkthrough_runs_in_a_users_project(pytester, monkeypatch):
+    """docs/testing.md's dump-then-golden steps, in a fresh project that has only graphs/deferred.json."""
+    (pytester.path / "graphs").mkdir()
+    shutil.copy(ROOT / "graphs" / "deferred.json", pytester.path / "graphs")
+    monkeypatch.chdir(pytester.path)
+    found = blocks("testing.md")
+    start = next(i for i, (lang, code) in enumerate(found) if "--dump" in code and lang == "sh")
+    steps = found[start:]
+    files = [code for lang, code in steps if lang == "python" and FILE_BLOCK.match(code)]
+    assert files, "the walk-through has no test file"
+    pytest_runs = 0
+    for lang, code in steps:
+        if lang == "python" and FILE_BLOCK.match(code):
+            path = pytester.path / FILE_BLOCK.match(code).group(1)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(code)
+        elif lang == "sh":
+            for line in code.replace("\\\n", " ").splitlines():
+                argv = shlex.split(line, comments=True)
+                if not argv:
+                    continue
+                if argv[0] == "rendergraph":
+                    assert cli_main(argv[1:] + ["-q"]) == 0, line
+                elif argv[0] == "pytest":
+                    result = pytester.runpytest(*argv[1:])
+                    assert result.ret == 0, f"{line}\n{result.stdout.str()}"
+                    result.assert_outcomes(passed=1)
+                    pytest_runs += 1
+                else:
+                    pytest.fail(f"docs/testing.md: the walk-through runs {argv[0]!r}, which this test cannot")
+    assert pytest_runs == 2
+    reference = pytester.path / "tests" / "golden" / "deferred_ao.ao.exr"
+    assert reference.exists() and reference.stat().st_size < 4096
+    assert (pytester.path / "tests" / "data" / "deferred" / "gb.exr").exists()
