@@ -170,6 +170,9 @@ def run_node(
     Returns:
         :class:`NodeOutputs`: ``{port: value}`` with ``.specs``, ``.report`` and ``.result``.
 
+    Not thread-safe: the in-memory source (and an unregistered class) is registered for the
+    duration of the call.
+
     Raises:
         RunNodeError: an input that the pass does not declare, a required input given no
             value, a given value that is not a valid buffer of its spec, or a dump port that
