@@ -197,42 +197,7 @@ def run_node(
         g = Graph(f"run_node:{cls.name}")
         taken = {nid}
         dumps = _add_dumps(g, dump, taken)
-        given: dict[str, tuple[TypeSpec, Any]] = {}
-        wiring: dict[str, str] = {}
-        for port, value in inputs.items():
-            declared = cls.inputs[port].spec
-            if isinstance(value, str):
-                wiring[port] = _dump_port(dumps, value, nid, port)
-            elif isinstance(value, tuple) and len(value) == 2 and isinstance(value[1], (BufferSpec, ResourceSpec)):
-                given[port] = (value[1], value[0])
-            else:
-                given[port] = (_concrete(declared, value), value)
-        scene_ports = [p for p, i in cls.inputs.items()
-                       if isinstance(i.spec, ResourceSpec) and i.spec.name == SCENE.name and p not in inputs]
-        if scene is not None and not scene_ports:
-            raise RunNodeError(f"run_node: pass '{cls.name}' has no scene input left to give scene= to", node=nid,
-                               hint="drop scene=, or give the scene in inputs=")
-        for port in cls.inputs:
-            if port in given or port in wiring or port in scene_ports and scene is not None:
-                continue
-            found = [f"{d.node}.{port}" for d in dumps if port in d.specs]
-            if found:
-                wiring[port] = found[0]
-        if scene is not None:
-            if isinstance(scene, (str, os.PathLike, Mapping)):
-                scene_node = _fresh_id("scene_input", taken)
-                g.add(scene_node, "scene", params=_scene_params(scene, given, wiring, dumps))
-                wiring.update({p: f"{scene_node}.scene" for p in scene_ports})
-            else:
-                given.update({p: (cls.inputs[p].spec, scene) for p in scene_ports})
-        missing = [p for p, i in cls.inputs.items() if not i.optional and p not in given and p not in wiring]
-        if missing:
-            raise RunNodeError(
-                f"run_node: required input(s) {', '.join(map(repr, missing))} of pass '{cls.name}' got no value",
-                node=nid, port=missing[0],
-                hint="give them in inputs={...}" + (", scene=..." if set(missing) & set(scene_ports) else "")
-                + (" or a dump that records them" if not dumps else
-                   f"; the dump(s) have {', '.join(sorted({p for d in dumps for p in d.specs}))}"))
+        given, wiring = _wire_inputs(cls, inputs, dumps, scene, g, taken, nid)
         slot = uuid.uuid4().hex
         if given:
             given_node = _fresh_id("given", taken)
@@ -257,6 +222,52 @@ def run_node(
     out.report = next(r for r in result.nodes if r.node == nid)
     out.result = result
     return out
+
+
+def _wire_inputs(cls: type[Pass], inputs: Mapping[str, Any], dumps: Sequence[_Dump], scene: Any, g: Graph,
+                 taken: set[str], nid: str) -> tuple[dict[str, tuple[TypeSpec, Any]], dict[str, str]]:
+    """Decide where each input of the node comes from: ``(given values by port, wiring by port)``.
+
+    Given values feed the in-memory source; the wiring names ``node.port`` of a dump or scene
+    source (added to ``g`` here).  Precedence: ``inputs``, then ``scene`` for scene inputs,
+    then a dump port of the same name.
+    """
+    given: dict[str, tuple[TypeSpec, Any]] = {}
+    wiring: dict[str, str] = {}
+    for port, value in inputs.items():
+        if isinstance(value, str):
+            wiring[port] = _dump_port(dumps, value, nid, port)
+        elif isinstance(value, tuple) and len(value) == 2 and isinstance(value[1], (BufferSpec, ResourceSpec)):
+            given[port] = (value[1], value[0])
+        else:
+            given[port] = (_concrete(cls.inputs[port].spec, value), value)
+    scene_ports = [p for p, i in cls.inputs.items()
+                   if isinstance(i.spec, ResourceSpec) and i.spec.name == SCENE.name and p not in inputs]
+    if scene is not None and not scene_ports:
+        raise RunNodeError(f"run_node: pass '{cls.name}' has no scene input left to give scene= to", node=nid,
+                           hint="drop scene=, or give the scene in inputs=")
+    for port in cls.inputs:
+        if port in given or port in wiring or (port in scene_ports and scene is not None):
+            continue
+        found = [f"{d.node}.{port}" for d in dumps if port in d.specs]
+        if found:
+            wiring[port] = found[0]
+    if scene is not None:
+        if isinstance(scene, (str, os.PathLike, Mapping)):
+            scene_node = _fresh_id("scene_input", taken)
+            g.add(scene_node, "scene", params=_scene_params(scene, given, wiring, dumps))
+            wiring.update({p: f"{scene_node}.scene" for p in scene_ports})
+        else:
+            given.update({p: (cls.inputs[p].spec, scene) for p in scene_ports})
+    missing = [p for p, i in cls.inputs.items() if not i.optional and p not in given and p not in wiring]
+    if missing:
+        raise RunNodeError(
+            f"run_node: required input(s) {', '.join(map(repr, missing))} of pass '{cls.name}' got no value",
+            node=nid, port=missing[0],
+            hint="give them in inputs={...}" + (", scene=..." if set(missing) & set(scene_ports) else "")
+            + (" or a dump that records them" if not dumps else
+               f"; the dump(s) have {', '.join(sorted({p for d in dumps for p in d.specs}))}"))
+    return given, wiring
 
 
 @contextmanager
