@@ -50,6 +50,7 @@ FLOAT = {
 
 TOLERANCES = {
     "ao_reference": FLOAT,
+    "cryptomatte": IMAGE_8BIT,
     "deferred": IMAGE_8BIT,
     "gbuffer_debug": FLOAT,
     "halftone": IMAGE_8BIT,
