@@ -49,8 +49,9 @@ tone by up to 2.3% at 8 pixels); for a
 1-pixel cell at angle 0 it gives every pixel exactly coverage ``d``.  ``d = 0`` is never
 inked and ``d = 1`` is always fully inked.
 
-:func:`halftone_reference` is the float64 numpy reference; :func:`halftone` is the fused
-parallel numba kernel tested against it.
+:func:`halftone_reference` is the float64 numpy reference; :func:`halftone` runs the fused
+parallel numba kernel tested against it, :func:`rendergraph.render.lighting.halftone_kernel`
+(it lives beside the per-light helper it inlines; the screen and radius tables stay here).
 """
 
 from __future__ import annotations
@@ -59,14 +60,12 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from numba import njit, prange
 
 from .lighting import (
-    DIRECTIONAL,
     LUMINANCE,
-    MIN_LIGHT_DISTANCE,
     PackedLights,
     direct_terms_reference,
+    halftone_kernel,
     pack_lights,
 )
 from .toon import (
@@ -302,79 +301,6 @@ def _check_screen(thresholds: Sequence[float], shades: Sequence[float], cell: fl
         raise ValueError(f"halftone: white must be finite and > 0, got {white!r}")
 
 
-# Literal copies of rendergraph.render.lighting's constants for the kernels below: numba's on-disk
-# cache only notices edits to this file, so a constant imported from another module could go
-# stale inside a cached kernel. The check makes any drift fail at import instead.
-_DIRECTIONAL_CODE = 1
-_MIN_DISTANCE = 1e-6
-if (_DIRECTIONAL_CODE, _MIN_DISTANCE) != (DIRECTIONAL, MIN_LIGHT_DISTANCE):  # pragma: no cover
-    raise ImportError(f"{__name__}: light constants disagree with rendergraph.render.lighting; update both")
-
-
-@njit(cache=True, parallel=True)
-def _halftone_kernel(position, normal, albedo, mask, ao, visibility, ambient_lum, kinds, vecs, lum, falloff,
-                     shadow_channel, thresholds, shades, white, cell, ca, sa, radii, antialias, paper,
-                     has_mask, has_ao, has_vis, out):  # pragma: no cover - compiled
-    h, w = normal.shape[0], normal.shape[1]
-    n_lights = kinds.shape[0]
-    n_vis = visibility.shape[2]
-    n_edges = thresholds.shape[0]
-    n_tab = radii.shape[0]
-    for i in prange(h):
-        y = i + 0.5
-        for j in range(w):
-            if has_mask and not mask[i, j, 0] > 0.0:
-                for c in range(3):
-                    out[i, j, c] = paper[c]
-                continue
-            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
-            px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
-            direct = 0.0
-            for li in range(n_lights):
-                att = 1.0
-                if kinds[li] == _DIRECTIONAL_CODE:
-                    lx, ly, lz = vecs[li, 0], vecs[li, 1], vecs[li, 2]
-                else:
-                    lx, ly, lz = vecs[li, 0] - px, vecs[li, 1] - py, vecs[li, 2] - pz
-                    d = np.sqrt(lx * lx + ly * ly + lz * lz)
-                    if d > 0.0:
-                        lx, ly, lz = lx / d, ly / d, lz / d
-                    d = max(d, _MIN_DISTANCE)
-                    att = 1.0 / (falloff[li, 0] + falloff[li, 1] * d + falloff[li, 2] * d * d)
-                vis = 1.0
-                ch = shadow_channel[li]
-                if has_vis and ch >= 0 and ch < n_vis:
-                    vis = min(max(np.float64(visibility[i, j, ch]), 0.0), 1.0)
-                direct += lum[li] * att * vis * max(nx * lx + ny * ly + nz * lz, 0.0)
-            a = 1.0
-            if has_ao:
-                a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
-            tone = min(max((ambient_lum * a + direct) / white, 0.0), 1.0)
-            dark = 1.0 - tone
-            # The dot: distance to the own cell's centre, radius from the table.
-            x = j + 0.5
-            u = x * ca - y * sa
-            v = x * sa + y * ca
-            fu = u - np.floor(u) - 0.5
-            fv = v - np.floor(v) - 0.5
-            rho = cell * np.sqrt(fu * fu + fv * fv)
-            t = dark * (n_tab - 1)
-            k = min(int(np.floor(t)), n_tab - 2)
-            r = radii[k] + (t - k) * (radii[k + 1] - radii[k])
-            if dark >= 1.0:
-                cov = 1.0
-            elif antialias:
-                cov = 0.0 if dark <= 0.0 else min(max(r - rho + 0.5, 0.0), 1.0)
-            else:
-                cov = 1.0 if rho < r else 0.0
-            band = 0
-            while band < n_edges and tone >= thresholds[band]:
-                band += 1
-            s = shades[band]
-            for c in range(3):
-                out[i, j, c] = min(paper[c] + cov * (albedo[i, j, c] * s - paper[c]), 3.4028234663852886e38)
-
-
 def halftone(position, normal, albedo, lights, view, *, mask=None, ao=None, visibility=None, cell=8.0, angle=45.0,
              antialias=True, thresholds=DEFAULT_THRESHOLDS, shades=DEFAULT_SHADES, white=1.0,
              background=(1.0, 1.0, 1.0)) -> np.ndarray:
@@ -387,11 +313,11 @@ def halftone(position, normal, albedo, lights, view, *, mask=None, ao=None, visi
     radii = dot_radius_table(float(cell), float(angle), bool(antialias))
     dummy = np.zeros((1, 1, 1), np.float32)
     out = np.empty((h, w, 3), dtype=np.float32)
-    _halftone_kernel(position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
-                     dummy if visibility is None else visibility, float(_luminance(packed.ambient)), packed.kinds,
-                     packed.vecs, np.ascontiguousarray(_luminance(packed.radiance)), packed.falloff,
-                     packed.shadow_channel, np.asarray(thresholds, dtype=np.float64).reshape(-1),
-                     np.asarray(shades, dtype=np.float64), float(white), float(cell), ca, sa, radii,
-                     bool(antialias), np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
-                     visibility is not None, out)
+    halftone_kernel(position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
+                    dummy if visibility is None else visibility, packed, float(_luminance(packed.ambient)),
+                    np.ascontiguousarray(_luminance(packed.radiance)),
+                    np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
+                    float(white), float(cell), ca, sa, radii, bool(antialias),
+                    np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
+                    visibility is not None, out)
     return out

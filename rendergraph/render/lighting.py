@@ -1,19 +1,39 @@
-"""The scene's lights as flat view-space arrays, shared by the shading passes.
+"""The one lighting path: the scene's lights packed for kernels, each light's math written once.
 
-:func:`pack_lights` turns ``Scene.lights`` into the arrays a numba shading kernel loops
-over, with the same light codes and rules as the ``phong`` pass
-(:mod:`rendergraph.render.phong`): ambient lights are summed into one radiance; directional
-lights become the unit vector *towards* the light (``L = -direction``) in view space; point
-lights their view-space position and falloff; every shadow-casting direct light gets the
-next channel of the ``visibility`` buffer, in scene order.
+Every shading method (``phong``, ``toon``, ``halftone``) sees a light the same way, so this
+module holds that light twice and nowhere else:
 
-:func:`direct_terms_reference` evaluates, per pixel and per direct light, ``N.L``, the
-point-light attenuation and the visibility, as whole-buffer float64 numpy.  It is the
-reference the stylized passes' kernels (``toon``, ``halftone``) are tested against.
+* :func:`light_reference`, the float64 numpy formulation of one light over a whole buffer
+  (``L``, ``N.L``, the attenuation, the visibility), which :func:`direct_terms_reference` and
+  the references of :mod:`~rendergraph.render.phong` (and, through ``direct_terms_reference``,
+  :mod:`~rendergraph.render.toon` and :mod:`~rendergraph.render.halftone`) are built on;
+* :func:`direct_light`, the same light at one pixel in numba, inlined (``inline="always"``)
+  into the three shading kernels :func:`phong_kernel`, :func:`toon_kernel` and
+  :func:`halftone_kernel`.
 
-Why device code is not shared here: numba's on-disk cache of a kernel is invalidated only
-by edits to the kernel's own file, not to ``@njit`` helpers it calls from other modules, so
-each kernel keeps its few lines of per-light math beside it.
+**Why the kernels live here.**  numba's on-disk cache of a kernel is invalidated only by
+edits to the kernel's own file, not to the ``@njit`` helpers it calls from other modules.  So
+the kernels that inline :func:`direct_light` sit beside it, and use :data:`DIRECTIONAL`,
+:data:`POINT` and :data:`MIN_LIGHT_DISTANCE` directly (numba freezes them into
+the compiled code, and an edit to them is an edit to this file).  The method-specific parts
+around the kernels (band tables, the halftone screen and dot radii, the float64 references,
+the checks) stay in the methods' modules, which call these kernels.
+
+**Adding a light type** is one edit here (a code, its parameters in :class:`PackedLights`
+and :func:`pack_lights`, a branch in :func:`light_reference` and in :func:`direct_light`)
+plus the scene model's :class:`~rendergraph.scene.model.Light` that feeds it; the kernels
+take the whole :class:`PackedLights` and need no change.
+
+**The lights** (``docs/conventions.md``), in view space:
+
+* ambient lights are summed into one radiance (:attr:`PackedLights.ambient`);
+* a directional light is the unit vector *towards* the light, ``L = -direction``,
+  attenuation 1;
+* a point light is a position: ``L`` is the unit vector from the surface to it and the
+  attenuation ``1 / (c + l d + q d^2)`` (its ``falloff``), with the distance ``d`` clamped to
+  at least :data:`MIN_LIGHT_DISTANCE` so a light touching a surface stays finite;
+* every shadow-casting direct light gets the next channel of the ``visibility`` buffer, in
+  scene order; a channel the buffer does not have means unshadowed.
 """
 
 from __future__ import annotations
@@ -21,7 +41,7 @@ from __future__ import annotations
 from typing import NamedTuple, TYPE_CHECKING
 
 import numpy as np
-
+from numba import njit, prange
 
 if TYPE_CHECKING:
     from ..scene.model import Light
@@ -29,19 +49,25 @@ if TYPE_CHECKING:
 
 #: Light kinds in :attr:`PackedLights.kinds`, as every shading kernel sees them.
 DIRECTIONAL, POINT = 1, 2
-#: Point lights closer than this (view-space units) are treated as this far, so inverse-square
-#: falloff stays finite on a surface that touches the light.
+#: Point lights closer than this (view-space units) are treated as this far, so
+#: inverse-square falloff stays finite on a surface that touches the light.
 MIN_LIGHT_DISTANCE = 1e-6
 
 #: Rec. 709 / sRGB luminance weights of linear RGB, for scalar lighting values.
 LUMINANCE = (0.2126, 0.7152, 0.0722)
 
+_F32_MAX = 3.4028234663852886e38  # float(np.finfo(np.float32).max), as a literal numba can fold
+
 __all__ = ["DIRECTIONAL", "POINT", "LUMINANCE", "MIN_LIGHT_DISTANCE", "PackedLights", "pack_lights",
-           "direct_terms_reference"]
+           "light_reference", "direct_terms_reference", "direct_light", "phong_kernel", "toon_kernel",
+           "halftone_kernel"]
 
 
 class PackedLights(NamedTuple):
     """The direct lights of a scene in view space, ``L`` of them, plus the summed ambient.
+
+    A kernel takes the whole tuple (numba passes a named tuple of arrays as one argument), so
+    a new light parameter is a new field here and nothing changes in the kernels' signatures.
 
     Attributes:
         ambient: ``(3,) float64`` sum of the ambient lights' radiance.
@@ -67,6 +93,13 @@ class PackedLights(NamedTuple):
         return int(self.kinds.shape[0])
 
 
+_KIND_CODES = {"directional": DIRECTIONAL, "point": POINT}
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
 def pack_lights(lights: Sequence[Light], view: np.ndarray) -> PackedLights:
     """Pack ``lights`` for a kernel, moving directions and positions into view space.
 
@@ -85,12 +118,10 @@ def pack_lights(lights: Sequence[Light], view: np.ndarray) -> PackedLights:
         if light.kind == "ambient":
             ambient += light.radiance
             continue
+        kinds.append(_KIND_CODES[light.kind])
         if light.kind == "directional":
-            d = -(rot @ np.asarray(light.direction, dtype=np.float64))
-            kinds.append(DIRECTIONAL)
-            vecs.append(d / np.linalg.norm(d))
+            vecs.append(_unit(-(rot @ np.asarray(light.direction, dtype=np.float64))))
         else:
-            kinds.append(POINT)
             vecs.append(rot @ np.asarray(light.position, dtype=np.float64) + shift)
         rad.append(light.radiance)
         fall.append(light.falloff)
@@ -106,44 +137,246 @@ def pack_lights(lights: Sequence[Light], view: np.ndarray) -> PackedLights:
     )
 
 
-def direct_terms_reference(position: np.ndarray, normal: np.ndarray, packed: PackedLights,
-                           visibility: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-pixel, per-light ``N.L``, attenuation and visibility (numpy, float64).
+# -- one light, float64 numpy -----------------------------------------------------------------
+
+def light_reference(position: np.ndarray, normal: np.ndarray, packed: PackedLights, k: int,
+                    visibility: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Direct light ``k`` at every pixel, as whole-buffer float64 numpy (the reference of
+    :func:`direct_light`: the same arithmetic in the same order).
 
     Args:
         position: ``(H, W, 3)`` view-space positions.
         normal: ``(H, W, 3)`` view-space unit normals (0 where empty).
         packed: from :func:`pack_lights`.
-        visibility: ``(H, W, K)`` in [0, 1], channel k for the k-th shadow-casting light;
-            lights whose channel is missing are unshadowed. ``None``: all lit.
+        k: index of the direct light, ``0 <= k < packed.count``.
+        visibility: ``(H, W, K)`` in [0, 1], channel c for the c-th shadow-casting light;
+            a light whose channel is missing is unshadowed. ``None``: all lit.
 
     Returns:
-        ``(ndotl, atten, vis)``, each ``(H, W, L) float64``: ``N.L`` (not clamped; 0 where
-        the normal is 0), the point-light attenuation ``1 / (c + l d + q d^2)`` with ``d``
-        clamped to at least :data:`MIN_LIGHT_DISTANCE` (1 for directional lights), and the
-        visibility clipped to [0, 1].
+        ``(l_dir, ndotl, atten, vis)``: ``(H, W, 3)`` unit vector towards the light (0 on a
+        point light itself), and ``(H, W)`` each: ``N.L`` (not clamped), the
+        attenuation (falloff with the distance clamped to at least
+        :data:`MIN_LIGHT_DISTANCE`; 1 for directional lights) and
+        the visibility clipped to [0, 1].
+    """
+    n = np.asarray(normal, dtype=np.float64)
+    p = np.asarray(position, dtype=np.float64)
+    h, w = n.shape[:2]
+    kind = packed.kinds[k]
+    if kind == DIRECTIONAL:
+        l_dir = np.broadcast_to(packed.vecs[k], (h, w, 3))
+        atten = np.ones((h, w))
+    else:
+        to_l = packed.vecs[k] - p
+        dist = np.linalg.norm(to_l, axis=-1, keepdims=True)
+        l_dir = np.divide(to_l, dist, out=np.zeros_like(to_l), where=dist > 0)
+        c, lin, q = packed.falloff[k]
+        d = np.maximum(dist[..., 0], MIN_LIGHT_DISTANCE)
+        atten = 1.0 / (c + lin * d + q * d * d)
+    # Sum the three products left to right, as the kernels do, so band decisions agree bit
+    # for bit.
+    ndotl = n[..., 0] * l_dir[..., 0] + n[..., 1] * l_dir[..., 1] + n[..., 2] * l_dir[..., 2]
+    vis = np.ones((h, w))
+    ch = int(packed.shadow_channel[k])
+    if visibility is not None and 0 <= ch < visibility.shape[2]:
+        vis = np.clip(visibility[..., ch].astype(np.float64), 0.0, 1.0)
+    return l_dir, ndotl, atten, vis
+
+
+def direct_terms_reference(position: np.ndarray, normal: np.ndarray, packed: PackedLights,
+                           visibility: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-pixel, per-light ``N.L``, attenuation and visibility (numpy, float64).
+
+    Args:
+        position, normal, packed, visibility: as :func:`light_reference`.
+
+    Returns:
+        ``(ndotl, atten, vis)``, each ``(H, W, L) float64``: :func:`light_reference`'s
+        terms of every direct light, stacked.
     """
     h, w = normal.shape[:2]
     n = normal.astype(np.float64)
     p = position.astype(np.float64)
-    count = packed.count
-    ndotl = np.zeros((h, w, count))
-    atten = np.ones((h, w, count))
-    vis = np.ones((h, w, count))
-    for k in range(count):
-        if packed.kinds[k] == DIRECTIONAL:
-            l_dir = np.broadcast_to(packed.vecs[k], (h, w, 3))
-        else:
-            to_l = packed.vecs[k] - p
-            dist = np.linalg.norm(to_l, axis=-1, keepdims=True)
-            l_dir = np.divide(to_l, dist, out=np.zeros_like(to_l), where=dist > 0)
-            c, lin, q = packed.falloff[k]
-            d = np.maximum(dist[..., 0], MIN_LIGHT_DISTANCE)
-            atten[..., k] = 1.0 / (c + lin * d + q * d * d)
-        # Sum the three products left to right, as the kernels do, so band decisions agree
-        # bit for bit.
-        ndotl[..., k] = n[..., 0] * l_dir[..., 0] + n[..., 1] * l_dir[..., 1] + n[..., 2] * l_dir[..., 2]
-        ch = int(packed.shadow_channel[k])
-        if visibility is not None and 0 <= ch < visibility.shape[2]:
-            vis[..., k] = np.clip(visibility[..., ch].astype(np.float64), 0.0, 1.0)
+    ndotl, atten, vis = np.zeros((h, w, packed.count)), np.ones((h, w, packed.count)), np.ones((h, w, packed.count))
+    for k in range(packed.count):
+        _, ndotl[..., k], atten[..., k], vis[..., k] = light_reference(p, n, packed, k, visibility)
     return ndotl, atten, vis
+
+
+# -- one light, numba -------------------------------------------------------------------------
+
+@njit(cache=True, inline="always")
+def direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility, has_vis):  # pragma: no cover - compiled
+    """Direct light ``li`` of ``lights`` (a :class:`PackedLights`) at pixel ``(i, j)``.
+
+    ``(nx, ny, nz)`` and ``(px, py, pz)`` are the pixel's view-space normal and position as
+    float64; ``visibility`` is read only when ``has_vis``.  Returns ``(lx, ly, lz, ndotl,
+    att, vis)``, exactly :func:`light_reference`'s terms at that pixel.
+    """
+    kind = lights.kinds[li]
+    if kind == DIRECTIONAL:
+        lx, ly, lz = lights.vecs[li, 0], lights.vecs[li, 1], lights.vecs[li, 2]
+        att = 1.0
+    else:
+        lx, ly, lz = lights.vecs[li, 0] - px, lights.vecs[li, 1] - py, lights.vecs[li, 2] - pz
+        d = np.sqrt(lx * lx + ly * ly + lz * lz)
+        if d > 0.0:
+            lx, ly, lz = lx / d, ly / d, lz / d
+        d = max(d, MIN_LIGHT_DISTANCE)
+        f = lights.falloff
+        att = 1.0 / (f[li, 0] + f[li, 1] * d + f[li, 2] * d * d)
+    vis = 1.0
+    ch = lights.shadow_channel[li]
+    if has_vis and ch >= 0 and ch < visibility.shape[2]:
+        vis = min(max(np.float64(visibility[i, j, ch]), 0.0), 1.0)
+    return lx, ly, lz, nx * lx + ny * ly + nz * lz, att, vis
+
+
+# -- the shading kernels that inline it -------------------------------------------------------
+# Each is called by its method's module, which documents the contract and holds the reference.
+
+@njit(cache=True, parallel=True)
+def phong_kernel(position, normal, albedo, specular, shininess, ambient_albedo, mask, ao, visibility, lights,
+                 blinn, ao_all, background, has_mask, has_ao, has_vis, out):  # pragma: no cover - compiled
+    """:func:`rendergraph.render.phong.shade_phong`'s fused pass."""
+    h, w = normal.shape[0], normal.shape[1]
+    n_lights = lights.kinds.shape[0]
+    for i in prange(h):
+        for j in range(w):
+            if has_mask and not mask[i, j, 0] > 0.0:
+                for k in range(3):
+                    out[i, j, k] = background[k]
+                continue
+            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
+            px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
+            vl = np.sqrt(px * px + py * py + pz * pz)
+            vx, vy, vz = 0.0, 0.0, 0.0
+            if vl > 0.0:
+                vx, vy, vz = -px / vl, -py / vl, -pz / vl
+            e = max(np.float64(shininess[i, j, 0]), 0.0)
+            dr, dg, db = 0.0, 0.0, 0.0
+            for li in range(n_lights):
+                lx, ly, lz, ndotl, att, vis = direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility,
+                                                           has_vis)
+                if ndotl <= 0.0:
+                    continue  # no diffuse and, by the Phong rule, no specular either
+                if blinn:
+                    hx, hy, hz = lx + vx, ly + vy, lz + vz
+                    hl = np.sqrt(hx * hx + hy * hy + hz * hz)
+                    s = 0.0
+                    if hl > 0.0:
+                        s = max((nx * hx + ny * hy + nz * hz) / hl, 0.0)
+                else:
+                    rx, ry, rz = 2.0 * ndotl * nx - lx, 2.0 * ndotl * ny - ly, 2.0 * ndotl * nz - lz
+                    s = max(rx * vx + ry * vy + rz * vz, 0.0)
+                sp = s ** e
+                f = att * vis
+                dr += lights.radiance[li, 0] * f * (albedo[i, j, 0] * ndotl + specular[i, j, 0] * sp)
+                dg += lights.radiance[li, 1] * f * (albedo[i, j, 1] * ndotl + specular[i, j, 1] * sp)
+                db += lights.radiance[li, 2] * f * (albedo[i, j, 2] * ndotl + specular[i, j, 2] * sp)
+            a = 1.0
+            if has_ao:
+                a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
+            ar = lights.ambient[0] * ambient_albedo[i, j, 0]
+            ag = lights.ambient[1] * ambient_albedo[i, j, 1]
+            ab = lights.ambient[2] * ambient_albedo[i, j, 2]
+            if ao_all:
+                cr, cg, cb = (ar + dr) * a, (ag + dg) * a, (ab + db) * a
+            else:
+                cr, cg, cb = ar * a + dr, ag * a + dg, ab * a + db
+            out[i, j, 0] = min(cr, _F32_MAX)
+            out[i, j, 1] = min(cg, _F32_MAX)
+            out[i, j, 2] = min(cb, _F32_MAX)
+
+
+@njit(cache=True, parallel=True)
+def toon_kernel(position, normal, albedo, mask, ao, visibility, lights, thresholds, shades, quantize_ao,
+                background, has_mask, has_ao, has_vis, out):  # pragma: no cover - compiled
+    """:func:`rendergraph.render.toon.shade_toon`'s fused pass."""
+    h, w = normal.shape[0], normal.shape[1]
+    n_lights = lights.kinds.shape[0]
+    n_edges = thresholds.shape[0]
+    for i in prange(h):
+        for j in range(w):
+            if has_mask and not mask[i, j, 0] > 0.0:
+                for c in range(3):
+                    out[i, j, c] = background[c]
+                continue
+            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
+            px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
+            dr, dg, db = 0.0, 0.0, 0.0
+            for li in range(n_lights):
+                _, _, _, ndotl, att, vis = direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility,
+                                                        has_vis)
+                v = max(ndotl, 0.0) * vis
+                band = 0
+                while band < n_edges and v >= thresholds[band]:
+                    band += 1
+                s = shades[band] * att
+                dr += lights.radiance[li, 0] * s
+                dg += lights.radiance[li, 1] * s
+                db += lights.radiance[li, 2] * s
+            a = 1.0
+            if has_ao:
+                a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
+                if quantize_ao:
+                    band = 0
+                    while band < n_edges and a >= thresholds[band]:
+                        band += 1
+                    a = shades[band]
+            out[i, j, 0] = min(albedo[i, j, 0] * (lights.ambient[0] * a + dr), _F32_MAX)
+            out[i, j, 1] = min(albedo[i, j, 1] * (lights.ambient[1] * a + dg), _F32_MAX)
+            out[i, j, 2] = min(albedo[i, j, 2] * (lights.ambient[2] * a + db), _F32_MAX)
+
+
+@njit(cache=True, parallel=True)
+def halftone_kernel(position, normal, albedo, mask, ao, visibility, lights, ambient_lum, lum, thresholds, shades,
+                    white, cell, ca, sa, radii, antialias, paper, has_mask, has_ao, has_vis,
+                    out):  # pragma: no cover - compiled
+    """:func:`rendergraph.render.halftone.halftone`'s fused pass (``lum``: each light's luminance)."""
+    h, w = normal.shape[0], normal.shape[1]
+    n_lights = lights.kinds.shape[0]
+    n_edges = thresholds.shape[0]
+    n_tab = radii.shape[0]
+    for i in prange(h):
+        y = i + 0.5
+        for j in range(w):
+            if has_mask and not mask[i, j, 0] > 0.0:
+                for c in range(3):
+                    out[i, j, c] = paper[c]
+                continue
+            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
+            px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
+            direct = 0.0
+            for li in range(n_lights):
+                _, _, _, ndotl, att, vis = direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility,
+                                                        has_vis)
+                direct += lum[li] * att * vis * max(ndotl, 0.0)
+            a = 1.0
+            if has_ao:
+                a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
+            tone = min(max((ambient_lum * a + direct) / white, 0.0), 1.0)
+            dark = 1.0 - tone
+            # The dot: distance to the own cell's centre, radius from the table.
+            x = j + 0.5
+            u = x * ca - y * sa
+            v = x * sa + y * ca
+            fu = u - np.floor(u) - 0.5
+            fv = v - np.floor(v) - 0.5
+            rho = cell * np.sqrt(fu * fu + fv * fv)
+            t = dark * (n_tab - 1)
+            k = min(int(np.floor(t)), n_tab - 2)
+            r = radii[k] + (t - k) * (radii[k + 1] - radii[k])
+            if dark >= 1.0:
+                cov = 1.0
+            elif antialias:
+                cov = 0.0 if dark <= 0.0 else min(max(r - rho + 0.5, 0.0), 1.0)
+            else:
+                cov = 1.0 if rho < r else 0.0
+            band = 0
+            while band < n_edges and tone >= thresholds[band]:
+                band += 1
+            s = shades[band]
+            for c in range(3):
+                out[i, j, c] = min(paper[c] + cov * (albedo[i, j, c] * s - paper[c]), _F32_MAX)

@@ -13,11 +13,13 @@ a value exactly on an edge belongs to the band **above** it (bands are ``[t_i, t
 so the pixels with ``v >= t`` are exactly those in the bands above ``t``.  ``Q(ao)`` is the
 ambient occlusion quantized with the same edges and values (``shades[band(ao)]``), or the
 raw AO when ``quantize_ao`` is off, or 1 when no AO is connected.  ``atten_k`` is a point
-light's distance falloff (1 for directional lights): it scales the light's radiance, it
-does not pick the band.  Pixels where ``mask`` is 0 get ``background``.
+or spot light's distance falloff, times a spot light's cone (1 for directional lights): it
+scales the light's radiance, it does not pick the band, so a spot's pool of light keeps its
+smooth edge.  Pixels where ``mask`` is 0 get ``background``.
 
-:func:`shade_toon_reference` is the float64 numpy reference; :func:`shade_toon` is the fused
-parallel numba kernel tested against it.
+:func:`shade_toon_reference` is the float64 numpy reference; :func:`shade_toon` runs the fused
+parallel numba kernel tested against it, :func:`rendergraph.render.lighting.toon_kernel`
+(it lives beside the per-light helper it inlines).
 """
 
 from __future__ import annotations
@@ -25,15 +27,9 @@ from __future__ import annotations
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
 
 from ..errors import ParameterError
-from .lighting import (
-    DIRECTIONAL,
-    MIN_LIGHT_DISTANCE,
-    direct_terms_reference,
-    pack_lights,
-)
+from .lighting import direct_terms_reference, pack_lights, toon_kernel
 
 if TYPE_CHECKING:
     from ..scene.model import Light
@@ -150,67 +146,6 @@ def shade_toon_reference(
     return np.minimum(color, _F32_MAX).astype(np.float32)
 
 
-# Literal copies of rendergraph.render.lighting's constants for the kernels below: numba's on-disk
-# cache only notices edits to this file, so a constant imported from another module could go
-# stale inside a cached kernel. The check makes any drift fail at import instead.
-_DIRECTIONAL_CODE = 1
-_MIN_DISTANCE = 1e-6
-if (_DIRECTIONAL_CODE, _MIN_DISTANCE) != (DIRECTIONAL, MIN_LIGHT_DISTANCE):  # pragma: no cover
-    raise ImportError(f"{__name__}: light constants disagree with rendergraph.render.lighting; update both")
-
-
-@njit(cache=True, parallel=True)
-def _toon_kernel(position, normal, albedo, mask, ao, visibility, ambient, kinds, vecs, radiance, falloff,
-                 shadow_channel, thresholds, shades, quantize_ao, background, has_mask, has_ao, has_vis,
-                 out):  # pragma: no cover - compiled
-    h, w = normal.shape[0], normal.shape[1]
-    n_lights = kinds.shape[0]
-    n_vis = visibility.shape[2]
-    n_edges = thresholds.shape[0]
-    for i in prange(h):
-        for j in range(w):
-            if has_mask and not mask[i, j, 0] > 0.0:
-                for c in range(3):
-                    out[i, j, c] = background[c]
-                continue
-            nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
-            px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
-            dr, dg, db = 0.0, 0.0, 0.0
-            for li in range(n_lights):
-                att = 1.0
-                if kinds[li] == _DIRECTIONAL_CODE:
-                    lx, ly, lz = vecs[li, 0], vecs[li, 1], vecs[li, 2]
-                else:
-                    lx, ly, lz = vecs[li, 0] - px, vecs[li, 1] - py, vecs[li, 2] - pz
-                    d = np.sqrt(lx * lx + ly * ly + lz * lz)
-                    if d > 0.0:
-                        lx, ly, lz = lx / d, ly / d, lz / d
-                    d = max(d, _MIN_DISTANCE)
-                    att = 1.0 / (falloff[li, 0] + falloff[li, 1] * d + falloff[li, 2] * d * d)
-                v = max(nx * lx + ny * ly + nz * lz, 0.0)
-                ch = shadow_channel[li]
-                if has_vis and ch >= 0 and ch < n_vis:
-                    v = v * min(max(np.float64(visibility[i, j, ch]), 0.0), 1.0)
-                band = 0
-                while band < n_edges and v >= thresholds[band]:
-                    band += 1
-                s = shades[band] * att
-                dr += radiance[li, 0] * s
-                dg += radiance[li, 1] * s
-                db += radiance[li, 2] * s
-            a = 1.0
-            if has_ao:
-                a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
-                if quantize_ao:
-                    band = 0
-                    while band < n_edges and a >= thresholds[band]:
-                        band += 1
-                    a = shades[band]
-            out[i, j, 0] = min(albedo[i, j, 0] * (ambient[0] * a + dr), 3.4028234663852886e38)
-            out[i, j, 1] = min(albedo[i, j, 1] * (ambient[1] * a + dg), 3.4028234663852886e38)
-            out[i, j, 2] = min(albedo[i, j, 2] * (ambient[2] * a + db), 3.4028234663852886e38)
-
-
 def shade_toon(position, normal, albedo, lights, view, *, mask=None, ao=None, visibility=None,
                thresholds=DEFAULT_THRESHOLDS, shades=DEFAULT_SHADES, quantize_ao=True,
                background=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -223,12 +158,11 @@ def shade_toon(position, normal, albedo, lights, view, *, mask=None, ao=None, vi
     packed = pack_lights(lights, view)
     dummy = np.zeros((1, 1, 1), np.float32)
     out = np.empty((h, w, 3), dtype=np.float32)
-    _toon_kernel(position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
-                 dummy if visibility is None else visibility, packed.ambient, packed.kinds, packed.vecs,
-                 packed.radiance, packed.falloff, packed.shadow_channel,
-                 np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
-                 bool(quantize_ao), np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
-                 visibility is not None, out)
+    toon_kernel(position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
+                dummy if visibility is None else visibility, packed,
+                np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
+                bool(quantize_ao), np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
+                visibility is not None, out)
     return out
 
 
