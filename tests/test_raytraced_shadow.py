@@ -99,6 +99,18 @@ def test_point_light_footprint_and_max_distance(errstate):
     assert (g2["object_id"] == 0).all() and (traced(room, g2) == 1).all()
 
 
+def test_spot_light_visibility_is_its_point_lights(errstate):
+    # Rule: visibility is occlusion only: a spot's rays stop at the light like a point
+    # light's, and its cone (applied by the shading passes) does not enter.
+    lp = (2.0, 4.0, 1.0)
+    point = box_on_plane(48, lights=(Light("point", position=lp, casts_shadows=True),))
+    spot = point.with_lights((Light("spot", position=lp, direction=(0, -1, 0), outer_angle=5.0, casts_shadows=True),))
+    g = gbuffer(point)
+    a, b = traced(point, g), traced(spot, g)
+    np.testing.assert_array_equal(a, b)
+    assert (a == 0).any() and (a == 1).any()
+
+
 def test_faces_turned_from_the_light_are_dark(errstate):
     s = box_on_plane(48).with_camera(position=(4.0, 3.0, 4.0), target=(0.0, 0.5, 0.0), up=(0.0, 1.0, 0.0))
     g = gbuffer(s)

@@ -57,6 +57,19 @@ def test_lights_section(features) -> None:
     assert bulb.attenuation(10.0) == pytest.approx(1 / (1 + 1 + 1))
 
 
+def test_spot_light(tmp_path) -> None:
+    body = {"lights": [{"type": "spot", "name": "lamp", "position": [0, 4, 0], "direction": [0, -1, 0],
+                        "inner_angle": 15, "outer_angle": 25, "casts_shadows": True},
+                       {"type": "spot", "position": [1, 2, 3], "direction": [0, 0, -1], "falloff": "none"}]}
+    lamp, plain = load_scene(write_scene(tmp_path, body)).lights
+    assert lamp.kind == "spot" and lamp.name == "lamp" and lamp.casts_shadows
+    assert (lamp.inner_angle, lamp.outer_angle) == (15.0, 25.0) and lamp.falloff == (0.0, 0.0, 1.0)
+    np.testing.assert_array_equal(lamp.position, [0, 4, 0])
+    np.testing.assert_array_equal(lamp.direction, [0, -1, 0])
+    # Defaults: glTF's cone (0 and 45 degrees); falloff as for a point light.
+    assert (plain.inner_angle, plain.outer_angle) == (0.0, 45.0) and plain.falloff == (1.0, 0.0, 0.0)
+
+
 def test_materials_section(features) -> None:
     by_name = {m.name: m for m in features.materials}
     clay, gold = by_name["clay"], by_name["gold"]

@@ -63,12 +63,37 @@ def test_light_kinds() -> None:
     assert Light("point", position=(0, 0, 0), falloff=(1, 0, 0)).attenuation(100.0) == 1.0
 
 
+def test_spot_light() -> None:
+    spot = Light("spot", position=(0, 3, 0), direction=(0, -2, 0), inner_angle=10, outer_angle=30)
+    np.testing.assert_array_equal(spot.direction, [0, -1, 0])  # normalized, like a sun's
+    assert (spot.inner_angle, spot.outer_angle) == (10.0, 30.0)
+    assert spot.attenuation(2.0) == 0.25  # the point light's falloff; the cone is separate
+    d = spot.describe()
+    assert (d["type"], d["inner_angle"], d["outer_angle"], d["position"]) == ("spot", 10.0, 30.0, [0, 3, 0])
+    # glTF's defaults: no inner cone, 45 degrees outer.
+    default = Light("spot", position=(0, 3, 0), direction=(0, -1, 0))
+    assert (default.inner_angle, default.outer_angle) == (0.0, 45.0)
+    assert Light("spot", position=(0, 0, 0), direction=(1, 0, 0), inner_angle=90, outer_angle=90).outer_angle == 90
+    # Only a spot carries cone angles, so the other kinds' descriptions (and scene keys) are unchanged.
+    assert "outer_angle" not in Light("point", position=(0, 3, 0)).describe()
+
+
 @pytest.mark.parametrize("kwargs, fragment", [
-    ({"kind": "spot"}, "kind must be"),
+    ({"kind": "area"}, "kind must be"),
     ({"kind": "directional"}, "needs a direction"),
     ({"kind": "directional", "direction": (0, 0, 0)}, "zero vector"),
     ({"kind": "point"}, "needs a position"),
-    ({"kind": "ambient", "direction": (0, -1, 0)}, "only directional lights have a direction"),
+    ({"kind": "ambient", "direction": (0, -1, 0)}, "only directional and spot lights have a direction"),
+    ({"kind": "directional", "direction": (0, -1, 0), "position": (0, 1, 0)}, "only point and spot lights have a position"),
+    ({"kind": "spot", "position": (0, 1, 0)}, "a spot light needs a direction"),
+    ({"kind": "spot", "direction": (0, -1, 0)}, "a spot light needs a position"),
+    ({"kind": "spot", "position": (0, 1, 0), "direction": (0, -1, 0), "inner_angle": 40, "outer_angle": 30},
+     "0 <= inner_angle <= outer_angle <= 90"),
+    ({"kind": "spot", "position": (0, 1, 0), "direction": (0, -1, 0), "outer_angle": 0}, "outer_angle > 0"),
+    ({"kind": "spot", "position": (0, 1, 0), "direction": (0, -1, 0), "outer_angle": 120}, "<= 90 degrees"),
+    ({"kind": "spot", "position": (0, 1, 0), "direction": (0, -1, 0), "inner_angle": -5}, "0 <= inner_angle"),
+    ({"kind": "spot", "position": (0, 1, 0), "direction": (0, -1, 0), "outer_angle": float("nan")}, "cone angles"),
+    ({"kind": "point", "position": (0, 1, 0), "outer_angle": 30}, "only spot lights have cone angles"),
     ({"kind": "ambient", "casts_shadows": True}, "cannot cast shadows"),
     ({"kind": "ambient", "intensity": -1}, "intensity must be"),
     ({"kind": "ambient", "color": (1, -1, 1)}, "must be non-negative"),

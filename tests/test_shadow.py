@@ -298,6 +298,46 @@ def test_point_light_shadow_of_the_cube(errstate):
     assert np.count_nonzero(inside & far) > 100
 
 
+def test_spot_light_shadow_of_the_cube(errstate):
+    # Rule: a spot light's map is a perspective map along its axis: the cube's shadow is the
+    # hull of its corners projected from the light, as for a point light, and every ground
+    # pixel away from its edge agrees.  The frustum is the spot's cone (30 degrees), not the
+    # whole scene, so its texels are finer than the point light's on the same scene.
+    lp = np.array([2.0, 4.0, 1.0])
+    spot = Light("spot", position=lp, direction=-lp, inner_angle=20.0, outer_angle=30.0, casts_shadows=True)
+    s = box_on_plane(96, lights=(spot,))
+    g = gbuffer(s)
+    sm = render_shadow_map(s, 0, resolution=1024)
+    point_map = render_shadow_map(box_on_plane(8, lights=(Light("point", position=lp, casts_shadows=True),)), 0,
+                                  resolution=1024)
+    assert sm.kind == "spot" and sm.tan_half == pytest.approx(math.tan(math.radians(30.0)), rel=1e-12)
+    assert sm.tan_half < 0.5 * point_map.tan_half
+    np.testing.assert_allclose(-sm.view[2, :3], -lp / np.linalg.norm(lp), atol=1e-12)  # looks along the axis
+    vis = shadow_visibility(g["position"], g["normal"], sm, s.camera.view_matrix(), mask=g["mask"], pcf=1)
+    c = cube_corners()
+    poly = convex_hull(ground_xz(lp + (lp[1] / (lp[1] - c[:, 1:2])) * (c - lp)))
+    ground = g["object_id"].reshape(-1) == 0
+    xz = ground_xz(world_positions(s, g["position"])[ground])
+    inside, dist = inside_and_distance(poly, xz)
+    texel = float(sm.texel_size(np.linalg.norm(lp)))
+    far = dist > 2 * texel + 2 * pixel_size(s)
+    v = vis.reshape(-1)[ground]
+    assert np.count_nonzero(far & (inside != (v < 0.5))) == 0
+    assert np.count_nonzero(inside & far) > 100
+
+
+@pytest.mark.parametrize("pcf", [1, 5])
+def test_kernel_matches_reference_for_spot_light(pcf, errstate):
+    spot = Light("spot", position=(2.0, 4.0, 1.0), direction=(-2.0, -4.0, -1.0), outer_angle=20.0,
+                 casts_shadows=True)
+    s = box_on_plane(48, lights=(spot,))
+    g = gbuffer(s)
+    a = visibility(s, g, resolution=256, pcf=pcf)
+    b = visibility(s, g, resolution=256, pcf=pcf, reference=True)
+    np.testing.assert_array_equal(a, b)
+    assert (a == 0).any() and (a == 1).any()
+
+
 # -- degenerate inputs ----------------------------------------------------------------------------
 
 def test_empty_pixels_are_lit(errstate):

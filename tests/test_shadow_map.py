@@ -79,7 +79,9 @@ def raycast_depth(sm: ShadowMap, scene: Scene):
 
 
 @pytest.mark.parametrize("light", [Light("directional", direction=(0.3, -1.0, -0.4), casts_shadows=True),
-                                   Light("point", position=(1.0, 3.0, 2.0), casts_shadows=True)])
+                                   Light("point", position=(1.0, 3.0, 2.0), casts_shadows=True),
+                                   Light("spot", position=(1.0, 3.0, 2.0), direction=(-1.0, -3.0, -2.0),
+                                         outer_angle=25.0, casts_shadows=True)])
 def test_map_matches_float64_ray_cast(light, errstate):
     # Rule: each texel holds the light-space depth of the nearest surface through its centre.
     s = tilted_scene([light])
@@ -141,6 +143,40 @@ def test_point_fit_encloses_what_is_in_front(position, errstate):
     assert np.isfinite(sm.depth).any() and not np.isnan(sm.depth).any() and (sm.depth >= 0).all()
 
 
+@pytest.mark.parametrize("outer, expected_half_angle", [(10.0, 10.0), (60.0, 60.0), (65.0, None), (89.0, None)])
+def test_spot_fit_is_the_cone_or_the_scene_whichever_is_narrower(outer, expected_half_angle, errstate):
+    # Rule: a spot's frustum looks along its axis; its half-angle is the cone's when the scene
+    # is wider than the cone (nothing outside the cone is lit, so nothing there needs a
+    # shadow), else the smallest that holds every vertex in front of the light, and never
+    # more than a point light's cap.
+    lp = np.array([0.3, 3.0, -0.2])
+    spot = Light("spot", position=lp, direction=(0.0, -1.0, 0.0), outer_angle=outer, casts_shadows=True)
+    s = box_on_plane(8, lights=(spot,))
+    sm = render_shadow_map(s, 0, resolution=64)
+    assert sm.kind == "spot" and sm.projection[3, 2] == -1.0 and sm.projection[0, 0] == sm.projection[1, 1]
+    np.testing.assert_allclose(-sm.view[2, :3], [0.0, -1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(sm.light_vector, lp, atol=1e-12)
+    half = math.degrees(math.atan(sm.tan_half))
+    if expected_half_angle is not None:
+        assert half == pytest.approx(expected_half_angle, rel=1e-12)
+    else:
+        light_view = transform_points(sm.view, s.geometry().positions)
+        front = -light_view[:, 2] > 0
+        lateral = np.maximum(np.abs(light_view[front, 0]), np.abs(light_view[front, 1])) / -light_view[front, 2]
+        assert half < min(outer, MAX_POINT_FOV_DEG / 2.0)  # the ground (10 wide, 3 below) is narrower
+        assert sm.tan_half == pytest.approx(lateral.max() * 1.001, rel=1e-9)
+    assert np.isfinite(sm.depth).mean() > 0.5 and (sm.depth[np.isfinite(sm.depth)] > 0).all()
+
+
+def test_spot_fit_caps_a_wide_cone_and_survives_an_empty_scene(errstate):
+    cam = Camera(position=(0, 0, 5), target=(0, 0, 0))
+    wide = Light("spot", position=(0, 0.5, 0), direction=(0, -1, 0), outer_angle=89.0, casts_shadows=True)
+    s = Scene(cam, (wide,), (MeshObject("ground", *plane(1000.0)),), (Material("m"),))
+    sm = render_shadow_map(s, 0, resolution=64)
+    assert math.degrees(math.atan(sm.tan_half)) == pytest.approx(MAX_POINT_FOV_DEG / 2.0, rel=1e-12)
+    assert np.isposinf(render_shadow_map(Scene(cam, (wide,)), 0, resolution=16).depth).all()
+
+
 @pytest.mark.parametrize("direction", [(0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (1e-9, -1.0, 0.0)])
 def test_light_parallel_to_y(direction, errstate):
     s = box_on_plane(8, direction=direction)
@@ -179,13 +215,15 @@ def test_resource_checks_its_arrays():
     with pytest.raises(ValueError, match="NaN"):
         ShadowMap(np.full((2, 2), np.nan, np.float32), eye, eye, "directional")
     with pytest.raises(ValueError, match="kind"):
-        ShadowMap(np.zeros((2, 2), np.float32), eye, eye, "spot")
+        ShadowMap(np.zeros((2, 2), np.float32), eye, eye, "area")
     sm = ShadowMap(np.zeros((2, 2)), eye, eye, "point", light_index=np.int64(3))
     assert sm.depth.dtype == np.float32 and sm.light_index == 3 and not sm.depth.flags.writeable
 
 
-def test_payload_round_trip_is_exact():
-    s = tilted_scene([Light("point", position=(1.0, 3.0, 2.0), casts_shadows=True)])
+@pytest.mark.parametrize("light", [Light("point", position=(1.0, 3.0, 2.0), casts_shadows=True),
+                                   Light("spot", position=(1.0, 3.0, 2.0), direction=(-1, -3, -2), casts_shadows=True)])
+def test_payload_round_trip_is_exact(light):
+    s = tilted_scene([light])
     sm = render_shadow_map(s, 0, resolution=64)
     arrays, meta = sm.to_payload()
     json.dumps(meta)  # JSON-able as it stands

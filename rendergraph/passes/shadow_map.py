@@ -24,7 +24,8 @@ class ShadowMapPass(Pass):
 
     Directional lights: orthographic, fitted to the light-space bounds of the scene; point
     lights: one perspective frustum toward the scene's centre enclosing it (fov at most 150
-    degrees; no cube map).  Cost: one rasterization at ``resolution x resolution`` (numba).
+    degrees; no cube map); spot lights: one perspective frustum along the spot's axis, no
+    wider than its cone.  Cost: one rasterization at ``resolution x resolution`` (numba).
     """
 
     scene = Input(SCENE, doc="the geometry that casts shadows and the light")

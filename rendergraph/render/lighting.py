@@ -14,7 +14,7 @@ module holds that light twice and nowhere else:
 **Why the kernels live here.**  numba's on-disk cache of a kernel is invalidated only by
 edits to the kernel's own file, not to the ``@njit`` helpers it calls from other modules.  So
 the kernels that inline :func:`direct_light` sit beside it, and use :data:`DIRECTIONAL`,
-:data:`POINT` and :data:`MIN_LIGHT_DISTANCE` directly (numba freezes them into
+:data:`POINT`, :data:`SPOT` and :data:`MIN_LIGHT_DISTANCE` directly (numba freezes them into
 the compiled code, and an edit to them is an edit to this file).  The method-specific parts
 around the kernels (band tables, the halftone screen and dot radii, the float64 references,
 the checks) stay in the methods' modules, which call these kernels.
@@ -32,12 +32,17 @@ take the whole :class:`PackedLights` and need no change.
 * a point light is a position: ``L`` is the unit vector from the surface to it and the
   attenuation ``1 / (c + l d + q d^2)`` (its ``falloff``), with the distance ``d`` clamped to
   at least :data:`MIN_LIGHT_DISTANCE` so a light touching a surface stays finite;
+* a spot light is a point light times its cone: with ``cos_t = -L . axis`` (``axis`` the
+  unit direction the light travels), the cone factor is 1 for ``cos_t >= cos(inner)``, 0 for
+  ``cos_t <= cos(outer)`` and ``smoothstep(cos(outer), cos(inner), cos_t)`` between
+  (``s = 3 x^2 - 2 x^3`` of ``x = (cos_t - cos(outer)) / (cos(inner) - cos(outer))``);
 * every shadow-casting direct light gets the next channel of the ``visibility`` buffer, in
   scene order; a channel the buffer does not have means unshadowed.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, TYPE_CHECKING
 
 import numpy as np
@@ -48,8 +53,8 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
 #: Light kinds in :attr:`PackedLights.kinds`, as every shading kernel sees them.
-DIRECTIONAL, POINT = 1, 2
-#: Point lights closer than this (view-space units) are treated as this far, so
+DIRECTIONAL, POINT, SPOT = 1, 2, 3
+#: Point and spot lights closer than this (view-space units) are treated as this far, so
 #: inverse-square falloff stays finite on a surface that touches the light.
 MIN_LIGHT_DISTANCE = 1e-6
 
@@ -58,7 +63,7 @@ LUMINANCE = (0.2126, 0.7152, 0.0722)
 
 _F32_MAX = 3.4028234663852886e38  # float(np.finfo(np.float32).max), as a literal numba can fold
 
-__all__ = ["DIRECTIONAL", "POINT", "LUMINANCE", "MIN_LIGHT_DISTANCE", "PackedLights", "pack_lights",
+__all__ = ["DIRECTIONAL", "POINT", "SPOT", "LUMINANCE", "MIN_LIGHT_DISTANCE", "PackedLights", "pack_lights",
            "light_reference", "direct_terms_reference", "direct_light", "phong_kernel", "toon_kernel",
            "halftone_kernel"]
 
@@ -71,13 +76,17 @@ class PackedLights(NamedTuple):
 
     Attributes:
         ambient: ``(3,) float64`` sum of the ambient lights' radiance.
-        kinds: ``(L,) int64`` :data:`DIRECTIONAL` or :data:`POINT`.
+        kinds: ``(L,) int64`` :data:`DIRECTIONAL`, :data:`POINT` or :data:`SPOT`.
         vecs: ``(L, 3) float64``: a directional light's unit view-space vector towards the
-            light; a point light's view-space position.
+            light; a point or spot light's view-space position.
         radiance: ``(L, 3) float64`` linear RGB ``color * intensity``.
-        falloff: ``(L, 3) float64`` point-light ``(constant, linear, quadratic)``.
+        falloff: ``(L, 3) float64`` point and spot ``(constant, linear, quadratic)``.
         shadow_channel: ``(L,) int64`` channel of the ``visibility`` buffer, -1 for lights
             that cast no shadow.
+        axis: ``(L, 3) float64`` a spot light's unit view-space direction of travel (the
+            cone's axis); 0 for other kinds.
+        cones: ``(L, 2) float64`` a spot light's ``(cos(inner), cos(outer))``; 0 for other
+            kinds.
     """
 
     ambient: np.ndarray
@@ -86,14 +95,16 @@ class PackedLights(NamedTuple):
     radiance: np.ndarray
     falloff: np.ndarray
     shadow_channel: np.ndarray
+    axis: np.ndarray
+    cones: np.ndarray
 
     @property
     def count(self) -> int:
-        """Number of direct (directional and point) lights."""
+        """Number of direct (directional, point and spot) lights."""
         return int(self.kinds.shape[0])
 
 
-_KIND_CODES = {"directional": DIRECTIONAL, "point": POINT}
+_KIND_CODES = {"directional": DIRECTIONAL, "point": POINT, "spot": SPOT}
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -112,7 +123,7 @@ def pack_lights(lights: Sequence[Light], view: np.ndarray) -> PackedLights:
     """
     rot, shift = view[:3, :3], view[:3, 3]
     ambient = np.zeros(3)
-    kinds, vecs, rad, fall, chan = [], [], [], [], []
+    kinds, vecs, rad, fall, chan, axis, cones = [], [], [], [], [], [], []
     shadow_index = 0
     for light in lights:
         if light.kind == "ambient":
@@ -123,6 +134,12 @@ def pack_lights(lights: Sequence[Light], view: np.ndarray) -> PackedLights:
             vecs.append(_unit(-(rot @ np.asarray(light.direction, dtype=np.float64))))
         else:
             vecs.append(rot @ np.asarray(light.position, dtype=np.float64) + shift)
+        if light.kind == "spot":
+            axis.append(_unit(rot @ np.asarray(light.direction, dtype=np.float64)))
+            cones.append((math.cos(math.radians(light.inner_angle)), math.cos(math.radians(light.outer_angle))))
+        else:
+            axis.append((0.0, 0.0, 0.0))
+            cones.append((0.0, 0.0))
         rad.append(light.radiance)
         fall.append(light.falloff)
         chan.append(shadow_index if light.casts_shadows else -1)
@@ -134,6 +151,8 @@ def pack_lights(lights: Sequence[Light], view: np.ndarray) -> PackedLights:
         radiance=np.array(rad, dtype=np.float64).reshape(-1, 3),
         falloff=np.array(fall, dtype=np.float64).reshape(-1, 3),
         shadow_channel=np.array(chan, dtype=np.int64),
+        axis=np.array(axis, dtype=np.float64).reshape(-1, 3),
+        cones=np.array(cones, dtype=np.float64).reshape(-1, 2),
     )
 
 
@@ -155,9 +174,9 @@ def light_reference(position: np.ndarray, normal: np.ndarray, packed: PackedLigh
 
     Returns:
         ``(l_dir, ndotl, atten, vis)``: ``(H, W, 3)`` unit vector towards the light (0 on a
-        point light itself), and ``(H, W)`` each: ``N.L`` (not clamped), the
+        point or spot light itself), and ``(H, W)`` each: ``N.L`` (not clamped), the
         attenuation (falloff with the distance clamped to at least
-        :data:`MIN_LIGHT_DISTANCE`; 1 for directional lights) and
+        :data:`MIN_LIGHT_DISTANCE`, times a spot light's cone; 1 for directional lights) and
         the visibility clipped to [0, 1].
     """
     n = np.asarray(normal, dtype=np.float64)
@@ -174,6 +193,13 @@ def light_reference(position: np.ndarray, normal: np.ndarray, packed: PackedLigh
         c, lin, q = packed.falloff[k]
         d = np.maximum(dist[..., 0], MIN_LIGHT_DISTANCE)
         atten = 1.0 / (c + lin * d + q * d * d)
+        if kind == SPOT:
+            a = packed.axis[k]
+            cos_t = -(l_dir[..., 0] * a[0] + l_dir[..., 1] * a[1] + l_dir[..., 2] * a[2])
+            cos_in, cos_out = packed.cones[k]
+            ramp = (cos_t > cos_out) & (cos_t < cos_in)
+            x = np.divide(cos_t - cos_out, cos_in - cos_out, out=np.zeros_like(cos_t), where=ramp)
+            atten = atten * np.where(cos_t >= cos_in, 1.0, x * x * (3.0 - 2.0 * x))
     # Sum the three products left to right, as the kernels do, so band decisions agree bit
     # for bit.
     ndotl = n[..., 0] * l_dir[..., 0] + n[..., 1] * l_dir[..., 1] + n[..., 2] * l_dir[..., 2]
@@ -226,6 +252,17 @@ def direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility, has_vis):
         d = max(d, MIN_LIGHT_DISTANCE)
         f = lights.falloff
         att = 1.0 / (f[li, 0] + f[li, 1] * d + f[li, 2] * d * d)
+        if kind == SPOT:
+            cos_t = -(lx * lights.axis[li, 0] + ly * lights.axis[li, 1] + lz * lights.axis[li, 2])
+            cos_in, cos_out = lights.cones[li, 0], lights.cones[li, 1]
+            if cos_t >= cos_in:
+                cone = 1.0
+            elif cos_t <= cos_out:
+                cone = 0.0
+            else:
+                x = (cos_t - cos_out) / (cos_in - cos_out)
+                cone = x * x * (3.0 - 2.0 * x)
+            att = att * cone
     vis = 1.0
     ch = lights.shadow_channel[li]
     if has_vis and ch >= 0 and ch < visibility.shape[2]:

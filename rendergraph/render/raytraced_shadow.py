@@ -5,7 +5,8 @@ Same inputs as ``shadow`` minus the map, same output (``float32x1 visibility``),
 1 as the ray from the receiver toward the light is blocked or not.  The ray starts at the
 receiver moved along its normal by ``offset`` times the scene's bounding radius (so the
 default holds at any scene scale); a directional light's ray is unbounded along
-``-direction``, a point light's stops at the light.
+``-direction``, a point or spot light's stops at the light.  (A spot light's cone is not
+visibility: it is applied by the shading passes.)
 
 Rays are cast by :func:`rendergraph.render.raytrace.cast_any_hit`, the caster ray-traced AO shares:
 ``engine="numba"`` (default: a float64 BVH, numpy and numba only) or ``"embree"`` (float32,
@@ -75,7 +76,7 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
     radius = 0.5 * float(np.linalg.norm(bounds[1] - bounds[0]))
     eps = offset * (radius if radius > 0.0 else 1.0)
     origins = p_w + eps * n_w
-    if lt.kind == "point":
+    if lt.kind != "directional":
         dist = np.linalg.norm(np.asarray(lt.position, dtype=np.float64) - origins, axis=1)
     blocked = cast_any_hit(scene.geometry(), origins, to_light, dist, engine=engine)
     vis[idx[blocked]] = 0.0

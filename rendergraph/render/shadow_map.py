@@ -9,7 +9,11 @@ A shadow map is the scene's depth seen from one shadow-casting light (see ``docs
 * **point** lights get one perspective frustum (no cube map) from the light toward the
   centre of the scene's bounds, square, whose field of view encloses every vertex in front of
   the light, capped at :data:`MAX_POINT_FOV_DEG`.  Geometry outside it casts nothing and
-  receivers outside it are lit.
+  receivers outside it are lit;
+* **spot** lights get one perspective frustum along the spot's axis, square, whose field of
+  view encloses every vertex in front of the light but is no wider than the cone (beyond it
+  the spot sheds no light, and an occluder outside the cone cannot shade a receiver inside
+  it), capped at :data:`MAX_POINT_FOV_DEG` like a point light's.
 
 The stored depth is **light-space linear depth**: ``-z_light``, the distance along the light's
 view axis in scene units (not NDC z), ``+inf`` where nothing was drawn.  It is the
@@ -47,7 +51,7 @@ MAX_POINT_FOV_DEG = 150.0
 #: Depth padding of a directional box: this fraction of its largest extent on each end.
 DEPTH_MARGIN = 0.01
 
-KINDS = ("directional", "point")
+KINDS = ("directional", "point", "spot")
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,8 +64,8 @@ class ShadowMap:
             Row 0 is the top of the light's image (screen convention, y down).
         view: ``(4, 4) float64`` world-to-light-view matrix (rigid; the light looks down -Z).
         projection: ``(4, 4) float64`` light-view-to-clip matrix: orthographic for
-            ``"directional"``, perspective (``w = -z_light``) for ``"point"``.
-        kind: ``"directional"`` or ``"point"``.
+            ``"directional"``, perspective (``w = -z_light``) for ``"point"`` and ``"spot"``.
+        kind: ``"directional"``, ``"point"`` or ``"spot"``: the light's kind.
         light_index: index of the light among the scene's shadow-casting lights, which is
             also its channel in phong's ``visibility`` input.
     """
@@ -80,7 +84,7 @@ class ShadowMap:
         if np.isnan(lowest) or np.isneginf(lowest):
             raise ValueError("shadow map depth must not hold NaN or -inf")
         if self.kind not in KINDS:
-            raise ValueError(f"shadow map kind must be 'directional' or 'point', got {self.kind!r}")
+            raise ValueError(f"shadow map kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         for name in ("view", "projection"):
             m = np.asarray(getattr(self, name), dtype=np.float64)
             if m.shape != (4, 4) or not np.isfinite(m).all():
@@ -170,7 +174,7 @@ def shadow_light(scene: Scene, index: int) -> Light:
     """
     casters = shadow_casters(scene)
     if not 0 <= index < len(casters):
-        hint = ("set \"casts_shadows\": true on a directional or point light" if not casters else
+        hint = ("set \"casts_shadows\": true on a directional, point or spot light" if not casters else
                 f"use 0..{len(casters) - 1}")
         raise ParameterError(f"light {index} does not exist: the scene has {len(casters)} shadow-casting "
                              f"light(s)", param="light", hint=hint)
@@ -293,6 +297,43 @@ def fit_point(position: NDArray[np.float64], positions: NDArray[np.float64]
     return view, proj
 
 
+def fit_spot(position: NDArray[np.float64], direction: NDArray[np.float64], outer_angle: float,
+             positions: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """View and perspective projection of a spot light's frustum, along its axis.
+
+    Args:
+        position: ``(3,)`` the light's world position.
+        direction: ``(3,)`` world-space direction the light travels (the cone's axis).
+        outer_angle: the cone's half-angle in degrees, in ``(0, 90]``.
+        positions: ``(V, 3)`` world-space points to enclose (may be empty).
+
+    Returns:
+        ``(view, projection)``, each ``(4, 4) float64``.  The frustum looks from the light
+        along ``direction``, is square, and its half-angle is the smallest that contains every
+        point in front of the light, times 1.001, but at most ``outer_angle`` (the square then
+        contains the cone) and ``MAX_POINT_FOV_DEG / 2``.  ``near`` and ``far`` as
+        :func:`fit_point`.
+    """
+    lp = np.asarray(position, dtype=np.float64)
+    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    scale = _scale(pts - lp) if len(pts) else 1.0
+    view = look_at(lp, lp + np.asarray(direction, dtype=np.float64), (0.0, 1.0, 0.0))
+    q = transform_points(view, pts)[:, :3]
+    depth = -q[:, 2]
+    front = depth > 1e-9 * scale
+    t_max = math.tan(math.radians(min(outer_angle, MAX_POINT_FOV_DEG / 2.0)))
+    if front.any():
+        lateral = np.maximum(np.abs(q[front, 0]), np.abs(q[front, 1])) / depth[front]
+        t = min(max(float(lateral.max()) * 1.001, 1e-6), t_max)
+        far = 1.01 * float(depth[front].max())
+    else:
+        t, far = t_max, scale
+    near = 0.5 * float(depth.min()) if len(pts) and front.all() else 1e-4 * far
+    near = min(max(near, 1e-6 * far), 0.5 * far)
+    proj = perspective(math.degrees(2.0 * math.atan(t)), 1.0, near, far)
+    return view, proj
+
+
 def linear_depth_from_ndc(ndc_z: np.ndarray, projection: np.ndarray) -> np.ndarray:
     """Light-space linear depth ``-z`` from the rasterizer's float64 NDC z, ``(R, R) float32``.
 
@@ -339,6 +380,8 @@ def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = 2048, c
     geo = scene.geometry()
     if lt.kind == "directional":
         view, proj = fit_directional(lt.direction, geo.positions, resolution)
+    elif lt.kind == "spot":
+        view, proj = fit_spot(lt.position, lt.direction, lt.outer_angle, geo.positions)
     else:
         view, proj = fit_point(lt.position, geo.positions)
     light_view = transform_points(view, geo.positions)

@@ -47,6 +47,8 @@ _LIGHT_KEYS = {
     "ambient": ("type", "name", "color", "intensity", "casts_shadows"),
     "directional": ("type", "name", "color", "intensity", "casts_shadows", "direction"),
     "point": ("type", "name", "color", "intensity", "casts_shadows", "position", "falloff"),
+    "spot": ("type", "name", "color", "intensity", "casts_shadows", "position", "direction", "falloff", "inner_angle",
+             "outer_angle"),
 }
 _MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess", "diffuse_texture", "normal_texture",
                   "normal_scale")
@@ -335,7 +337,7 @@ class _Builder:
                 close = difflib.get_close_matches(str(kind), list(_LIGHT_KEYS), n=1, cutoff=0.5)
                 raise self.error(where, "missing 'type'" if kind is None else f"unknown light type {json.dumps(kind)}",
                                  hint=f"did you mean '{close[0]}'?" if close else
-                                 "use \"ambient\", \"directional\" or \"point\"")
+                                 "use \"ambient\", \"directional\", \"point\" or \"spot\"")
             name = obj.get("name")
             if name is not None:
                 where = f"lights[{i}] ('{self.string(name, where + '.name')}')"
@@ -348,7 +350,7 @@ class _Builder:
             }
             if kind == "ambient" and args["casts_shadows"]:
                 raise self.error(where, "an ambient light cannot cast shadows", hint="remove casts_shadows")
-            if kind == "directional":
+            if kind in ("directional", "spot"):
                 self.keys(obj, _LIGHT_KEYS[kind], where, required=("direction",))
                 direction = self.vector(obj["direction"], 3, f"{where}.direction")
                 if not any(direction):
@@ -356,10 +358,18 @@ class _Builder:
                                      hint="give the direction the light travels, e.g. [-1, -2, -1] for a sun high "
                                           "on the right")
                 args["direction"] = direction
-            if kind == "point":
+            if kind in ("point", "spot"):
                 self.keys(obj, _LIGHT_KEYS[kind], where, required=("position",))
                 args["position"] = self.vector(obj["position"], 3, f"{where}.position")
                 args["falloff"] = self.falloff(obj.get("falloff", "inverse_square"), f"{where}.falloff")
+            if kind == "spot":
+                outer = self.number(obj.get("outer_angle", 45.0), f"{where}.outer_angle", low=0.0, high=90.0,
+                                    low_open=True)
+                inner = self.number(obj.get("inner_angle", 0.0), f"{where}.inner_angle", low=0.0, high=90.0)
+                if inner > outer:
+                    raise self.error(f"{where}.inner_angle", f"must not exceed outer_angle ({outer:g}), got {inner:g}",
+                                     hint="the spot is full within inner_angle and fades to 0 at outer_angle")
+                args["inner_angle"], args["outer_angle"] = inner, outer
             out.append(Light(kind, **args))
         return out
 

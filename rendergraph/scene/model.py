@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Camera", "Light", "Material", "MeshObject", "Scene", "LightKind", "FALLOFF_MODELS", "file_sha256"]
 
-LightKind = Literal["ambient", "directional", "point"]
+LightKind = Literal["ambient", "directional", "point", "spot"]
 
 #: Named point-light falloffs as ``(constant, linear, quadratic)`` attenuation coefficients.
 FALLOFF_MODELS: dict[str, tuple[float, float, float]] = {
@@ -160,22 +160,29 @@ class Light:
     """One light of the Phong model.
 
     Attributes:
-        kind: ``"ambient"`` (uniform, no position or direction), ``"directional"`` (a sun) or
-            ``"point"``.
+        kind: ``"ambient"`` (uniform, no position or direction), ``"directional"`` (a sun),
+            ``"point"`` or ``"spot"`` (a point light limited to a cone).
         color: ``(3,) float64`` linear RGB, non-negative; the light's radiance is
             ``color * intensity``.
         intensity: scalar multiplier, ``>= 0``.
         direction: ``(3,) float64`` unit world-space direction **the light travels**, from the
             light towards the scene (a sun overhead has ``(0, -1, 0)``); the vector towards the
-            light, ``L`` in the Phong model, is ``-direction``.  Directional lights only,
-            ``None`` otherwise.
-        position: ``(3,) float64`` world-space position of a point light, ``None`` otherwise.
-        falloff: point-light attenuation coefficients ``(constant, linear, quadratic)``; the
-            light reaching distance ``d`` is scaled by ``1 / (c + l*d + q*d**2)``
-            (:meth:`attenuation`).  ``(1, 0, 0)`` is no falloff, ``(0, 0, 1)`` physical
-            inverse-square.  Non-negative, not all zero.  Ignored for other kinds.
+            light, ``L`` in the Phong model, is ``-direction``.  Directional lights and spot
+            lights (the axis of the cone), ``None`` otherwise.
+        position: ``(3,) float64`` world-space position of a point or spot light, ``None``
+            otherwise.
+        falloff: point- and spot-light attenuation coefficients ``(constant, linear,
+            quadratic)``; the light reaching distance ``d`` is scaled by
+            ``1 / (c + l*d + q*d**2)`` (:meth:`attenuation`).  ``(1, 0, 0)`` is no falloff,
+            ``(0, 0, 1)`` physical inverse-square.  Non-negative, not all zero.  Ignored for
+            other kinds.
         casts_shadows: whether shadow passes render a map for it (never for ambient lights).
         name: for messages and per-light outputs; may be empty.
+        inner_angle, outer_angle: a spot light's cone, in degrees from its axis, ``0 <=
+            inner <= outer <= 90`` and ``outer > 0``: full light within ``inner``, none beyond
+            ``outer``, a smoothstep in the cosine of the angle between
+            (:mod:`rendergraph.render.lighting`).  ``None`` at construction means 0 and 45
+            (glTF's defaults); ``None`` for other kinds.
     """
 
     kind: LightKind
@@ -186,19 +193,21 @@ class Light:
     falloff: tuple[float, float, float] = (0.0, 0.0, 1.0)
     casts_shadows: bool = False
     name: str = ""
+    inner_angle: float | None = None
+    outer_angle: float | None = None
 
     def __post_init__(self) -> None:
         label = f"light '{self.name}'" if self.name else f"{self.kind} light"
-        if self.kind not in ("ambient", "directional", "point"):
-            raise SceneError(f"{label}: kind must be 'ambient', 'directional' or 'point', got {self.kind!r}")
+        if self.kind not in ("ambient", "directional", "point", "spot"):
+            raise SceneError(f"{label}: kind must be 'ambient', 'directional', 'point' or 'spot', got {self.kind!r}")
         _set(self, "color", _colour(self.color, f"{label} color"))
         intensity = float(self.intensity)
         if not (math.isfinite(intensity) and intensity >= 0):
             raise SceneError(f"{label}: intensity must be a finite number >= 0, got {self.intensity!r}")
         _set(self, "intensity", intensity)
-        if self.kind == "directional":
+        if self.kind in ("directional", "spot"):
             if self.direction is None:
-                raise SceneError(f"{label}: a directional light needs a direction", hint="e.g. [-1, -2, -1]")
+                raise SceneError(f"{label}: a {self.kind} light needs a direction", hint="e.g. [-1, -2, -1]")
             d = _vec(self.direction, 3, f"{label} direction")
             n = float(np.linalg.norm(d))
             if n == 0:
@@ -207,13 +216,24 @@ class Light:
             d.flags.writeable = False
             _set(self, "direction", d)
         elif self.direction is not None:
-            raise SceneError(f"{label}: only directional lights have a direction")
-        if self.kind == "point":
+            raise SceneError(f"{label}: only directional and spot lights have a direction")
+        if self.kind in ("point", "spot"):
             if self.position is None:
-                raise SceneError(f"{label}: a point light needs a position")
+                raise SceneError(f"{label}: a {self.kind} light needs a position")
             _set(self, "position", _vec(self.position, 3, f"{label} position"))
         elif self.position is not None:
-            raise SceneError(f"{label}: only point lights have a position")
+            raise SceneError(f"{label}: only point and spot lights have a position")
+        if self.kind == "spot":
+            inner = 0.0 if self.inner_angle is None else float(self.inner_angle)
+            outer = 45.0 if self.outer_angle is None else float(self.outer_angle)
+            if not (math.isfinite(inner) and math.isfinite(outer) and 0.0 <= inner <= outer <= 90.0 and outer > 0.0):
+                raise SceneError(f"{label}: cone angles must satisfy 0 <= inner_angle <= outer_angle <= 90 degrees "
+                                 f"with outer_angle > 0, got inner {self.inner_angle!r}, outer {self.outer_angle!r}",
+                                 hint="e.g. inner_angle 20, outer_angle 30 (degrees from the spot's axis)")
+            _set(self, "inner_angle", inner)
+            _set(self, "outer_angle", outer)
+        elif self.inner_angle is not None or self.outer_angle is not None:
+            raise SceneError(f"{label}: only spot lights have cone angles")
         falloff = tuple(float(x) for x in _vec(self.falloff, 3, f"{label} falloff"))
         if min(falloff) < 0 or max(falloff) == 0:
             raise SceneError(f"{label}: falloff (constant, linear, quadratic) must be >= 0 and not all zero, "
@@ -230,13 +250,14 @@ class Light:
         return self.color * self.intensity
 
     def attenuation(self, distance: ArrayLike) -> NDArray[np.float64]:
-        """``1 / (c + l*d + q*d**2)`` for a point light (1 for other kinds); same shape as ``distance``.
+        """``1 / (c + l*d + q*d**2)`` for a point or spot light (1 for other kinds); same shape
+        as ``distance``.  A spot light's cone is not part of it.
 
         Inverse-square is infinite at ``d = 0``; shading code should clamp ``d`` to a small
         positive minimum.
         """
         d = np.asarray(distance, dtype=np.float64)
-        if self.kind != "point":
+        if self.kind not in ("point", "spot"):
             return np.ones_like(d)
         c, lin, q = self.falloff
         with np.errstate(divide="ignore"):
@@ -250,6 +271,8 @@ class Light:
         if self.position is not None:
             d["position"] = self.position.tolist()
             d["falloff"] = list(self.falloff)
+        if self.kind == "spot":
+            d["inner_angle"], d["outer_angle"] = self.inner_angle, self.outer_angle
         return d
 
 
