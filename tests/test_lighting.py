@@ -142,7 +142,8 @@ def test_direct_light_equals_light_reference_for_every_kind(errstate):
             for i, j in itertools.product(range(h), range(w)):
                 nx, ny, nz = (float(v) for v in normal[i, j])
                 px, py, pz = (float(v) for v in position[i, j])
-                got[i, j] = direct_light(packed, k, i, j, nx, ny, nz, px, py, pz, buf, has_vis)
+                got[i, j] = direct_light(packed.kinds, packed.params, packed.shadow_channel, k, i, j, nx, ny, nz,
+                                         px, py, pz, buf, has_vis)
             np.testing.assert_array_equal(got[..., :3], l_dir)
             np.testing.assert_array_equal(got[..., 3], ndotl)
             np.testing.assert_array_equal(got[..., 4], atten)
@@ -215,7 +216,8 @@ def test_shipped_graphs_light_a_scene_file_with_a_spot(graph, node, tmp_path):
     # shadow maps render the spot's map too.
     size = 64
     r = Executor().run(Graph.load(GRAPHS / graph), scene=str(spot_scene_file(tmp_path)),
-                       outputs=[f"{node}.color", "gb.position"], overrides=[f"scene.width={size}", f"scene.height={size}"])
+                       outputs=[f"{node}.color", "gb.position"],
+                       overrides=[f"scene.width={size}", f"scene.height={size}"])
     color, p = r[f"{node}.color"].astype(np.float64), r["gb.position"].astype(np.float64)
     # Camera 8 above the ground: view-space (x, y) at depth 8 are the ground's (x, -z).
     theta = np.arctan2(np.hypot(p[..., 0], p[..., 1]), 3.0)

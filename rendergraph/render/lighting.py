@@ -9,7 +9,8 @@ module holds that light twice and nowhere else:
   :mod:`~rendergraph.render.toon` and :mod:`~rendergraph.render.halftone`) are built on;
 * :func:`direct_light`, the same light at one pixel in numba, inlined (``inline="always"``)
   into the three shading kernels :func:`phong_kernel`, :func:`toon_kernel` and
-  :func:`halftone_kernel`.
+  :func:`halftone_kernel` (a spot's cone is a call out of line, which keeps the hot loop as
+  fast as it was without spot lights).
 
 **Why the kernels live here.**  numba's on-disk cache of a kernel is invalidated only by
 edits to the kernel's own file, not to the ``@njit`` helpers it calls from other modules.  So
@@ -19,10 +20,11 @@ the compiled code, and an edit to them is an edit to this file).  The method-spe
 around the kernels (band tables, the halftone screen and dot radii, the float64 references,
 the checks) stay in the methods' modules, which call these kernels.
 
-**Adding a light type** is one edit here (a code, its parameters in :class:`PackedLights`
-and :func:`pack_lights`, a branch in :func:`light_reference` and in :func:`direct_light`)
-plus the scene model's :class:`~rendergraph.scene.model.Light` that feeds it; the kernels
-take the whole :class:`PackedLights` and need no change.
+**Adding a light type** is one edit here (a code, its parameters as columns of
+:attr:`PackedLights.params` filled by :func:`pack_lights`, a branch in
+:func:`light_reference` and in :func:`direct_light`) plus the scene model's
+:class:`~rendergraph.scene.model.Light` that feeds it; the kernels take the whole
+:class:`PackedLights` and need no change.
 
 **The lights** (``docs/conventions.md``), in view space:
 
@@ -68,40 +70,64 @@ __all__ = ["DIRECTIONAL", "POINT", "SPOT", "LUMINANCE", "MIN_LIGHT_DISTANCE", "P
            "halftone_kernel"]
 
 
+#: Columns of :attr:`PackedLights.params`: ``[VEC, VEC + 3)`` the light's vector,
+#: ``[FALLOFF, FALLOFF + 3)`` its falloff, ``[AXIS, AXIS + 3)`` a spot's axis and
+#: ``CONE``, ``CONE + 1`` a spot's ``cos(inner)``, ``cos(outer)``.
+VEC, FALLOFF, AXIS, CONE = 0, 3, 6, 9
+N_PARAMS = 11
+
+
 class PackedLights(NamedTuple):
     """The direct lights of a scene in view space, ``L`` of them, plus the summed ambient.
 
-    A kernel takes the whole tuple (numba passes a named tuple of arrays as one argument), so
-    a new light parameter is a new field here and nothing changes in the kernels' signatures.
+    A kernel takes the whole tuple (numba passes a named tuple of arrays as one argument) and
+    unpacks it before its parallel loop; a light's numbers are one row of :attr:`params`, so
+    a new light parameter is a new column and nothing changes in the kernels.  (Measured:
+    one table, unpacked outside ``prange``, keeps the kernels as fast as with separate array
+    arguments; reading the tuple's fields inside the loop cost 8 %.)
 
     Attributes:
         ambient: ``(3,) float64`` sum of the ambient lights' radiance.
         kinds: ``(L,) int64`` :data:`DIRECTIONAL`, :data:`POINT` or :data:`SPOT`.
-        vecs: ``(L, 3) float64``: a directional light's unit view-space vector towards the
-            light; a point or spot light's view-space position.
+        params: ``(L, N_PARAMS) float64``, C-contiguous: each light's geometry, read through
+            :attr:`vecs`, :attr:`falloff`, :attr:`axis` and :attr:`cones`.
         radiance: ``(L, 3) float64`` linear RGB ``color * intensity``.
-        falloff: ``(L, 3) float64`` point and spot ``(constant, linear, quadratic)``.
         shadow_channel: ``(L,) int64`` channel of the ``visibility`` buffer, -1 for lights
             that cast no shadow.
-        axis: ``(L, 3) float64`` a spot light's unit view-space direction of travel (the
-            cone's axis); 0 for other kinds.
-        cones: ``(L, 2) float64`` a spot light's ``(cos(inner), cos(outer))``; 0 for other
-            kinds.
     """
 
     ambient: np.ndarray
     kinds: np.ndarray
-    vecs: np.ndarray
+    params: np.ndarray
     radiance: np.ndarray
-    falloff: np.ndarray
     shadow_channel: np.ndarray
-    axis: np.ndarray
-    cones: np.ndarray
 
     @property
     def count(self) -> int:
         """Number of direct (directional, point and spot) lights."""
         return int(self.kinds.shape[0])
+
+    @property
+    def vecs(self) -> np.ndarray:
+        """``(L, 3)``: a directional light's unit view-space vector towards the light; a point
+        or spot light's view-space position."""
+        return self.params[:, VEC:VEC + 3]
+
+    @property
+    def falloff(self) -> np.ndarray:
+        """``(L, 3)`` point and spot ``(constant, linear, quadratic)``; unused for directional lights."""
+        return self.params[:, FALLOFF:FALLOFF + 3]
+
+    @property
+    def axis(self) -> np.ndarray:
+        """``(L, 3)`` a spot light's unit view-space direction of travel (its cone's axis); 0
+        for other kinds."""
+        return self.params[:, AXIS:AXIS + 3]
+
+    @property
+    def cones(self) -> np.ndarray:
+        """``(L, 2)`` a spot light's ``(cos(inner), cos(outer))``; 0 for other kinds."""
+        return self.params[:, CONE:CONE + 2]
 
 
 _KIND_CODES = {"directional": DIRECTIONAL, "point": POINT, "spot": SPOT}
@@ -123,36 +149,30 @@ def pack_lights(lights: Sequence[Light], view: np.ndarray) -> PackedLights:
     """
     rot, shift = view[:3, :3], view[:3, 3]
     ambient = np.zeros(3)
-    kinds, vecs, rad, fall, chan, axis, cones = [], [], [], [], [], [], []
-    shadow_index = 0
+    direct = [light for light in lights if light.kind != "ambient"]
     for light in lights:
         if light.kind == "ambient":
             ambient += light.radiance
-            continue
-        kinds.append(_KIND_CODES[light.kind])
+    params = np.zeros((len(direct), N_PARAMS))
+    chan = []
+    shadow_index = 0
+    for row, light in zip(params, direct):
         if light.kind == "directional":
-            vecs.append(_unit(-(rot @ np.asarray(light.direction, dtype=np.float64))))
+            row[VEC:VEC + 3] = _unit(-(rot @ np.asarray(light.direction, dtype=np.float64)))
         else:
-            vecs.append(rot @ np.asarray(light.position, dtype=np.float64) + shift)
+            row[VEC:VEC + 3] = rot @ np.asarray(light.position, dtype=np.float64) + shift
+        row[FALLOFF:FALLOFF + 3] = light.falloff
         if light.kind == "spot":
-            axis.append(_unit(rot @ np.asarray(light.direction, dtype=np.float64)))
-            cones.append((math.cos(math.radians(light.inner_angle)), math.cos(math.radians(light.outer_angle))))
-        else:
-            axis.append((0.0, 0.0, 0.0))
-            cones.append((0.0, 0.0))
-        rad.append(light.radiance)
-        fall.append(light.falloff)
+            row[AXIS:AXIS + 3] = _unit(rot @ np.asarray(light.direction, dtype=np.float64))
+            row[CONE:CONE + 2] = math.cos(math.radians(light.inner_angle)), math.cos(math.radians(light.outer_angle))
         chan.append(shadow_index if light.casts_shadows else -1)
         shadow_index += bool(light.casts_shadows)
     return PackedLights(
         ambient=ambient,
-        kinds=np.array(kinds, dtype=np.int64),
-        vecs=np.array(vecs, dtype=np.float64).reshape(-1, 3),
-        radiance=np.array(rad, dtype=np.float64).reshape(-1, 3),
-        falloff=np.array(fall, dtype=np.float64).reshape(-1, 3),
+        kinds=np.array([_KIND_CODES[light.kind] for light in direct], dtype=np.int64),
+        params=params,
+        radiance=np.array([light.radiance for light in direct], dtype=np.float64).reshape(-1, 3),
         shadow_channel=np.array(chan, dtype=np.int64),
-        axis=np.array(axis, dtype=np.float64).reshape(-1, 3),
-        cones=np.array(cones, dtype=np.float64).reshape(-1, 2),
     )
 
 
@@ -232,39 +252,46 @@ def direct_terms_reference(position: np.ndarray, normal: np.ndarray, packed: Pac
 
 # -- one light, numba -------------------------------------------------------------------------
 
+@njit(cache=True)
+def _spot_cone(params, li, lx, ly, lz):  # pragma: no cover - compiled
+    # Deliberately not inline="always": out of line, the spot's few lines stay out of the
+    # kernels' hot loop, which then runs as fast as before spot lights existed (measured;
+    # inlined, the untaken branch cost phong 14 % on the teapot).
+    cos_t = -(lx * params[li, AXIS] + ly * params[li, AXIS + 1] + lz * params[li, AXIS + 2])
+    cos_in, cos_out = params[li, CONE], params[li, CONE + 1]
+    if cos_t >= cos_in:
+        return 1.0
+    if cos_t <= cos_out:
+        return 0.0
+    x = (cos_t - cos_out) / (cos_in - cos_out)
+    return x * x * (3.0 - 2.0 * x)
+
+
 @njit(cache=True, inline="always")
-def direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility, has_vis):  # pragma: no cover - compiled
-    """Direct light ``li`` of ``lights`` (a :class:`PackedLights`) at pixel ``(i, j)``.
+def direct_light(kinds, params, shadow_channel, li, i, j, nx, ny, nz, px, py, pz, visibility,
+                 has_vis):  # pragma: no cover - compiled
+    """Direct light ``li`` at pixel ``(i, j)``; ``kinds``, ``params`` and ``shadow_channel``
+    are a :class:`PackedLights`'s fields, unpacked by the kernel before its parallel loop.
 
     ``(nx, ny, nz)`` and ``(px, py, pz)`` are the pixel's view-space normal and position as
     float64; ``visibility`` is read only when ``has_vis``.  Returns ``(lx, ly, lz, ndotl,
     att, vis)``, exactly :func:`light_reference`'s terms at that pixel.
     """
-    kind = lights.kinds[li]
+    kind = kinds[li]
     if kind == DIRECTIONAL:
-        lx, ly, lz = lights.vecs[li, 0], lights.vecs[li, 1], lights.vecs[li, 2]
+        lx, ly, lz = params[li, VEC], params[li, VEC + 1], params[li, VEC + 2]
         att = 1.0
     else:
-        lx, ly, lz = lights.vecs[li, 0] - px, lights.vecs[li, 1] - py, lights.vecs[li, 2] - pz
+        lx, ly, lz = params[li, VEC] - px, params[li, VEC + 1] - py, params[li, VEC + 2] - pz
         d = np.sqrt(lx * lx + ly * ly + lz * lz)
         if d > 0.0:
             lx, ly, lz = lx / d, ly / d, lz / d
         d = max(d, MIN_LIGHT_DISTANCE)
-        f = lights.falloff
-        att = 1.0 / (f[li, 0] + f[li, 1] * d + f[li, 2] * d * d)
+        att = 1.0 / (params[li, FALLOFF] + params[li, FALLOFF + 1] * d + params[li, FALLOFF + 2] * d * d)
         if kind == SPOT:
-            cos_t = -(lx * lights.axis[li, 0] + ly * lights.axis[li, 1] + lz * lights.axis[li, 2])
-            cos_in, cos_out = lights.cones[li, 0], lights.cones[li, 1]
-            if cos_t >= cos_in:
-                cone = 1.0
-            elif cos_t <= cos_out:
-                cone = 0.0
-            else:
-                x = (cos_t - cos_out) / (cos_in - cos_out)
-                cone = x * x * (3.0 - 2.0 * x)
-            att = att * cone
+            att = att * _spot_cone(params, li, lx, ly, lz)
     vis = 1.0
-    ch = lights.shadow_channel[li]
+    ch = shadow_channel[li]
     if has_vis and ch >= 0 and ch < visibility.shape[2]:
         vis = min(max(np.float64(visibility[i, j, ch]), 0.0), 1.0)
     return lx, ly, lz, nx * lx + ny * ly + nz * lz, att, vis
@@ -278,7 +305,9 @@ def phong_kernel(position, normal, albedo, specular, shininess, ambient_albedo, 
                  blinn, ao_all, background, has_mask, has_ao, has_vis, out):  # pragma: no cover - compiled
     """:func:`rendergraph.render.phong.shade_phong`'s fused pass."""
     h, w = normal.shape[0], normal.shape[1]
-    n_lights = lights.kinds.shape[0]
+    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel  # outside prange: see PackedLights
+    radiance, ambient = lights.radiance, lights.ambient
+    n_lights = kinds.shape[0]
     for i in prange(h):
         for j in range(w):
             if has_mask and not mask[i, j, 0] > 0.0:
@@ -294,8 +323,8 @@ def phong_kernel(position, normal, albedo, specular, shininess, ambient_albedo, 
             e = max(np.float64(shininess[i, j, 0]), 0.0)
             dr, dg, db = 0.0, 0.0, 0.0
             for li in range(n_lights):
-                lx, ly, lz, ndotl, att, vis = direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility,
-                                                           has_vis)
+                lx, ly, lz, ndotl, att, vis = direct_light(kinds, params, channel, li, i, j, nx, ny, nz, px, py, pz,
+                                                           visibility, has_vis)
                 if ndotl <= 0.0:
                     continue  # no diffuse and, by the Phong rule, no specular either
                 if blinn:
@@ -309,15 +338,15 @@ def phong_kernel(position, normal, albedo, specular, shininess, ambient_albedo, 
                     s = max(rx * vx + ry * vy + rz * vz, 0.0)
                 sp = s ** e
                 f = att * vis
-                dr += lights.radiance[li, 0] * f * (albedo[i, j, 0] * ndotl + specular[i, j, 0] * sp)
-                dg += lights.radiance[li, 1] * f * (albedo[i, j, 1] * ndotl + specular[i, j, 1] * sp)
-                db += lights.radiance[li, 2] * f * (albedo[i, j, 2] * ndotl + specular[i, j, 2] * sp)
+                dr += radiance[li, 0] * f * (albedo[i, j, 0] * ndotl + specular[i, j, 0] * sp)
+                dg += radiance[li, 1] * f * (albedo[i, j, 1] * ndotl + specular[i, j, 1] * sp)
+                db += radiance[li, 2] * f * (albedo[i, j, 2] * ndotl + specular[i, j, 2] * sp)
             a = 1.0
             if has_ao:
                 a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
-            ar = lights.ambient[0] * ambient_albedo[i, j, 0]
-            ag = lights.ambient[1] * ambient_albedo[i, j, 1]
-            ab = lights.ambient[2] * ambient_albedo[i, j, 2]
+            ar = ambient[0] * ambient_albedo[i, j, 0]
+            ag = ambient[1] * ambient_albedo[i, j, 1]
+            ab = ambient[2] * ambient_albedo[i, j, 2]
             if ao_all:
                 cr, cg, cb = (ar + dr) * a, (ag + dg) * a, (ab + db) * a
             else:
@@ -332,7 +361,9 @@ def toon_kernel(position, normal, albedo, mask, ao, visibility, lights, threshol
                 background, has_mask, has_ao, has_vis, out):  # pragma: no cover - compiled
     """:func:`rendergraph.render.toon.shade_toon`'s fused pass."""
     h, w = normal.shape[0], normal.shape[1]
-    n_lights = lights.kinds.shape[0]
+    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel  # outside prange: see PackedLights
+    radiance, ambient = lights.radiance, lights.ambient
+    n_lights = kinds.shape[0]
     n_edges = thresholds.shape[0]
     for i in prange(h):
         for j in range(w):
@@ -344,16 +375,16 @@ def toon_kernel(position, normal, albedo, mask, ao, visibility, lights, threshol
             px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
             dr, dg, db = 0.0, 0.0, 0.0
             for li in range(n_lights):
-                _, _, _, ndotl, att, vis = direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility,
-                                                        has_vis)
+                _, _, _, ndotl, att, vis = direct_light(kinds, params, channel, li, i, j, nx, ny, nz, px, py, pz,
+                                                        visibility, has_vis)
                 v = max(ndotl, 0.0) * vis
                 band = 0
                 while band < n_edges and v >= thresholds[band]:
                     band += 1
                 s = shades[band] * att
-                dr += lights.radiance[li, 0] * s
-                dg += lights.radiance[li, 1] * s
-                db += lights.radiance[li, 2] * s
+                dr += radiance[li, 0] * s
+                dg += radiance[li, 1] * s
+                db += radiance[li, 2] * s
             a = 1.0
             if has_ao:
                 a = min(max(np.float64(ao[i, j, 0]), 0.0), 1.0)
@@ -362,9 +393,9 @@ def toon_kernel(position, normal, albedo, mask, ao, visibility, lights, threshol
                     while band < n_edges and a >= thresholds[band]:
                         band += 1
                     a = shades[band]
-            out[i, j, 0] = min(albedo[i, j, 0] * (lights.ambient[0] * a + dr), _F32_MAX)
-            out[i, j, 1] = min(albedo[i, j, 1] * (lights.ambient[1] * a + dg), _F32_MAX)
-            out[i, j, 2] = min(albedo[i, j, 2] * (lights.ambient[2] * a + db), _F32_MAX)
+            out[i, j, 0] = min(albedo[i, j, 0] * (ambient[0] * a + dr), _F32_MAX)
+            out[i, j, 1] = min(albedo[i, j, 1] * (ambient[1] * a + dg), _F32_MAX)
+            out[i, j, 2] = min(albedo[i, j, 2] * (ambient[2] * a + db), _F32_MAX)
 
 
 @njit(cache=True, parallel=True)
@@ -373,7 +404,8 @@ def halftone_kernel(position, normal, albedo, mask, ao, visibility, lights, ambi
                     out):  # pragma: no cover - compiled
     """:func:`rendergraph.render.halftone.halftone`'s fused pass (``lum``: each light's luminance)."""
     h, w = normal.shape[0], normal.shape[1]
-    n_lights = lights.kinds.shape[0]
+    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel  # outside prange: see PackedLights
+    n_lights = kinds.shape[0]
     n_edges = thresholds.shape[0]
     n_tab = radii.shape[0]
     for i in prange(h):
@@ -387,8 +419,8 @@ def halftone_kernel(position, normal, albedo, mask, ao, visibility, lights, ambi
             px, py, pz = np.float64(position[i, j, 0]), np.float64(position[i, j, 1]), np.float64(position[i, j, 2])
             direct = 0.0
             for li in range(n_lights):
-                _, _, _, ndotl, att, vis = direct_light(lights, li, i, j, nx, ny, nz, px, py, pz, visibility,
-                                                        has_vis)
+                _, _, _, ndotl, att, vis = direct_light(kinds, params, channel, li, i, j, nx, ny, nz, px, py, pz,
+                                                        visibility, has_vis)
                 direct += lum[li] * att * vis * max(ndotl, 0.0)
             a = 1.0
             if has_ao:
