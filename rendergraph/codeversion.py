@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import re
+import sys
 from functools import lru_cache
 from pathlib import Path
 
@@ -47,8 +48,13 @@ def _source_path(module: str) -> Path | None:
     if root is None:
         if rest:
             return None
-        spec = importlib.util.find_spec(top)
-        origin = spec.origin if spec is not None else None
+        try:
+            spec = importlib.util.find_spec(top)
+            origin = spec.origin if spec is not None else None
+        except ValueError:
+            # A script run as ``python script.py`` is ``__main__`` with no spec: its file is
+            # still the source of any pass it defines.
+            origin = getattr(sys.modules.get(top), "__file__", None)
         return Path(origin) if origin and origin.endswith(".py") else None
     base = root.joinpath(*rest.split(".")) if rest else root
     for candidate in (base / "__init__.py", base.with_suffix(".py")):

@@ -92,3 +92,31 @@ def test_editing_a_helper_changes_only_its_users_keys(tmp_path):
     after = _keys(tmp_path, graph)
     changed = {n for n in before if before[n] != after[n]}
     assert changed == {"lit", "tm"}, changed
+
+
+def test_a_pass_defined_in_a_script_gets_a_version(tmp_path):
+    """Rule: a pass defined in ``python script.py`` (module ``__main__``, which has no import
+    spec) is versioned by the script's own source, so benchmarks and one-off scripts can run."""
+    script = tmp_path / "script.py"
+    script.write_text(textwrap.dedent("""
+        from dataclasses import dataclass
+        from rendergraph import Output, Pass, register_pass
+        from rendergraph.buffers import AO
+
+        @register_pass("script_pass")
+        class ScriptPass(Pass):
+            ao = Output(AO)
+
+            @dataclass(frozen=True)
+            class Params:
+                pass
+
+            def run(self):
+                return {}
+
+        print(ScriptPass.code_version())
+    """))
+    first = subprocess.run([sys.executable, str(script)], check=True, capture_output=True, text=True).stdout.strip()
+    script.write_text(script.read_text() + "\n# an edit\n")
+    second = subprocess.run([sys.executable, str(script)], check=True, capture_output=True, text=True).stdout.strip()
+    assert len(first) == 16 and len(second) == 16 and first != second
