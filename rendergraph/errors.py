@@ -5,11 +5,16 @@ naturally catch (``ValueError``, ``TypeError``, ``FileNotFoundError``, ...).  Ea
 the offending location as attributes (``file``, ``node``, ``port``, ``param``) so tools can
 point at it, and its message is one paragraph that names the place and, where there is one,
 the fix.  The CLI prints ``str(error)`` and exits with status 2, without a traceback.
+
+Code that catches an error to add where it happened uses :meth:`RenderGraphError.with_context`,
+which keeps the error's class and every attribute.  Graph validation collects every problem
+it can find and raises :class:`GraphValidationError` (one line per problem) when there are
+several.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Self
 
 
 class RenderGraphError(Exception):
@@ -21,6 +26,9 @@ class RenderGraphError(Exception):
         port: the input/output port name, or ``None``.
         param: the parameter name, or ``None``.
         hint: the suggested fix (already part of the message), or ``None``.
+        message: the message as given, without location or fix.
+        extra: further keyword attributes (``pass_name``, ``expected``, ``got``, ``cycle``,
+            ``unknown``...), also readable as attributes: ``err.expected``.
     """
 
     def __init__(
@@ -34,25 +42,88 @@ class RenderGraphError(Exception):
         hint: str | None = None,
         **extra: Any,
     ) -> None:
+        self.message = message
         self.file = file
         self.node = node
         self.port = port
         self.param = param
         self.hint = hint
         self.extra = extra
+        super().__init__(self._render())
+
+    def _render(self) -> str:
+        """The full text: location prefix, the message, then the fix."""
         where = []
-        if file:
-            where.append(f"{file}:")
-        if node:
-            where.append(f"node '{node}'" + (f" ({extra['pass_name']})" if extra.get("pass_name") else "") + ":")
-        text = " ".join(where + [message])
-        if hint:
-            text = f"{text.rstrip('.')}; {hint}"
-        super().__init__(text)
+        if self.file:
+            where.append(f"{self.file}:")
+        if self.node:
+            pass_name = self.extra.get("pass_name")
+            where.append(f"node '{self.node}'" + (f" ({pass_name})" if pass_name else "") + ":")
+        text = " ".join(where + [self.message])
+        if self.hint:
+            text = f"{text.rstrip('.')}; {self.hint}"
+        return text
+
+    def __getattr__(self, name: str) -> Any:
+        # ``expected``, ``got``, ``cycle``, ``unknown``... are given as keyword extras; read
+        # them as attributes too (``err.expected``), as the hierarchy's docstring promises.
+        extra = self.__dict__.get("extra")
+        if extra is not None and name in extra:
+            return extra[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def with_context(self, *, file: str | None = None, node: str | None = None, port: str | None = None,
+                     param: str | None = None, pass_name: str | None = None) -> Self:
+        """A copy of this error, of the same class, with the missing location filled in.
+
+        Every attribute is kept (``expected``, ``got``, ``cycle``, ``unknown``, ``hint``, a
+        subclass's own ...); only location fields that are still ``None`` take the given
+        values, so an error that already names its file or node keeps it.  The message is
+        rebuilt once from the original text, so a location is never prefixed twice.  Raise
+        the copy ``from`` the original to keep its traceback::
+
+            except RenderGraphError as exc:
+                raise exc.with_context(node=node_id, pass_name=cls.name) from exc
+        """
+        new = type(self).__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.extra = dict(self.extra)
+        new.file = self.file if self.file is not None else file
+        new.node = self.node if self.node is not None else node
+        new.port = self.port if self.port is not None else port
+        new.param = self.param if self.param is not None else param
+        if pass_name is not None and not new.extra.get("pass_name"):
+            new.extra["pass_name"] = pass_name
+        new.args = (new._render(),)
+        return new
 
 
 class GraphError(RenderGraphError, ValueError):
     """A graph file or graph object is malformed or inconsistent."""
+
+
+class GraphValidationError(GraphError):
+    """A graph has several problems; each is listed, on its own line, in the message.
+
+    Attributes:
+        problems: the individual errors, in the order the checks found them (each with its
+            own class, location and fix).  A graph with a single problem raises that problem
+            itself, not this.
+    """
+
+    def __init__(self, problems: list[RenderGraphError], *, file: str | None = None) -> None:
+        lines = "\n".join(f"  {i}. {p}" for i, p in enumerate(problems, 1))
+        super().__init__(f"the graph has {len(problems)} problems:\n{lines}", file=file)
+        self.problems = list(problems)
+
+
+def raise_problems(problems: list[RenderGraphError], *, file: str | None = None) -> None:
+    """Raise nothing for no problem, the problem itself for one, a
+    :class:`GraphValidationError` listing all of them for several."""
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        raise GraphValidationError(problems, file=file)
 
 
 class GraphSyntaxError(GraphError):

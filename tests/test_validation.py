@@ -1,4 +1,5 @@
-"""Bad graphs: each fixture is one mistake; the message must name the place and the fix."""
+"""Bad graphs: each fixture is one mistake (or, in MULTI, several independent ones); the
+message must name the place and the fix, and every problem found is reported at once."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from rendergraph.errors import (
     CycleError,
     GraphError,
     GraphSyntaxError,
+    GraphValidationError,
     ParameterError,
     RenderGraphError,
     UnknownPassError,
@@ -62,8 +64,110 @@ def test_bad_graph_message(name, exc_type, fragments):
         assert fragment in message, f"{fragment!r} not in {message!r}"
 
 
+# Fixtures with several independent mistakes: the classes of the problems, in report order.
+MULTI = [
+    ("three_mistakes", [ParameterError, BufferTypeError, GraphError],
+     ["unknown parameter 'widht'", "input 'normal' expects float32x3 normal/world", "has no output 'outt'"]),
+]
+
+
 def test_every_fixture_is_covered():
-    assert {p.stem for p in BAD.glob("*.json")} == {c[0] for c in CASES}
+    assert {p.stem for p in BAD.glob("*.json")} == {c[0] for c in CASES} | {c[0] for c in MULTI}
+
+
+@pytest.mark.parametrize("name, classes, fragments", MULTI, ids=[c[0] for c in MULTI])
+def test_every_problem_is_reported_at_once(name, classes, fragments):
+    path = BAD / f"{name}.json"
+    with pytest.raises(GraphValidationError) as info:
+        compile_graph(Graph.load(path))
+    err = info.value
+    assert [type(p) for p in err.problems] == classes
+    lines = str(err).split("\n")
+    # A summary line naming the file, then one line per problem, each a complete message.
+    assert lines[0] == f"{path}: the graph has {len(classes)} problems:"
+    assert len(lines) == 1 + len(classes)
+    for i, (line, problem, fragment) in enumerate(zip(lines[1:], err.problems, fragments), 1):
+        assert line == f"  {i}. {problem}"
+        assert str(problem).startswith(str(path)) and fragment in line
+    assert isinstance(err, GraphError) and isinstance(err, ValueError)
+
+
+def _graph(nodes, outputs):
+    return Graph.from_json({"version": 1, "nodes": nodes, "outputs": outputs}, source="g.json")
+
+
+def _problems(graph):
+    with pytest.raises(RenderGraphError) as info:
+        compile_graph(graph)
+    return getattr(info.value, "problems", [info.value])
+
+
+def test_a_node_with_an_unknown_pass_is_not_wiring_checked():
+    # Its ports are unknown: neither its own inputs nor its consumers' wiring to it can be judged.
+    problems = _problems(_graph([{"id": "a", "pass": "toy_sourse", "inputs": {"x": "nowhere.out"}},
+                                 {"id": "b", "pass": "toy_add", "inputs": {"a": "a.whatever"}}], ["b.out", "a.out"]))
+    assert [type(p) for p in problems] == [UnknownPassError]
+
+
+def test_bad_params_still_let_consumers_be_checked():
+    # toy_source's outputs do not depend on its parameters, so b's typo is found too.
+    problems = _problems(_graph([{"id": "a", "pass": "toy_source", "params": {"width": 0, "heigth": 2}},
+                                 {"id": "b", "pass": "toy_add", "inputs": {"a": "a.outt"}}], ["b.out"]))
+    assert [(type(p), p.node, p.param or p.port) for p in problems] == [
+        (ParameterError, "a", "width"), (ParameterError, "a", "heigth"), (ConnectionError_, "b", "a")]
+
+
+def test_no_cycle_check_while_an_input_names_a_missing_node():
+    # Fixing 'srcc' rewires the graph, so whether it has a cycle is not yet known.
+    nodes = [{"id": "src", "pass": "toy_source"},
+             {"id": "x", "pass": "toy_add", "inputs": {"a": "srcc.out", "b": "y.out"}},
+             {"id": "y", "pass": "toy_add", "inputs": {"a": "x.out"}}]
+    assert [type(p) for p in _problems(_graph(nodes, ["y.out"]))] == [ConnectionError_]
+    nodes[1]["inputs"]["a"] = "src.out"
+    problems = _problems(_graph(nodes, ["y.out", "src.nope"]))  # a cycle and a bad output: both
+    assert [type(p) for p in problems] == [CycleError, GraphError]
+
+
+def test_a_misspelt_input_is_not_also_reported_unconnected():
+    problems = _problems(_graph([{"id": "src", "pass": "toy_source"},
+                                 {"id": "b", "pass": "toy_add", "inputs": {"aa": "src.out"}}], ["b.out"]))
+    assert len(problems) == 1 and "did you mean 'a'" in str(problems[0])
+
+
+def test_cli_lists_every_problem(capsys):
+    from rendergraph.cli.main import main
+
+    path = str(BAD / "three_mistakes.json")
+    assert main(["validate", path]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rendergraph: error: {path}: the graph has 3 problems:") and "Traceback" not in err
+    assert err.count(f"\n  ") == 3
+
+
+def test_reraised_errors_keep_their_attributes():
+    # Context is added with with_context(): same class, every attribute, the location once.
+    with pytest.raises(BufferTypeError) as info:
+        compile_graph(Graph.load(BAD / "type_mismatch.json"))
+    err = info.value
+    assert err.expected.space == "world" and err.got.space == "view"
+    again = err.with_context(file="other.json", node="other", port="p", pass_name="p2")
+    assert type(again) is BufferTypeError and str(again) == str(err)  # the location was already known
+    assert (again.file, again.node, again.port) == (err.file, err.node, err.port)
+    assert again.expected is err.expected and again.got is err.got and again.hint == err.hint
+
+    with pytest.raises(CycleError) as info:
+        compile_graph(Graph.load(BAD / "cycle.json"))
+    assert info.value.cycle == ["x", "y", "z", "x"]
+
+    bare = CycleError("the graph has a cycle: a -> a", hint="remove one", cycle=["a", "a"])
+    placed = bare.with_context(file="g.json", node="a", pass_name="toy_add")
+    assert str(placed) == "g.json: node 'a' (toy_add): the graph has a cycle: a -> a; remove one"
+    assert placed.cycle == ["a", "a"] and placed.message == bare.message and str(bare).startswith("the graph")
+    assert str(placed.with_context(file="h.json")) == str(placed)  # never prefixed twice
+
+    with pytest.raises(UnknownPassError) as info:
+        compile_graph(Graph.load(BAD / "unknown_pass.json"))
+    assert info.value.unknown == "toy_sourse" and "did you mean" in info.value.hint
 
 
 def test_errors_subclass_the_builtin_a_caller_would_catch():
