@@ -14,6 +14,7 @@ several.
 
 from __future__ import annotations
 
+import copy
 from typing import Any, Self
 
 
@@ -85,8 +86,7 @@ class RenderGraphError(Exception):
             except RenderGraphError as exc:
                 raise exc.with_context(node=node_id, pass_name=cls.name) from exc
         """
-        new = type(self).__new__(type(self))
-        new.__dict__.update(self.__dict__)
+        new = copy.copy(self)  # the class's own constructor, then every attribute of self
         new.extra = dict(self.extra)
         new.file = self.file if self.file is not None else file
         new.node = self.node if self.node is not None else node
@@ -111,10 +111,13 @@ class GraphValidationError(GraphError):
             itself, not this.
     """
 
-    def __init__(self, problems: list[RenderGraphError], *, file: str | None = None) -> None:
+    def __init__(self, problems: list[RenderGraphError], file: str | None = None) -> None:
         lines = "\n".join(f"  {i}. {p}" for i, p in enumerate(problems, 1))
         super().__init__(f"the graph has {len(problems)} problems:\n{lines}", file=file)
         self.problems = list(problems)
+
+    def __reduce__(self) -> tuple[Any, ...]:  # copy and pickle: rebuild from the problems
+        return type(self), (self.problems, self.file), dict(self.__dict__)
 
 
 def raise_problems(problems: list[RenderGraphError], *, file: str | None = None) -> None:

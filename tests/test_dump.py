@@ -78,5 +78,6 @@ def test_replay_missing_file_is_a_clear_error(tmp_path):
     g = Graph()
     g.add("rec", "exr", path=str(tmp_path / "nope.exr"))
     g.request("rec.x")
-    with pytest.raises(ExrError, match="node 'rec'.*nope.exr"):
+    # The file first, then the node: the location is filled in once, not prefixed again.
+    with pytest.raises(ExrError, match=r"nope\.exr: node 'rec' \(exr\): no such EXR file"):
         Executor().run(g)

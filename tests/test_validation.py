@@ -141,7 +141,7 @@ def test_cli_lists_every_problem(capsys):
     assert main(["validate", path]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"rendergraph: error: {path}: the graph has 3 problems:") and "Traceback" not in err
-    assert err.count(f"\n  ") == 3
+    assert err.count("\n  ") == 3
 
 
 def test_reraised_errors_keep_their_attributes():
