@@ -21,6 +21,7 @@ import hashlib
 import io
 import json
 import os
+import threading
 import warnings
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .atomic import atomic_write
+from .budget import MemoryBudget, stamp
 from .buffers import BufferSpec, ResourceSpec, TypeSpec
 
 MAGIC = b"RGCACHE1"
@@ -68,46 +70,66 @@ class MemoryCache:
     """An in-process LRU cache of output values keyed by content key.
 
     Args:
-        max_bytes: evict least recently used entries beyond this; 0 disables the cache.
+        max_bytes: the bound when the cache has a budget of its own; 0 disables the cache.
+        budget: a :class:`~rendergraph.budget.MemoryBudget` to share instead (the executor
+            shares its own with the process memo); least recently used entries of every
+            store on it are evicted first.
     """
 
-    def __init__(self, max_bytes: int = 2 << 30) -> None:
-        self.max_bytes = max_bytes
-        self._items: OrderedDict[str, tuple[Any, int]] = OrderedDict()
+    def __init__(self, max_bytes: int = 2 << 30, *, budget: MemoryBudget | None = None) -> None:
+        self.budget = budget if budget is not None else MemoryBudget(max_bytes)
+        self._items: OrderedDict[str, list[Any]] = OrderedDict()  # key -> [value, size, stamp]
+        self._lock = threading.Lock()
         self.bytes = 0
+        self.budget.attach(self)
+
+    @property
+    def max_bytes(self) -> int:
+        return self.budget.max_bytes
 
     def __contains__(self, key: str) -> bool:
         return key in self._items
 
     def get(self, key: str) -> Any | None:
-        item = self._items.get(key)
-        if item is None:
-            return None
-        self._items.move_to_end(key)
-        return item[0]
+        with self._lock:
+            item = self._items.get(key)
+            if item is None:
+                return None
+            self._items.move_to_end(key)
+            item[2] = stamp()
+            return item[0]
 
     def put(self, key: str, value: Any) -> None:
-        if self.max_bytes <= 0:
-            return
         size = value_nbytes(value)
-        if size > self.max_bytes:
+        if size > self.budget.max_bytes or self.budget.max_bytes <= 0:
             return
-        if key in self._items:
-            self.bytes -= self._items.pop(key)[1]
         if isinstance(value, np.ndarray):
             value.flags.writeable = False  # a consumer must never edit a cached buffer in place
-        self._items[key] = (value, size)
-        self.bytes += size
-        while self.bytes > self.max_bytes and self._items:
-            _, (_, s) = self._items.popitem(last=False)
-            self.bytes -= s
+        with self._lock:
+            old = self._items.pop(key, None)
+            if old is not None:
+                self.bytes -= old[1]
+            self._items[key] = [value, size, stamp()]
+            self.bytes += size
+        self.budget.settle()
 
     def clear(self) -> None:
-        self._items.clear()
-        self.bytes = 0
+        with self._lock:
+            self._items.clear()
+            self.bytes = 0
 
     def __len__(self) -> int:
         return len(self._items)
+
+    def _oldest_stamp(self) -> int | None:
+        with self._lock:
+            return next(iter(self._items.values()))[2] if self._items else None
+
+    def _evict_oldest(self) -> None:
+        with self._lock:
+            if self._items:
+                _, (_, size, _) = self._items.popitem(last=False)
+                self.bytes -= size
 
 
 class DiskCache:

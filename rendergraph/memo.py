@@ -15,6 +15,13 @@ report's hit and miss counts; keys must be hashable and must identify the conten
 path with its mtime and size, a content hash, ...).  The memo is bounded in bytes: the least
 recently used entries are dropped when the total passes :attr:`ProcessMemo.max_bytes`.  It
 knows nothing of what it stores.
+
+The bound is a :class:`~rendergraph.budget.MemoryBudget`.  On its own the memo has a private
+one (:data:`DEFAULT_MAX_BYTES`); an :class:`~rendergraph.executor.Executor` that runs puts the
+memo on *its* budget (``MEMO.set_budget(executor.budget)``), which the executor's output cache
+draws on too, so outputs and derived data together stay under ``memory_cache_bytes`` and the
+least recently used entry of either goes first.  The memo stays on that budget until another
+executor runs or :meth:`ProcessMemo.set_budget` is called.
 """
 
 from __future__ import annotations
@@ -27,11 +34,13 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from .budget import MemoryBudget, stamp
+
 __all__ = ["MEMO", "ProcessMemo", "estimate_nbytes"]
 
 T = TypeVar("T")
 
-#: Default bound of the process memo (the executor may set its own).
+#: Default bound of the process memo, until an executor puts it on its own budget.
 DEFAULT_MAX_BYTES = 1 << 30
 
 
@@ -77,15 +86,21 @@ class ProcessMemo:
 
     Args:
         max_bytes: drop least recently used entries beyond this; 0 keeps nothing (every
-            call builds).
+            call builds).  :meth:`set_budget` may share a budget instead.
     """
 
     def __init__(self, max_bytes: int = DEFAULT_MAX_BYTES) -> None:
-        self.max_bytes = int(max_bytes)
-        self._items: OrderedDict[tuple[str, Hashable], tuple[Any, int]] = OrderedDict()
+        self._items: OrderedDict[tuple[str, Hashable], list[Any]] = OrderedDict()  # [value, size, stamp]
         self._stats: dict[str, KindStats] = {}
         self._lock = threading.RLock()
         self.bytes = 0
+        self.budget = MemoryBudget(max_bytes)
+        self.budget.attach(self)
+
+    @property
+    def max_bytes(self) -> int:
+        """The bound of the budget the memo draws on (shared with other stores, or its own)."""
+        return self.budget.max_bytes
 
     def get_or_build(self, kind: str, key: Hashable, build: Callable[[], T], *,
                      nbytes: int | Callable[[T], int] | None = None) -> T:
@@ -104,6 +119,7 @@ class ProcessMemo:
             item = self._items.get(full)
             if item is not None:
                 self._items.move_to_end(full)
+                item[2] = stamp()
                 stats.hits += 1
                 return item[0]
             stats.misses += 1
@@ -119,6 +135,7 @@ class ProcessMemo:
             if item is None:
                 return None
             self._items.move_to_end((kind, key))
+            item[2] = stamp()
             self._stats.setdefault(kind, KindStats()).hits += 1
             return item[0]
 
@@ -132,11 +149,11 @@ class ProcessMemo:
                 self._forget(kind, old[1])
             if size > self.max_bytes:
                 return
-            self._items[(kind, key)] = (value, size)
+            self._items[(kind, key)] = [value, size, stamp()]
             stats.entries += 1
             stats.bytes += size
             self.bytes += size
-            self._evict()
+        self.budget.settle()  # outside our lock: the budget locks first, then each store
 
     def discard(self, kind: str, key: Hashable) -> None:
         """Drop ``(kind, key)`` if held."""
@@ -145,11 +162,16 @@ class ProcessMemo:
             if old is not None:
                 self._forget(kind, old[1])
 
-    def set_budget(self, max_bytes: int) -> None:
-        """Change the bound (evicting at once if it shrank)."""
+    def set_budget(self, budget: int | MemoryBudget) -> None:
+        """Draw on ``budget`` from now on: a shared :class:`~rendergraph.budget.MemoryBudget`
+        (the executor's), or a byte count for a budget of the memo's own.  Evicts at once if
+        the holdings do not fit."""
+        new = budget if isinstance(budget, MemoryBudget) else MemoryBudget(budget)
         with self._lock:
-            self.max_bytes = int(max_bytes)
-            self._evict()
+            old, self.budget = self.budget, new
+        if old is not new:
+            old.detach(self)
+            new.attach(self)
 
     def stats(self) -> dict[str, dict[str, int]]:
         """``{kind: {"hits", "misses", "entries", "bytes"}}`` since the process started (or
@@ -179,11 +201,16 @@ class ProcessMemo:
         stats.bytes -= size
         self.bytes -= size
 
-    def _evict(self) -> None:
-        while self.bytes > self.max_bytes and self._items:
-            (kind, _), (_, size) = self._items.popitem(last=False)
-            self._forget(kind, size)
+    def _oldest_stamp(self) -> int | None:
+        with self._lock:
+            return next(iter(self._items.values()))[2] if self._items else None
+
+    def _evict_oldest(self) -> None:
+        with self._lock:
+            if self._items:
+                (kind, _), (_, size, _) = self._items.popitem(last=False)
+                self._forget(kind, size)
 
 
-#: The process memo.  The executor bounds it by its memory budget and reports its statistics.
+#: The process memo.  An executor bounds it by its memory budget and reports its statistics.
 MEMO = ProcessMemo()

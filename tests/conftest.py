@@ -12,11 +12,21 @@ sys.path.insert(0, str(TESTS))
 
 import toypasses  # noqa: E402,F401 - registers the toy_* passes
 
+from rendergraph.memo import DEFAULT_MAX_BYTES, MEMO  # noqa: E402
+
 
 @pytest.fixture(autouse=True)
 def _reset_calls():
     toypasses.CALLS.clear()
     yield
+
+
+@pytest.fixture(autouse=True)
+def _memo_on_its_own_budget():
+    # A run leaves the process memo on its executor's budget; the next test should not
+    # inherit, say, the zero budget of a test that disables caching.
+    yield
+    MEMO.set_budget(DEFAULT_MAX_BYTES)
 
 
 @pytest.fixture
