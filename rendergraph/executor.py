@@ -1,112 +1,92 @@
-"""Running a :class:`~rendergraph.compile.Plan`: keys, cache look-ups, passes, dumps, report.
+"""Running a :class:`~rendergraph.compile.Plan`: keys, cache look-ups, passes, observers.
 
-The executor works in two sweeps over the scheduled nodes:
+:meth:`Executor.run` is a short sequence of phases:
 
-1. **Forward, keys only.**  Each node's content key is computed from its pass, code
+1. **Compile** (:func:`~rendergraph.compile.compile_graph`): validate, prune, schedule.
+2. **Plan keys** (forward, no pass runs): each node's content key from its pass, code
    version, canonical parameters, its inputs' keys and (for sources) a file-content token.
-   No pass runs.
-2. **Backward, what must run.**  Starting from the requested outputs (and the nodes to
-   dump), a node whose needed outputs are all cached is served from the cache and its own
-   inputs are not needed; otherwise it runs and everything it reads is needed.
+3. **Look up** (backward): starting from the requested outputs (and the nodes to dump), a
+   node whose needed outputs are all cached is served from the cache and its own inputs are
+   not needed; otherwise it must run and everything it reads is needed.
+4. **Run**, in order: each node that must run gets its inputs and runs; every output is
+   checked against its declared spec -- shape, dtype, and no NaN/Inf (``+inf`` only where
+   the spec allows it) -- before anyone downstream sees it, then stored in the caches.
+5. **Release**, after each node: a buffer leaves the working set as soon as its last
+   consumer has run, unless it was requested (the memory cache may keep its own reference).
 
-Then the nodes run in order.  A buffer leaves the working set as soon as its last consumer
-has run, unless it was requested (the memory cache may keep its own reference).  Every
-output is checked against its declared spec -- shape, dtype, and no NaN/Inf (``+inf`` only
-where the spec allows it) -- before anyone downstream sees it.
+Everything else watches the run as a :class:`~rendergraph.observers.RunObserver`: EXR dumps
+(:class:`~rendergraph.observers.DumpObserver`), progress
+(:class:`~rendergraph.observers.TerminalProgress`, or any ``progress`` callback), per-node
+memory peaks (:class:`~rendergraph.observers.MemoryObserver`) and the run report
+(:class:`~rendergraph.observers.ReportObserver`).  An observer overrides any of
+``on_start(plan)``, ``on_node_start(node)``, ``on_node_end(node, report, values)``,
+``on_end(result)`` and ``on_abort(error)``; for example, one that records how long each node
+took from its start event to its end event::
+
+    class Timings(RunObserver):
+        def __init__(self):
+            self.seconds = {}
+
+        def on_node_start(self, node):
+            self._t = time.perf_counter()
+
+        def on_node_end(self, node, report, values):
+            self.seconds[node.id] = time.perf_counter() - self._t
+
+    timings = Timings()
+    Executor().run(graph, observers=[timings])
+
+The output cache and the process memo (:data:`rendergraph.memo.MEMO`: loaded scenes,
+textures, BVHs) share one :class:`~rendergraph.budget.MemoryBudget` of
+``memory_cache_bytes``, and the memo's hits and misses of each run are in its report.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 import time
-import tracemalloc
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .budget import MemoryBudget
 from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
 from .errors import PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
-
-ProgressFn = Callable[[int, int, str, str, str, float], None]
-
-
-@dataclass
-class NodeReport:
-    """One node's entry in the run report."""
-
-    node: str
-    pass_name: str
-    status: str  # "ran" | "cached" | "skipped" | "pruned"
-    seconds: float = 0.0
-    peak_bytes: int = 0
-    outputs: dict[str, dict[str, Any]] = field(default_factory=dict)
-    key: str = ""
-    reason: str = ""
-
-    def to_json(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"node": self.node, "pass": self.pass_name, "status": self.status,
-                             "seconds": round(self.seconds, 6), "peak_bytes": self.peak_bytes,
-                             "outputs": self.outputs}
-        if self.key:
-            d["key"] = self.key
-        if self.reason:
-            d["reason"] = self.reason
-        return d
+from .memo import MEMO
+from .observers import (
+    DumpObserver,
+    MemoryObserver,
+    ProgressFn,
+    ProgressObserver,
+    ReportObserver,
+    RunObserver,
+    terminal_progress,
+)
+from .runreport import NodeReport, RunResult, write_report
 
 
 @dataclass
-class RunResult:
-    """What :meth:`Executor.run` returns.
+class _Keys:
+    """What the plan-keys phase computed."""
 
-    Attributes:
-        outputs: ``{"node.port": value}`` for every requested output.
-        nodes: one :class:`NodeReport` per graph node, in schedule order then pruned ones.
-        plan: the compiled plan.
-        seconds: wall time of the whole run (compile included).
-        cache_events: corrupt cache entries that were discarded.
-        dumped: EXR files written.
-    """
+    node: dict[str, str]  # node id -> node key
+    out: dict[PortRef, str]  # output -> output key
+    token_seconds: dict[str, float]  # node id -> time spent keying its files
 
-    outputs: dict[str, Any]
-    nodes: list[NodeReport]
-    plan: Plan
-    seconds: float
-    cache_events: list[str] = field(default_factory=list)
-    dumped: list[str] = field(default_factory=list)
 
-    def __getitem__(self, ref: str | PortRef) -> Any:
-        return self.outputs[str(ref)]
+@dataclass
+class _Lookup:
+    """What the look-up phase decided."""
 
-    def status(self, node: str) -> str:
-        return next(n.status for n in self.nodes if n.node == node)
-
-    def ran(self) -> list[str]:
-        return [n.node for n in self.nodes if n.status == "ran"]
-
-    def report(self) -> dict[str, Any]:
-        """The JSON run report (``--report FILE.json``)."""
-        counts: dict[str, int] = {}
-        for n in self.nodes:
-            counts[n.status] = counts.get(n.status, 0) + 1
-        return {
-            "graph": self.plan.graph.source,
-            "name": self.plan.graph.name,
-            "requested": [str(r) for r in self.plan.requested],
-            "totals": {"seconds": round(self.seconds, 6),
-                       "pass_seconds": round(sum(n.seconds for n in self.nodes), 6),
-                       "peak_bytes": max((n.peak_bytes for n in self.nodes), default=0),
-                       "nodes": len(self.nodes), **counts},
-            "cache_events": self.cache_events,
-            "dumped": self.dumped,
-            "nodes": [n.to_json() for n in self.nodes],
-        }
+    needed: set[PortRef]  # outputs someone will read (requested, dumped, or input of a node that runs)
+    cached: dict[str, dict[str, Any]]  # node id -> {port: value} of its needed outputs the caches serve
+    must_run: set[str]  # node ids
 
 
 class Executor:
@@ -114,7 +94,10 @@ class Executor:
 
     Args:
         cache_dir: directory of the on-disk cache, or ``None`` for memory only.
-        memory_cache_bytes: budget of the in-process cache; 0 disables it.
+        memory_cache_bytes: the memory budget between runs, shared by the cache of node
+            outputs and the process memo (loaded scenes, textures, BVHs; see
+            :mod:`rendergraph.budget`); the least recently used entry of either goes first.
+            0 keeps nothing in memory between runs.
         measure_memory: trace Python-side allocations per node (``tracemalloc``) for the
             report's ``peak_bytes``.  Arrays allocated inside numba kernels are not seen.
 
@@ -129,7 +112,8 @@ class Executor:
 
     def __init__(self, *, cache_dir: str | Path | None = None, memory_cache_bytes: int = 2 << 30,
                  measure_memory: bool = False) -> None:
-        self.memory = MemoryCache(memory_cache_bytes)
+        self.budget = MemoryBudget(memory_cache_bytes)
+        self.memory = MemoryCache(budget=self.budget)
         self.disk = DiskCache(cache_dir) if cache_dir is not None else None
         self.measure_memory = measure_memory
         self._plan_cache: tuple[str, Plan] | None = None
@@ -143,8 +127,9 @@ class Executor:
         scene: str | None = None,
         dump_dir: str | Path | None = None,
         dump_nodes: Iterable[str] | None = None,
-        progress: ProgressFn | None = None,
+        progress: ProgressFn | RunObserver | None = None,
         force: Iterable[str] = (),
+        observers: Iterable[RunObserver] = (),
     ) -> RunResult:
         """Validate, prune, schedule and run ``graph``.
 
@@ -154,132 +139,78 @@ class Executor:
             scene: scene override (``--scene``).
             dump_dir: write each executed node's outputs to ``dump_dir/<node>.exr``.
             dump_nodes: restrict dumping to these node ids.
-            progress: called after each node with ``(i, n, node, pass, status, seconds)``.
+            progress: a :class:`~rendergraph.observers.RunObserver` (such as
+                :func:`terminal_progress`), or a callback called after each node with
+                ``(i, n, node, pass, status, seconds)``.
             force: node ids to run even when their outputs are cached (for timing them).
+            observers: more :class:`~rendergraph.observers.RunObserver` s; they wrap the
+                built-in ones (start events reach them first, end events last; see
+                :mod:`rendergraph.observers`).
         """
-        force = set(force)
         t0 = time.perf_counter()
+        plan, instances = self._prepare(graph, outputs, overrides, scene)
+        to_dump = self._dump_set(plan, dump_dir, dump_nodes)
+        report = ReportObserver()
+        dumps = DumpObserver(dump_dir, to_dump) if dump_dir is not None else None
+        watchers = [*observers]
+        if progress is not None:
+            watchers.append(progress if isinstance(progress, RunObserver) else ProgressObserver(progress))
+        watchers += [o for o in (dumps, report) if o is not None]
+        if self.measure_memory:
+            watchers.append(MemoryObserver())  # innermost: it brackets the node alone
+        ending = watchers[::-1]
+
+        MEMO.set_budget(self.budget)
+        try:
+            for o in watchers:
+                o.on_start(plan)
+            keys = self._plan_keys(plan, instances)
+            lookup = self._look_up(plan, keys, to_dump, set(force))
+            values = self._run_nodes(plan, instances, keys, lookup, watchers, ending)
+        except BaseException as exc:
+            for o in ending:
+                o.on_abort(exc)
+            raise
+        result = RunResult(outputs={str(ref): values[ref] for ref in plan.requested}, nodes=report.node_reports(),
+                           plan=plan, seconds=time.perf_counter() - t0,
+                           cache_events=list(self.disk.events) if self.disk else [],
+                           dumped=list(dumps.paths) if dumps else [], memo=report.memo_stats())
+        for o in ending:
+            o.on_end(result)
+        return result
+
+    # -- phases ------------------------------------------------------------------------------
+
+    def _prepare(self, graph: Graph, outputs: Sequence[PortRef | str] | None,
+                 overrides: Iterable[str | tuple[str, str, Any]], scene: str | None
+                 ) -> tuple[Plan, dict[str, Any]]:
+        """Compile (applying overrides) and instantiate each scheduled node's pass."""
         if overrides:
             graph = apply_overrides(graph, overrides)
         context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene)
         plan = self._compile(graph, outputs, context)
+        instances = {n.id: n.pass_cls(n.params, node_id=n.id, demanded=n.demanded, context=context)
+                     for n in plan.order}
+        return plan, instances
+
+    @staticmethod
+    def _dump_set(plan: Plan, dump_dir: str | Path | None, dump_nodes: Iterable[str] | None) -> set[str]:
+        """The scheduled nodes to dump (checking ``dump_nodes`` names real nodes)."""
+        graph = plan.graph
         if dump_nodes is not None:
             dump_nodes = list(dump_nodes)
             unknown = [n for n in dump_nodes if n not in graph.nodes]
             if unknown:
                 raise RenderGraphError(f"--dump-nodes names unknown node(s) {', '.join(unknown)}",
                                        file=graph.source, hint=f"the nodes are: {', '.join(graph.nodes)}")
-        to_dump = set()
-        if dump_dir is not None:
-            to_dump = {n.id for n in plan.order} if dump_nodes is None else set(dump_nodes) & {n.id for n in plan.order}
+        if dump_dir is None:
+            return set()
+        scheduled = {n.id for n in plan.order}
+        return scheduled if dump_nodes is None else set(dump_nodes) & scheduled
 
-        instances = {n.id: n.pass_cls(n.params, node_id=n.id, demanded=n.demanded, context=context)
-                     for n in plan.order}
-
-        # 1. Forward: keys.
-        node_keys, out_keys, token_seconds = self._plan_keys(plan, instances)
-
-        # 2. Backward: which outputs are needed, which nodes must run.
-        needed: set[PortRef] = set(plan.requested)
-        for nid in to_dump:
-            node = plan.node(nid)
-            needed |= {PortRef(nid, p) for p in node.demanded}
-        cached_values: dict[PortRef, Any] = {}
-        must_run: set[str] = set()
-        for n in reversed(plan.order):
-            want = [p for p in n.demanded if PortRef(n.id, p) in needed]
-            if not want:
-                continue
-            hits = {}
-            for port in want:
-                ref = PortRef(n.id, port)
-                v = self._lookup(out_keys[ref], n.output_specs[port], f"node '{n.id}' output '{port}'")
-                if v is None:
-                    break
-                hits[ref] = v
-            if len(hits) == len(want) and n.id not in force:
-                cached_values.update(hits)
-            else:
-                must_run.add(n.id)
-                needed |= set(n.inputs.values())
-
-        # 3. Run.
-        values: dict[PortRef, Any] = {}
-        reports: list[NodeReport] = []
-        dumped: list[str] = []
-        tracing_here = False
-        if self.measure_memory and not tracemalloc.is_tracing():
-            tracemalloc.start()
-            tracing_here = True
-        try:
-            for i, n in enumerate(plan.order):
-                rep = NodeReport(n.id, n.pass_cls.name, "skipped", key=node_keys[n.id],
-                                 seconds=token_seconds[n.id])
-                if n.id in must_run:
-                    inputs = {port: values[ref] for port, ref in n.inputs.items()}
-                    result, run_seconds, rep.peak_bytes = self._run_node(n, instances[n.id], inputs)
-                    rep.seconds += run_seconds
-                    rep.status = "ran"
-                    for port, value in result.items():
-                        ref = PortRef(n.id, port)
-                        self._store(out_keys[ref], value, n.output_specs[port])
-                        if ref in needed:
-                            values[ref] = value
-                else:
-                    mine = {ref: v for ref, v in cached_values.items() if ref.node == n.id}
-                    if mine:
-                        rep.status = "cached"
-                        values.update(mine)
-                    elif all(self._has(out_keys[PortRef(n.id, p)]) for p in n.demanded):
-                        rep.status = "cached"  # in the cache, and not even loaded: no consumer runs
-                    else:
-                        rep.reason = "outputs not needed: every consumer was served from the cache"
-                rep.outputs = {ref.port: _describe_value(v) for ref, v in values.items() if ref.node == n.id}
-                if n.id in to_dump and dump_dir is not None:
-                    from .dump import dump_node
-
-                    dumped.append(str(dump_node(Path(dump_dir), n, {r.port: v for r, v in values.items()
-                                                                   if r.node == n.id},
-                                                key=node_keys[n.id], graph=graph)))
-                # Release buffers whose last consumer has now run.
-                for ref in n.inputs.values():
-                    if plan.last_use.get(ref) == n.id and ref not in plan.requested:
-                        values.pop(ref, None)
-                for ref in [r for r in values if r.node == n.id and r not in plan.requested
-                            and r not in plan.last_use]:
-                    values.pop(ref)  # produced but only needed for a dump
-                reports.append(rep)
-                if progress is not None:
-                    progress(i + 1, len(plan.order), n.id, n.pass_cls.name, rep.status, rep.seconds)
-        finally:
-            if tracing_here:
-                tracemalloc.stop()
-
-        for nid, reason in plan.pruned.items():
-            reports.append(NodeReport(nid, graph.nodes[nid].pass_name, "pruned", reason=reason))
-        outs = {str(ref): values[ref] for ref in plan.requested}
-        return RunResult(outputs=outs, nodes=reports, plan=plan, seconds=time.perf_counter() - t0,
-                         cache_events=list(self.disk.events) if self.disk else [], dumped=dumped)
-
-    def keys(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
-             overrides: Iterable[str | tuple[str, str, Any]] = (), scene: str | None = None) -> dict[str, str]:
-        """The content key of every node :meth:`run` would schedule, computed without running
-        any pass (sources do read their files, to key them)."""
-        if overrides:
-            graph = apply_overrides(graph, overrides)
-        context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene)
-        plan = self._compile(graph, outputs, context)
-        instances = {n.id: n.pass_cls(n.params, node_id=n.id, demanded=n.demanded, context=context)
-                     for n in plan.order}
-        return self._plan_keys(plan, instances)[0]
-
-    # -- pieces ------------------------------------------------------------------------------
-
-    def _plan_keys(self, plan: Plan, instances: dict[str, Any]
-                   ) -> tuple[dict[str, str], dict[PortRef, str], dict[str, float]]:
+    def _plan_keys(self, plan: Plan, instances: dict[str, Any]) -> _Keys:
         """Forward over the schedule: each node's key from its pass, code version, canonical
-        parameters, its inputs' keys and (for sources) a file-content token.  Returns
-        ``(node_keys, output_keys, token_seconds)``."""
+        parameters, its inputs' keys and (for sources) a file-content token."""
         out_keys: dict[PortRef, str] = {}
         node_keys: dict[str, str] = {}
         token_seconds: dict[str, float] = {}
@@ -295,7 +226,86 @@ class Executor:
             node_keys[n.id] = k
             for port in n.output_specs:
                 out_keys[PortRef(n.id, port)] = output_key(k, port)
-        return node_keys, out_keys, token_seconds
+        return _Keys(node_keys, out_keys, token_seconds)
+
+    def _look_up(self, plan: Plan, keys: _Keys, to_dump: set[str], force: set[str]) -> _Lookup:
+        """Backward over the schedule: which outputs are needed, which the caches serve, and
+        which nodes must run."""
+        needed: set[PortRef] = set(plan.requested)
+        for nid in to_dump:
+            needed |= {PortRef(nid, p) for p in plan.node(nid).demanded}
+        cached: dict[str, dict[str, Any]] = {}
+        must_run: set[str] = set()
+        for n in reversed(plan.order):
+            want = [p for p in n.demanded if PortRef(n.id, p) in needed]
+            if not want:
+                continue
+            hits = {}
+            if n.id not in force:
+                for port in want:
+                    v = self._lookup(keys.out[PortRef(n.id, port)], n.output_specs[port],
+                                     f"node '{n.id}' output '{port}'")
+                    if v is None:
+                        break
+                    hits[port] = v
+            if len(hits) == len(want):
+                cached[n.id] = hits
+            else:
+                must_run.add(n.id)
+                needed |= set(n.inputs.values())
+        return _Lookup(needed, cached, must_run)
+
+    def _run_nodes(self, plan: Plan, instances: dict[str, Any], keys: _Keys, lookup: _Lookup,
+                   watchers: list[RunObserver], ending: list[RunObserver]) -> dict[PortRef, Any]:
+        """In schedule order: run (or serve) each node, tell the observers, store its outputs,
+        release what its last consumer has used.  Returns the requested outputs."""
+        values: dict[PortRef, Any] = {}
+        for n in plan.order:
+            report = NodeReport(n.id, n.pass_cls.name, "skipped", key=keys.node[n.id],
+                                seconds=keys.token_seconds[n.id])
+            for o in watchers:
+                o.on_node_start(n)
+            produced: dict[str, Any] = {}
+            if n.id in lookup.must_run:
+                produced, seconds = self._run_node(n, instances[n.id], values)
+                report.seconds += seconds
+                report.status = "ran"
+                mine = {port: v for port, v in produced.items() if PortRef(n.id, port) in lookup.needed}
+            else:
+                mine = lookup.cached.get(n.id, {})
+                if mine or all(self._has(keys.out[PortRef(n.id, p)]) for p in n.demanded):
+                    report.status = "cached"  # served; or in the cache and not even loaded: no consumer runs
+                else:
+                    report.reason = "outputs not needed: every consumer was served from the cache"
+            for o in ending:
+                o.on_node_end(n, report, mine)
+            for port, value in produced.items():
+                self._store(keys.out[PortRef(n.id, port)], value, n.output_specs[port])
+            values.update((PortRef(n.id, port), v) for port, v in mine.items())
+            self._release(plan, n, values)
+        return values
+
+    @staticmethod
+    def _release(plan: Plan, n: PlannedNode, values: dict[PortRef, Any]) -> None:
+        """Drop buffers whose last consumer was ``n``, and ``n``'s outputs that only a dump
+        wanted; requested outputs stay."""
+        for ref in n.inputs.values():
+            if plan.last_use.get(ref) == n.id and ref not in plan.requested:
+                values.pop(ref, None)
+        for port in n.demanded:
+            ref = PortRef(n.id, port)
+            if ref in values and ref not in plan.requested and ref not in plan.last_use:
+                values.pop(ref)
+
+    def keys(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
+             overrides: Iterable[str | tuple[str, str, Any]] = (), scene: str | None = None) -> dict[str, str]:
+        """The content key of every node :meth:`run` would schedule, computed without running
+        any pass (sources do read their files, to key them)."""
+        plan, instances = self._prepare(graph, outputs, overrides, scene)
+        MEMO.set_budget(self.budget)
+        return self._plan_keys(plan, instances).node
+
+    # -- pieces ------------------------------------------------------------------------------
 
     def _compile(self, graph: Graph, outputs: Sequence[PortRef | str] | None, context: RunContext) -> Plan:
         """Compile, reusing the last plan when graph, outputs and context are unchanged.
@@ -319,7 +329,7 @@ class Executor:
             return inst.cache_token()
         except RenderGraphError as exc:
             if exc.node is None:
-                raise type(exc)(str(exc), node=n.id, pass_name=n.pass_cls.name) from exc
+                raise exc.with_context(node=n.id, pass_name=n.pass_cls.name) from exc
             raise
 
     def _lookup(self, key: str, spec: Any, where: str) -> Any | None:
@@ -339,27 +349,25 @@ class Executor:
         if self.disk is not None:
             self.disk.put(key, value, spec)
 
-    def _run_node(self, n: PlannedNode, inst: Any, inputs: dict[str, Any]) -> tuple[dict[str, Any], float, int]:
-        for port, inp in n.pass_cls.inputs.items():
+    @staticmethod
+    def _run_node(n: PlannedNode, inst: Any, values: dict[PortRef, Any]) -> tuple[dict[str, Any], float]:
+        """Run one node on its inputs from ``values``; check what it returns against its
+        declaration.  Returns ``(outputs, seconds)``."""
+        inputs = {port: values[ref] for port, ref in n.inputs.items()}
+        for port in n.pass_cls.inputs:
             inputs.setdefault(port, None)
-        if self.measure_memory and tracemalloc.is_tracing():
-            tracemalloc.reset_peak()
-            base = tracemalloc.get_traced_memory()[0]
         t = time.perf_counter()
         try:
             result = inst.run(**inputs)
         except RenderGraphError as exc:
             if exc.node is None:
-                raise type(exc)(str(exc), node=n.id, pass_name=n.pass_cls.name) from exc
+                raise exc.with_context(node=n.id, pass_name=n.pass_cls.name) from exc
             raise
         except Exception as exc:
             raise PassExecutionError(f"the pass raised {type(exc).__name__}: {exc}", node=n.id,
                                      pass_name=n.pass_cls.name,
                                      hint="run with --debug for the traceback") from exc
         seconds = time.perf_counter() - t
-        peak = 0
-        if self.measure_memory and tracemalloc.is_tracing():
-            peak = max(0, tracemalloc.get_traced_memory()[1] - base)
         if not isinstance(result, dict):
             raise PassExecutionError(f"run() returned {type(result).__name__}, expected a dict of outputs",
                                      node=n.id, pass_name=n.pass_cls.name)
@@ -379,19 +387,13 @@ class Executor:
                                          port=port, pass_name=n.pass_cls.name)
             _freeze(value)
             checked[port] = value
-        return checked, seconds, peak
+        return checked, seconds
 
 
 def _freeze(value: Any) -> None:
     # Buffers are shared by every consumer and the caches: nobody may edit one in place.
     if isinstance(value, np.ndarray):
         value.flags.writeable = False
-
-
-def _describe_value(v: Any) -> dict[str, Any]:
-    if isinstance(v, np.ndarray):
-        return {"shape": list(v.shape), "dtype": str(v.dtype)}
-    return {"shape": None, "dtype": type(v).__name__}
 
 
 def run(graph: Graph | str | Path, **kwargs: Any) -> RunResult:
@@ -401,27 +403,4 @@ def run(graph: Graph | str | Path, **kwargs: Any) -> RunResult:
     return Executor(cache_dir=cache_dir).run(g, **kwargs)
 
 
-def terminal_progress(stream: Any = None) -> ProgressFn | None:
-    """A progress printer for interactive terminals, or ``None`` when output is not a terminal."""
-    stream = stream or sys.stderr
-    if not getattr(stream, "isatty", lambda: False)():
-        return None
-
-    def show(i: int, n: int, node: str, pass_name: str, status: str, seconds: float) -> None:
-        end = "\n" if i == n else ""
-        stream.write(f"\r\x1b[K[{i}/{n}] {node} ({pass_name}) {status} {seconds * 1e3:.1f} ms{end}")
-        stream.flush()
-
-    return show
-
-
-def write_report(result: RunResult, path: str | Path) -> None:
-    """Write the JSON run report atomically."""
-    from .atomic import atomic_write
-
-    with atomic_write(path, "w") as fh:
-        json.dump(result.report(), fh, indent=2)
-        fh.write("\n")
-
-
-__all__ = ["Executor", "NodeReport", "RunResult", "run", "terminal_progress", "write_report"]
+__all__ = ["Executor", "NodeReport", "RunObserver", "RunResult", "run", "terminal_progress", "write_report"]

@@ -1,0 +1,220 @@
+"""Observers of a run: what watches the executor without being part of it.
+
+The executor's phases decide what runs and hand out events; everything else -- EXR dumps,
+progress on a terminal, per-node memory peaks, assembling the run report -- is a
+:class:`RunObserver`.  Pass your own with ``Executor.run(graph, observers=[...])``.
+
+Events, in order, for one run::
+
+    on_start(plan)                        after compiling, before any key or look-up
+    on_node_start(node)                   for each scheduled node, in run order ...
+    on_node_end(node, report, values)     ... whether it ran, was cached or was skipped
+    on_end(result)                        the finished RunResult
+    on_abort(error)                       instead of on_end, when the run raises
+
+``values`` is ``{port: value}`` of the node's outputs the run has in hand (read-only arrays;
+empty for a skipped node, or a cached one nobody downstream reads).  ``report`` is the
+node's :class:`~rendergraph.runreport.NodeReport`, which observers may annotate.  Do not keep
+``values`` beyond the call if memory matters: the executor releases each buffer after its
+last consumer.
+
+Observers nest like context managers: start events go to the observers first to last, end
+events last to first.  The built-in ones sit innermost (yours come first in the list), so
+the memory tracker brackets only the node itself, and your ``on_node_end`` sees the report
+complete (``outputs``, ``peak_bytes``) and your ``on_end`` sees ``dumped`` filled in.
+"""
+
+from __future__ import annotations
+
+import sys
+import tracemalloc
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .compile import Plan, PlannedNode
+from .dump import dump_node
+from .memo import MEMO, ProcessMemo
+from .runreport import NodeReport, RunResult
+
+__all__ = ["DumpObserver", "MemoryObserver", "ProgressFn", "ProgressObserver", "ReportObserver", "RunObserver",
+           "TerminalProgress", "terminal_progress"]
+
+#: The older progress callback: ``(i, n, node, pass, status, seconds)`` after each node.
+ProgressFn = Callable[[int, int, str, str, str, float], None]
+
+
+class RunObserver:
+    """Receives a run's events; every method does nothing unless overridden."""
+
+    def on_start(self, plan: Plan) -> None:
+        """The run is about to compute keys and look up the caches for ``plan``."""
+
+    def on_node_start(self, node: PlannedNode) -> None:
+        """``node`` is next: it will run now, or be served from the cache, or be skipped."""
+
+    def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
+        """``node`` is done; ``report.status`` says how (``ran``, ``cached``, ``skipped``)."""
+
+    def on_end(self, result: RunResult) -> None:
+        """The run finished."""
+
+    def on_abort(self, error: BaseException) -> None:
+        """The run is raising ``error`` (``on_end`` will not be called)."""
+
+
+class ReportObserver(RunObserver):
+    """Assembles the run report: each node's report with its outputs described, in schedule
+    order, then the pruned nodes; and the process memo's hits and misses during the run."""
+
+    def __init__(self, memo: ProcessMemo = MEMO) -> None:
+        self.memo = memo
+        self.nodes: list[NodeReport] = []
+        self._plan: Plan | None = None
+        self._before: dict[str, dict[str, int]] = {}
+
+    def on_start(self, plan: Plan) -> None:
+        self._plan = plan
+        self.nodes = []
+        self._before = self.memo.stats()
+
+    def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
+        report.outputs = {port: _describe_value(v) for port, v in values.items()}
+        self.nodes.append(report)
+
+    def node_reports(self) -> list[NodeReport]:
+        """The scheduled nodes' reports, then one ``pruned`` report per pruned node."""
+        assert self._plan is not None
+        graph = self._plan.graph
+        return self.nodes + [NodeReport(nid, graph.nodes[nid].pass_name, "pruned", reason=reason)
+                             for nid, reason in self._plan.pruned.items()]
+
+    def memo_stats(self) -> dict[str, dict[str, int]]:
+        """``{kind: {"hits", "misses", "entries", "bytes"}}``: hits and misses since
+        :meth:`on_start`, holdings now; kinds with neither a hit nor a miss are left out."""
+        out = {}
+        for kind, now in self.memo.stats().items():
+            was = self._before.get(kind, {})
+            hits = max(0, now["hits"] - was.get("hits", 0))
+            misses = max(0, now["misses"] - was.get("misses", 0))
+            if hits or misses:
+                out[kind] = {"hits": hits, "misses": misses, "entries": now["entries"], "bytes": now["bytes"]}
+        return out
+
+
+class DumpObserver(RunObserver):
+    """Writes the outputs of the chosen nodes to ``directory/<node>.exr``
+    (see :func:`rendergraph.dump.dump_node`); ``paths`` lists the files written."""
+
+    def __init__(self, directory: str | Path, nodes: set[str]) -> None:
+        self.directory = Path(directory)
+        self.nodes = set(nodes)
+        self.paths: list[str] = []
+        self._plan: Plan | None = None
+
+    def on_start(self, plan: Plan) -> None:
+        self._plan = plan
+        self.paths = []
+
+    def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
+        if node.id in self.nodes:
+            graph = self._plan.graph if self._plan is not None else None
+            self.paths.append(str(dump_node(self.directory, node, values, key=report.key, graph=graph)))
+
+
+class MemoryObserver(RunObserver):
+    """Each node's peak Python-side allocation, into ``report.peak_bytes`` (``tracemalloc``;
+    arrays allocated inside numba kernels are not seen).  Traces only during the run,
+    unless tracing was already on."""
+
+    def __init__(self) -> None:
+        self._started_here = False
+        self._base = 0
+
+    def on_start(self, plan: Plan) -> None:
+        self._started_here = not tracemalloc.is_tracing()
+        if self._started_here:
+            tracemalloc.start()
+
+    def on_node_start(self, node: PlannedNode) -> None:
+        if tracemalloc.is_tracing():
+            tracemalloc.reset_peak()
+            self._base = tracemalloc.get_traced_memory()[0]
+
+    def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
+        if report.status == "ran" and tracemalloc.is_tracing():
+            report.peak_bytes = max(0, tracemalloc.get_traced_memory()[1] - self._base)
+
+    def on_end(self, result: RunResult) -> None:
+        self._stop()
+
+    def on_abort(self, error: BaseException) -> None:
+        self._stop()
+
+    def _stop(self) -> None:
+        if self._started_here:
+            tracemalloc.stop()
+            self._started_here = False
+
+
+class ProgressObserver(RunObserver):
+    """Adapts a :data:`ProgressFn` callback: called after each node."""
+
+    def __init__(self, callback: ProgressFn) -> None:
+        self.callback = callback
+        self._i = self._n = 0
+
+    def on_start(self, plan: Plan) -> None:
+        self._i, self._n = 0, len(plan.order)
+
+    def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
+        self._i += 1
+        self.callback(self._i, self._n, node.id, node.pass_cls.name, report.status, report.seconds)
+
+
+class TerminalProgress(RunObserver):
+    """One self-overwriting status line: the node running now, then how it finished."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self._i = self._n = 0
+        self._open = False  # a line without its newline is on the terminal
+
+    def on_start(self, plan: Plan) -> None:
+        self._i, self._n = 0, len(plan.order)
+
+    def on_node_start(self, node: PlannedNode) -> None:
+        self._i += 1
+        self._write(f"[{self._i}/{self._n}] {node.id} ({node.pass_cls.name}) ...")
+
+    def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
+        self._write(f"[{self._i}/{self._n}] {node.id} ({node.pass_cls.name}) {report.status} "
+                    f"{report.seconds * 1e3:.1f} ms", end=self._i == self._n)
+
+    def on_abort(self, error: BaseException) -> None:
+        if self._open:  # the error message goes on a line of its own
+            self.stream.write("\n")
+            self.stream.flush()
+            self._open = False
+
+    def _write(self, text: str, *, end: bool = False) -> None:
+        self.stream.write(f"\r\x1b[K{text}" + ("\n" if end else ""))
+        self.stream.flush()
+        self._open = not end
+
+
+def terminal_progress(stream: Any = None) -> TerminalProgress | None:
+    """A progress line for interactive terminals (``stderr`` by default), or ``None`` when the
+    stream is not a terminal.  Pass it as ``Executor.run(..., progress=...)``."""
+    stream = stream or sys.stderr
+    if not getattr(stream, "isatty", lambda: False)():
+        return None
+    return TerminalProgress(stream)
+
+
+def _describe_value(v: Any) -> dict[str, Any]:
+    if isinstance(v, np.ndarray):
+        return {"shape": list(v.shape), "dtype": str(v.dtype)}
+    return {"shape": None, "dtype": type(v).__name__}
