@@ -31,12 +31,8 @@ from typing import Protocol
 
 __all__ = ["MemoryBudget", "stamp"]
 
-_STAMPS = itertools.count()
-
-
-def stamp() -> int:
-    """The next value of the process-wide access counter (later accesses get larger stamps)."""
-    return next(_STAMPS)
+#: The next value of the process-wide access counter (later accesses get larger stamps).
+stamp = itertools.count().__next__
 
 
 class BudgetStore(Protocol):
@@ -58,29 +54,39 @@ class MemoryBudget:
 
     def __init__(self, max_bytes: int) -> None:
         self.max_bytes = int(max_bytes)
-        self._stores: weakref.WeakSet[BudgetStore] = weakref.WeakSet()
+        # Weak references in a plain list: settle() runs on every cache put, and iterating a
+        # WeakSet costs several times more than this.
+        self._refs: list[weakref.ref[BudgetStore]] = []
         self._lock = threading.RLock()
 
     @property
     def used(self) -> int:
         """Bytes held by every attached store."""
-        return sum(s.bytes for s in list(self._stores))
+        return sum(s.bytes for s in self._live())
 
     def attach(self, store: BudgetStore) -> None:
         """Count ``store`` against this budget (evicting at once if the total is over)."""
         with self._lock:
-            self._stores.add(store)
+            if all(r() is not store for r in self._refs):
+                self._refs = [r for r in self._refs if r() is not None] + [weakref.ref(store)]
         self.settle()
 
     def detach(self, store: BudgetStore) -> None:
         """Stop counting ``store``."""
         with self._lock:
-            self._stores.discard(store)
+            self._refs = [r for r in self._refs if r() is not None and r() is not store]
 
     def settle(self) -> None:
         """Evict least recently used entries, across every store, until the total fits."""
+        total = 0
+        for r in self._refs:  # the common case, lock-free: everything fits
+            s = r()
+            if s is not None:
+                total += s.bytes
+        if total <= self.max_bytes:
+            return
         with self._lock:
-            stores = list(self._stores)
+            stores = self._live()
             total = sum(s.bytes for s in stores)
             while total > self.max_bytes:
                 oldest, victim = None, None
@@ -93,6 +99,9 @@ class MemoryBudget:
                 before = victim.bytes
                 victim._evict_oldest()
                 total -= before - victim.bytes
+
+    def _live(self) -> list[BudgetStore]:
+        return [s for r in self._refs if (s := r()) is not None]
 
     def __repr__(self) -> str:
         return f"MemoryBudget(max_bytes={self.max_bytes}, used={self.used})"

@@ -91,17 +91,22 @@ class MemoryCache:
         return key in self._items
 
     def get(self, key: str) -> Any | None:
-        with self._lock:
-            item = self._items.get(key)
-            if item is None:
-                return None
+        # No lock on the hot path: each step is one atomic dict operation, and an entry
+        # evicted meanwhile (by another store's put, from another thread) is still returned.
+        item = self._items.get(key)
+        if item is None:
+            return None
+        item[2] = stamp()
+        try:
             self._items.move_to_end(key)
-            item[2] = stamp()
-            return item[0]
+        except KeyError:
+            pass
+        return item[0]
 
     def put(self, key: str, value: Any) -> None:
         size = value_nbytes(value)
-        if size > self.budget.max_bytes or self.budget.max_bytes <= 0:
+        cap = self.budget.max_bytes
+        if size > cap or cap <= 0:
             return
         if isinstance(value, np.ndarray):
             value.flags.writeable = False  # a consumer must never edit a cached buffer in place

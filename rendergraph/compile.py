@@ -195,7 +195,7 @@ def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = Non
     return _schedule(graph, dag, planned, needed, pruned, requested)
 
 
-@dataclass
+@dataclass(slots=True)
 class _Resolved:
     """What phase 1 learned of one node; ``None`` where a problem stopped it."""
 

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -85,7 +85,7 @@ class _Lookup:
     """What the look-up phase decided."""
 
     needed: set[PortRef]  # outputs someone will read (requested, dumped, or input of a node that runs)
-    cached: dict[str, dict[str, Any]]  # node id -> {port: value} of its needed outputs the caches serve
+    cached: dict[str, dict[PortRef, Any]]  # node id -> its needed outputs that the caches serve
     must_run: set[str]  # node ids
 
 
@@ -166,7 +166,8 @@ class Executor:
                 o.on_start(plan)
             keys = self._plan_keys(plan, instances)
             lookup = self._look_up(plan, keys, to_dump, set(force))
-            values = self._run_nodes(plan, instances, keys, lookup, watchers, ending)
+            values = self._run_nodes(plan, instances, keys, lookup, _hooks(watchers, "on_node_start"),
+                                     _hooks(ending, "on_node_end"))
         except BaseException as exc:
             for o in ending:
                 o.on_abort(exc)
@@ -234,7 +235,7 @@ class Executor:
         needed: set[PortRef] = set(plan.requested)
         for nid in to_dump:
             needed |= {PortRef(nid, p) for p in plan.node(nid).demanded}
-        cached: dict[str, dict[str, Any]] = {}
+        cached: dict[str, dict[PortRef, Any]] = {}
         must_run: set[str] = set()
         for n in reversed(plan.order):
             want = [p for p in n.demanded if PortRef(n.id, p) in needed]
@@ -243,11 +244,11 @@ class Executor:
             hits = {}
             if n.id not in force:
                 for port in want:
-                    v = self._lookup(keys.out[PortRef(n.id, port)], n.output_specs[port],
-                                     f"node '{n.id}' output '{port}'")
+                    ref = PortRef(n.id, port)
+                    v = self._lookup(keys.out[ref], n.output_specs[port], f"node '{n.id}' output '{port}'")
                     if v is None:
                         break
-                    hits[port] = v
+                    hits[ref] = v
             if len(hits) == len(want):
                 cached[n.id] = hits
             else:
@@ -256,45 +257,49 @@ class Executor:
         return _Lookup(needed, cached, must_run)
 
     def _run_nodes(self, plan: Plan, instances: dict[str, Any], keys: _Keys, lookup: _Lookup,
-                   watchers: list[RunObserver], ending: list[RunObserver]) -> dict[PortRef, Any]:
+                   node_started: list[Callable[..., None]], node_ended: list[Callable[..., None]]
+                   ) -> dict[PortRef, Any]:
         """In schedule order: run (or serve) each node, tell the observers, store its outputs,
         release what its last consumer has used.  Returns the requested outputs."""
         values: dict[PortRef, Any] = {}
+        requested = set(plan.requested)
         for n in plan.order:
             report = NodeReport(n.id, n.pass_cls.name, "skipped", key=keys.node[n.id],
                                 seconds=keys.token_seconds[n.id])
-            for o in watchers:
-                o.on_node_start(n)
-            produced: dict[str, Any] = {}
+            for hook in node_started:
+                hook(n)
+            produced: list[tuple[PortRef, Any]] = []
             if n.id in lookup.must_run:
-                produced, seconds = self._run_node(n, instances[n.id], values)
+                result, seconds = self._run_node(n, instances[n.id], values)
                 report.seconds += seconds
                 report.status = "ran"
-                mine = {port: v for port, v in produced.items() if PortRef(n.id, port) in lookup.needed}
+                produced = [(PortRef(n.id, port), v) for port, v in result.items()]
+                held = {ref: v for ref, v in produced if ref in lookup.needed}
             else:
-                mine = lookup.cached.get(n.id, {})
-                if mine or all(self._has(keys.out[PortRef(n.id, p)]) for p in n.demanded):
+                held = lookup.cached.get(n.id, {})
+                if held or all(self._has(keys.out[PortRef(n.id, p)]) for p in n.demanded):
                     report.status = "cached"  # served; or in the cache and not even loaded: no consumer runs
                 else:
                     report.reason = "outputs not needed: every consumer was served from the cache"
-            for o in ending:
-                o.on_node_end(n, report, mine)
-            for port, value in produced.items():
-                self._store(keys.out[PortRef(n.id, port)], value, n.output_specs[port])
-            values.update((PortRef(n.id, port), v) for port, v in mine.items())
-            self._release(plan, n, values)
+            mine = {ref.port: v for ref, v in held.items()}
+            for hook in node_ended:
+                hook(n, report, mine)
+            for ref, value in produced:
+                self._store(keys.out[ref], value, n.output_specs[ref.port])
+            values.update(held)
+            self._release(plan, n, values, held, requested)
         return values
 
     @staticmethod
-    def _release(plan: Plan, n: PlannedNode, values: dict[PortRef, Any]) -> None:
-        """Drop buffers whose last consumer was ``n``, and ``n``'s outputs that only a dump
-        wanted; requested outputs stay."""
+    def _release(plan: Plan, n: PlannedNode, values: dict[PortRef, Any], held: dict[PortRef, Any],
+                 requested: set[PortRef]) -> None:
+        """Drop buffers whose last consumer was ``n``, and those of ``n``'s outputs (``held``)
+        that only a dump wanted; requested outputs stay."""
         for ref in n.inputs.values():
-            if plan.last_use.get(ref) == n.id and ref not in plan.requested:
+            if plan.last_use.get(ref) == n.id and ref not in requested:
                 values.pop(ref, None)
-        for port in n.demanded:
-            ref = PortRef(n.id, port)
-            if ref in values and ref not in plan.requested and ref not in plan.last_use:
+        for ref in held:
+            if ref not in requested and ref not in plan.last_use:
                 values.pop(ref)
 
     def keys(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
@@ -388,6 +393,13 @@ class Executor:
             _freeze(value)
             checked[port] = value
         return checked, seconds
+
+
+def _hooks(observers: list[RunObserver], event: str) -> list[Callable[..., None]]:
+    """The bound ``event`` methods of the observers that override it (a no-op default costs a
+    call per node otherwise)."""
+    default = getattr(RunObserver, event)
+    return [getattr(o, event) for o in observers if getattr(type(o), event, default) is not default]
 
 
 def _freeze(value: Any) -> None:
