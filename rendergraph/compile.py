@@ -209,26 +209,27 @@ def _resolve_nodes(graph: Graph, context: RunContext, problems: list[RenderGraph
     file = graph.source
     nodes: dict[str, _Resolved] = {}
     for spec in graph.nodes.values():
-        node = nodes[spec.id] = _Resolved()
         try:
             cls = get_pass(spec.pass_name)
         except RenderGraphError as exc:
             problems.append(exc.with_context(file=file, node=spec.id))
+            nodes[spec.id] = _Resolved()
             continue
-        node.cls = cls
         params, canonical, bad = _check_params(cls, spec.params, file=file, node=spec.id)
         if bad:
             problems.extend(bad)
-            if not cls.dynamic_outputs:  # consumers' wiring can still be checked against them
-                node.output_specs = {k: o.spec for k, o in cls.outputs.items()}
+            # Consumers' wiring can still be checked against ports that do not depend on params.
+            nodes[spec.id] = _Resolved(cls, None if cls.dynamic_outputs else
+                                       {k: o.spec for k, o in cls.outputs.items()})
             continue
         try:
             out_ports: dict[str, Output] = cls.resolve_outputs(params, context)
         except RenderGraphError as exc:
             problems.append(exc.with_context(node=spec.id, pass_name=cls.name))
+            nodes[spec.id] = _Resolved(cls)
             continue
-        node.output_specs = {k: o.spec for k, o in out_ports.items()}
-        node.planned = PlannedNode(spec.id, cls, params, canonical, dict(spec.inputs), node.output_specs)
+        specs = {k: o.spec for k, o in out_ports.items()}
+        nodes[spec.id] = _Resolved(cls, specs, PlannedNode(spec.id, cls, params, canonical, dict(spec.inputs), specs))
     return nodes
 
 
@@ -241,12 +242,12 @@ def _check_wiring(graph: Graph, nodes: dict[str, _Resolved], problems: list[Rend
         cls = nodes[spec.id].cls
         if cls is None:
             continue  # unknown pass: its ports are unknown
-        suggested: set[str] = set()  # inputs a misspelt port probably meant
+        suggested: list[str] = []  # inputs a misspelt port probably meant
         for port, ref in spec.inputs.items():
             where = dict(file=file, node=spec.id, port=port, pass_name=cls.name)
             if port not in cls.inputs:
                 close = difflib.get_close_matches(port, list(cls.inputs), n=1)
-                suggested.update(close)
+                suggested += close
                 problems.append(ConnectionError_(
                     f"has no input '{port}'", **where,
                     hint=f"did you mean '{close[0]}'?" if close else
