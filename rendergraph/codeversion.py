@@ -50,11 +50,10 @@ def _source_path(module: str) -> Path | None:
             return None
         try:
             spec = importlib.util.find_spec(top)
-            origin = spec.origin if spec is not None else None
-        except ValueError:
-            # A script run as ``python script.py`` is ``__main__`` with no spec: its file is
-            # still the source of any pass it defines.
+        except ValueError:  # imported without a spec: ``__main__``, a notebook, exec'd code
             origin = getattr(sys.modules.get(top), "__file__", None)
+        else:
+            origin = spec.origin if spec is not None else None
         return Path(origin) if origin and origin.endswith(".py") else None
     base = root.joinpath(*rest.split(".")) if rest else root
     for candidate in (base / "__init__.py", base.with_suffix(".py")):

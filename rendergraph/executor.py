@@ -5,8 +5,8 @@
 1. **Compile** (:func:`~rendergraph.compile.compile_graph`): validate, prune, schedule.
 2. **Plan keys** (forward, no pass runs): each node's content key from its pass, code
    version, canonical parameters, its inputs' keys and (for sources) a file-content token.
-3. **Look up** (backward): starting from the requested outputs (and the nodes to dump), a
-   node whose needed outputs are all cached is served from the cache and its own inputs are
+3. **Look up** (backward): starting from the requested outputs (and what observers ask
+   for: the nodes to dump and their scenes), a node whose needed outputs are all cached is served from the cache and its own inputs are
    not needed; otherwise it must run and everything it reads is needed.
 4. **Run**, in order: each node that must run gets its inputs and runs; every output is
    checked against its declared spec -- shape, dtype, and no NaN/Inf (``+inf`` only where
@@ -56,6 +56,7 @@ from .budget import MemoryBudget
 from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
+from .dump import make_dump
 from .errors import PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
 from .memo import MEMO
@@ -97,7 +98,7 @@ class Executor:
         memory_cache_bytes: the memory budget between runs, shared by the cache of node
             outputs and the process memo (loaded scenes, textures, BVHs; see
             :mod:`rendergraph.budget`); the least recently used entry of either goes first.
-            0 keeps nothing in memory between runs.
+            0 disables the output cache, and leaves the memo on the bound it had.
         measure_memory: trace Python-side allocations per node (``tracemalloc``) for the
             report's ``peak_bytes``.  Arrays allocated inside numba kernels are not seen.
 
@@ -127,6 +128,8 @@ class Executor:
         scene: str | None = None,
         dump_dir: str | Path | None = None,
         dump_nodes: Iterable[str] | None = None,
+        dump_file: str | Path | None = None,
+        dump_precision: str = "auto",
         progress: ProgressFn | RunObserver | None = None,
         force: Iterable[str] = (),
         observers: Iterable[RunObserver] = (),
@@ -139,6 +142,8 @@ class Executor:
             scene: scene override (``--scene``).
             dump_dir: write each executed node's outputs to ``dump_dir/<node>.exr``.
             dump_nodes: restrict dumping to these node ids.
+            dump_file: write every dumped node into this one multi-layer EXR instead.
+            dump_precision: ``"auto"``, ``"half"`` or ``"float"`` (see :mod:`rendergraph.dump`).
             progress: a :class:`~rendergraph.observers.RunObserver` (such as
                 :func:`terminal_progress`), or a callback called after each node with
                 ``(i, n, node, pass, status, seconds)``.
@@ -149,9 +154,9 @@ class Executor:
         """
         t0 = time.perf_counter()
         plan, instances = self._prepare(graph, outputs, overrides, scene)
-        to_dump = self._dump_set(plan, dump_dir, dump_nodes)
+        dumper = make_dump(dump_dir=dump_dir, dump_file=dump_file, nodes=dump_nodes, precision=dump_precision)
         report = ReportObserver()
-        dumps = DumpObserver(dump_dir, to_dump) if dump_dir is not None else None
+        dumps = DumpObserver(dumper) if dumper is not None else None
         watchers = [*observers]
         if progress is not None:
             watchers.append(progress if isinstance(progress, RunObserver) else ProgressObserver(progress))
@@ -160,12 +165,13 @@ class Executor:
             watchers.append(MemoryObserver())  # innermost: it brackets the node alone
         ending = watchers[::-1]
 
-        MEMO.set_budget(self.budget)
+        self._share_budget()
         try:
             for o in watchers:
                 o.on_start(plan)
+            wanted = {ref for o in watchers for ref in o.needs()}
             keys = self._plan_keys(plan, instances)
-            lookup = self._look_up(plan, keys, to_dump, set(force))
+            lookup = self._look_up(plan, keys, wanted, set(force))
             values = self._run_nodes(plan, instances, keys, lookup, _hooks(watchers, "on_node_start"),
                                      _hooks(ending, "on_node_end"))
         except BaseException as exc:
@@ -174,10 +180,14 @@ class Executor:
             raise
         result = RunResult(outputs={str(ref): values[ref] for ref in plan.requested}, nodes=report.node_reports(),
                            plan=plan, seconds=time.perf_counter() - t0,
-                           cache_events=list(self.disk.events) if self.disk else [],
-                           dumped=list(dumps.paths) if dumps else [], memo=report.memo_stats())
-        for o in ending:
-            o.on_end(result)
+                           cache_events=list(self.disk.events) if self.disk else [], memo=report.memo_stats())
+        for i, o in enumerate(ending):
+            try:
+                o.on_end(result)  # the dump observer writes a multi-layer file here and fills in dumped
+            except BaseException as exc:
+                for rest in ending[i + 1:]:
+                    rest.on_abort(exc)
+                raise
         return result
 
     # -- phases ------------------------------------------------------------------------------
@@ -194,20 +204,12 @@ class Executor:
                      for n in plan.order}
         return plan, instances
 
-    @staticmethod
-    def _dump_set(plan: Plan, dump_dir: str | Path | None, dump_nodes: Iterable[str] | None) -> set[str]:
-        """The scheduled nodes to dump (checking ``dump_nodes`` names real nodes)."""
-        graph = plan.graph
-        if dump_nodes is not None:
-            dump_nodes = list(dump_nodes)
-            unknown = [n for n in dump_nodes if n not in graph.nodes]
-            if unknown:
-                raise RenderGraphError(f"--dump-nodes names unknown node(s) {', '.join(unknown)}",
-                                       file=graph.source, hint=f"the nodes are: {', '.join(graph.nodes)}")
-        if dump_dir is None:
-            return set()
-        scheduled = {n.id for n in plan.order}
-        return scheduled if dump_nodes is None else set(dump_nodes) & scheduled
+    def _share_budget(self) -> None:
+        """Put the process memo on this executor's budget.  An executor that keeps nothing
+        (``memory_cache_bytes=0``: cold-run timings, ``rendergraph.testing.run_node``) leaves
+        the memo where it is, so it does not discard every loaded scene."""
+        if self.budget.max_bytes > 0:
+            MEMO.set_budget(self.budget)
 
     def _plan_keys(self, plan: Plan, instances: dict[str, Any]) -> _Keys:
         """Forward over the schedule: each node's key from its pass, code version, canonical
@@ -229,12 +231,11 @@ class Executor:
                 out_keys[PortRef(n.id, port)] = output_key(k, port)
         return _Keys(node_keys, out_keys, token_seconds)
 
-    def _look_up(self, plan: Plan, keys: _Keys, to_dump: set[str], force: set[str]) -> _Lookup:
-        """Backward over the schedule: which outputs are needed, which the caches serve, and
-        which nodes must run."""
-        needed: set[PortRef] = set(plan.requested)
-        for nid in to_dump:
-            needed |= {PortRef(nid, p) for p in plan.node(nid).demanded}
+    def _look_up(self, plan: Plan, keys: _Keys, wanted: set[PortRef], force: set[str]) -> _Lookup:
+        """Backward over the schedule: which outputs are needed (the requested ones and
+        ``wanted``, those observers asked for), which the caches serve, and which nodes must
+        run."""
+        needed: set[PortRef] = set(plan.requested) | wanted
         cached: dict[str, dict[PortRef, Any]] = {}
         must_run: set[str] = set()
         for n in reversed(plan.order):
@@ -307,7 +308,7 @@ class Executor:
         """The content key of every node :meth:`run` would schedule, computed without running
         any pass (sources do read their files, to key them)."""
         plan, instances = self._prepare(graph, outputs, overrides, scene)
-        MEMO.set_budget(self.budget)
+        self._share_budget()
         return self._plan_keys(plan, instances).node
 
     # -- pieces ------------------------------------------------------------------------------

@@ -7,6 +7,7 @@ progress on a terminal, per-node memory peaks, assembling the run report -- is a
 Events, in order, for one run::
 
     on_start(plan)                        after compiling, before any key or look-up
+    needs()                               outputs the observer wants in ``values`` (default none)
     on_node_start(node)                   for each scheduled node, in run order ...
     on_node_end(node, report, values)     ... whether it ran, was cached or was skipped
     on_end(result)                        the finished RunResult
@@ -28,14 +29,14 @@ from __future__ import annotations
 
 import sys
 import tracemalloc
-from collections.abc import Callable, Mapping
-from pathlib import Path
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
 
 from .compile import Plan, PlannedNode
-from .dump import dump_node
+from .dump import Dump
+from .graph import PortRef
 from .memo import MEMO, ProcessMemo
 from .runreport import NodeReport, RunResult
 
@@ -51,6 +52,12 @@ class RunObserver:
 
     def on_start(self, plan: Plan) -> None:
         """The run is about to compute keys and look up the caches for ``plan``."""
+
+    def needs(self) -> Iterable[PortRef]:
+        """Outputs this observer wants to be handed in ``on_node_end``'s ``values``, asked
+        right after :meth:`on_start`.  They are loaded from the cache, or computed, even when
+        nothing downstream reads them."""
+        return ()
 
     def on_node_start(self, node: PlannedNode) -> None:
         """``node`` is next: it will run now, or be served from the cache, or be skipped."""
@@ -105,23 +112,25 @@ class ReportObserver(RunObserver):
 
 
 class DumpObserver(RunObserver):
-    """Writes the outputs of the chosen nodes to ``directory/<node>.exr``
-    (see :func:`rendergraph.dump.dump_node`); ``paths`` lists the files written."""
+    """Drives a :class:`rendergraph.dump.Dump` writer (``--dump DIR`` or ``--dump-file FILE``):
+    it names the outputs it needs, sees every node's values, and writes what is left when the
+    run ends, filling in ``result.dumped``."""
 
-    def __init__(self, directory: str | Path, nodes: set[str]) -> None:
-        self.directory = Path(directory)
-        self.nodes = set(nodes)
-        self.paths: list[str] = []
-        self._plan: Plan | None = None
+    def __init__(self, dump: Dump) -> None:
+        self.dump = dump
+        self._needs: set[PortRef] = set()
 
     def on_start(self, plan: Plan) -> None:
-        self._plan = plan
-        self.paths = []
+        self._needs = self.dump.start(plan, plan.graph)
+
+    def needs(self) -> Iterable[PortRef]:
+        return self._needs
 
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
-        if node.id in self.nodes:
-            graph = self._plan.graph if self._plan is not None else None
-            self.paths.append(str(dump_node(self.directory, node, values, key=report.key, graph=graph)))
+        self.dump.node_done(node, values, key=report.key)
+
+    def on_end(self, result: RunResult) -> None:
+        result.dumped = list(self.dump.close())
 
 
 class MemoryObserver(RunObserver):

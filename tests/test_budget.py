@@ -59,10 +59,16 @@ def test_a_dropped_executor_frees_its_cache_although_the_memo_still_uses_its_bud
     assert MEMO.budget is budget and out() is None  # the budget holds its stores weakly
 
 
-def test_a_zero_budget_keeps_nothing_in_memory_between_runs():
+def test_a_zero_budget_disables_the_output_cache_but_leaves_the_memo_alone():
+    # Cold-run timings and rendergraph.testing.run_node use memory_cache_bytes=0 to re-run
+    # every node; they must not discard every loaded scene on the way.
+    before = MEMO.budget
     ex = Executor(memory_cache_bytes=0)
-    ex.run(Graph.from_json({"version": 1, "nodes": [{"id": "m", "pass": "toy_memo"}], "outputs": ["m.out"]}))
-    assert len(ex.memory) == 0 and MEMO.bytes == 0
+    g = Graph.from_json({"version": 1, "nodes": [{"id": "m", "pass": "toy_memo", "params": {"value": 3.5}}],
+                         "outputs": ["m.out"]})
+    ex.run(g)
+    assert len(ex.memory) == 0 and MEMO.budget is before
+    assert ex.run(g).report()["memo"]["toy_table"]["hits"] == 1
 
 
 @register_pass("toy_memo")

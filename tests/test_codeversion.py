@@ -39,6 +39,49 @@ def test_version_is_stable_and_distinct():
     assert len(phong.code_version()) == 16
 
 
+def test_a_pass_defined_outside_any_file_gets_a_class_body_version(tmp_path):
+    """``__main__`` of a REPL or notebook, or exec'd code, is in sys.modules with no spec."""
+    import types
+
+    from rendergraph import Executor, Graph
+
+    for name, source_file in (("no_file_module", None), ("script_module", tmp_path / "script.py")):
+        module = types.ModuleType(name)
+        if source_file is not None:
+            source_file.write_text("# a script run as __main__\n")
+            module.__file__ = str(source_file)
+        sys.modules[name] = module
+        try:
+            code = textwrap.dedent("""
+                import numpy as np
+                from rendergraph import BufferSpec, Output, Pass
+
+                class Loose(Pass):
+                    out = Output(BufferSpec("float32", 1, "scalar"))
+
+                    def run(self):
+                        return {"out": np.zeros((1, 1, 1), np.float32)}
+            """)
+            exec(compile(code, "<cell>", "exec"), module.__dict__)
+            cls = module.Loose
+            assert cls.__module__ == name
+            version = cls.code_version()
+            assert len(version) == 16
+            if source_file is not None:  # a script's version follows its file
+                assert version == codeversion.module_version(name)
+            from rendergraph.registry import register_pass, unregister_pass
+
+            register_pass("loose_pass")(cls)
+            g = Graph()
+            g.add("n", "loose_pass")
+            g.request("n.out")
+            assert Executor().run(g)["n.out"].shape == (1, 1, 1)
+        finally:
+            unregister_pass("loose_pass")
+            del sys.modules[name]
+            codeversion.clear()
+
+
 def test_source_modules_is_refused():
     import dataclasses
 
@@ -92,31 +135,3 @@ def test_editing_a_helper_changes_only_its_users_keys(tmp_path):
     after = _keys(tmp_path, graph)
     changed = {n for n in before if before[n] != after[n]}
     assert changed == {"lit", "tm"}, changed
-
-
-def test_a_pass_defined_in_a_script_gets_a_version(tmp_path):
-    """Rule: a pass defined in ``python script.py`` (module ``__main__``, which has no import
-    spec) is versioned by the script's own source, so benchmarks and one-off scripts can run."""
-    script = tmp_path / "script.py"
-    script.write_text(textwrap.dedent("""
-        from dataclasses import dataclass
-        from rendergraph import Output, Pass, register_pass
-        from rendergraph.buffers import AO
-
-        @register_pass("script_pass")
-        class ScriptPass(Pass):
-            ao = Output(AO)
-
-            @dataclass(frozen=True)
-            class Params:
-                pass
-
-            def run(self):
-                return {}
-
-        print(ScriptPass.code_version())
-    """))
-    first = subprocess.run([sys.executable, str(script)], check=True, capture_output=True, text=True).stdout.strip()
-    script.write_text(script.read_text() + "\n# an edit\n")
-    second = subprocess.run([sys.executable, str(script)], check=True, capture_output=True, text=True).stdout.strip()
-    assert len(first) == 16 and len(second) == 16 and first != second
