@@ -18,10 +18,11 @@ knows nothing of what it stores.
 
 The bound is a :class:`~rendergraph.budget.MemoryBudget`.  On its own the memo has a private
 one (:data:`DEFAULT_MAX_BYTES`); an :class:`~rendergraph.executor.Executor` that runs puts the
-memo on *its* budget (``MEMO.set_budget(executor.budget)``; not one with a zero budget, which
-only disables its output cache), which the executor's output cache draws on too, so outputs and derived data together stay under ``memory_cache_bytes`` and the
+memo on *its* budget (``MEMO.set_budget(executor.budget)``), which the executor's output cache
+draws on too, so outputs and derived data together stay under ``memory_cache_bytes`` and the
 least recently used entry of either goes first.  The memo stays on that budget until another
-executor runs or :meth:`ProcessMemo.set_budget` is called.
+executor runs or :meth:`ProcessMemo.set_budget` is called.  An executor with a zero budget
+(which only disables its output cache) leaves the memo where it is.
 """
 
 from __future__ import annotations
