@@ -2,6 +2,8 @@
 
 * docs/writing-a-pass.md and docs/testing.md: every ```python block, in order, in one
   namespace; then every ``test_*`` function those blocks define is called.
+* docs/graph-format.md: every ```python block, in order, in a temporary directory (the
+  Python API section builds and runs a graph, then a custom run observer on it).
 * docs/testing.md also shows a user's project: a ```python block whose first line is a
   comment naming a file (``# tests/test_x.py``) is written there, and its ```sh blocks are
   run line by line in that project (``rendergraph ...`` through the CLI, ``pytest ...``
@@ -98,3 +100,14 @@ def test_testing_walkthrough_runs_in_a_users_project(pytester, monkeypatch):
     reference = pytester.path / "tests" / "golden" / "deferred_ao.ao.exr"
     assert reference.exists() and reference.stat().st_size < 4096
     assert (pytester.path / "tests" / "data" / "deferred" / "gb.exr").exists()
+
+
+def test_graph_format_examples_run(tmp_path, monkeypatch):
+    codes = [code for lang, code in blocks("graph-format.md") if lang == "python"]
+    assert len(codes) >= 2 and any("RunObserver" in code for code in codes)
+    monkeypatch.chdir(tmp_path)  # the first block saves my_graph.json
+    namespace: dict = {"__name__": "docs_graph_format"}
+    for code in codes:
+        exec(compile(code, "docs/graph-format.md", "exec"), namespace)  # noqa: S102 - our own docs
+    assert (tmp_path / "my_graph.json").is_file()
+    assert set(namespace["timings"].seconds) == {"scene", "gb", "lit", "tm"}
