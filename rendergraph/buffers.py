@@ -194,11 +194,22 @@ class ResourceSpec:
     A resource class may implement ``to_payload() -> (dict[str, ndarray], dict)`` and a
     classmethod ``from_payload(arrays, meta)``; then it can be cached on disk and dumped to
     EXR.  Without them it lives only in memory.
+
+    **Parted resources.**  A resource made of independent parts (the scene: geometry,
+    materials, lights, camera) names them in ``parts``, and in ``qualified`` the families of
+    parts that take a qualifier after a colon (``"light_pose:sun"``: one light's pose).  A
+    consumer's input then declares the parts it reads (``Input(SCENE, reads=("geometry",))``)
+    and its cache key covers only those.  Values of a parted resource implement
+    ``part_key(part) -> str`` (the content key of one part, cheap after the first call) and
+    ``part_view(parts, reader) -> view`` (the value as seen by a pass that declared
+    ``parts``: reading any other part raises).
     """
 
     name: str
     python_type: type | str = field(compare=False)
     doc: str = field(default="", compare=False)
+    parts: tuple[str, ...] = field(default=(), compare=False)
+    qualified: tuple[str, ...] = field(default=(), compare=False)
 
     kind: ClassVar[str] = "resource"
     is_concrete: ClassVar[bool] = True
@@ -220,6 +231,21 @@ class ResourceSpec:
 
     def satisfies(self, required: TypeSpec) -> bool:
         return isinstance(required, ResourceSpec) and required.name == self.name
+
+    def check_part(self, part: str) -> str | None:
+        """Why ``part`` is not a part of this resource, or ``None`` if it is one (a plain
+        part, or ``family:qualifier`` for a family in :attr:`qualified`)."""
+        if not self.parts:
+            return f"resource {self.name} has no parts"
+        if not isinstance(part, str):
+            return f"a part name is a string, got {part!r}"
+        family, colon, qualifier = part.partition(":")
+        if colon and family in self.qualified:
+            return None if qualifier else f"part {part!r} lacks its qualifier after the colon"
+        if not colon and part in self.parts:
+            return None
+        known = ", ".join([*self.parts, *(f"{q}:NAME" for q in self.qualified)])
+        return f"resource {self.name} has no part {part!r}; its parts are {known}"
 
     def describe(self) -> str:
         return f"resource {self.name}"
@@ -272,7 +298,14 @@ COVERAGE = BufferSpec("float32", 1, "any", "any")
 
 # Resources shared by the built-in passes. Their classes are named, not imported: the
 # framework knows the names, the scene and render packages define the types.
-SCENE = ResourceSpec("scene", "rendergraph.scene.model:Scene", doc="camera, lights, materials and meshes")
+#: The scene's parts (see :mod:`rendergraph.scene.parts`): ``geometry`` (meshes, transforms
+#: and what is derived from them), ``materials`` (materials, textures and which object has
+#: which), ``lights`` (every field of every light), ``light_poses`` (every light's kind,
+#: position, direction, cone and ``casts_shadows``, not its colour), ``camera`` (pose,
+#: projection, resolution); ``light:NAME`` and ``light_pose:NAME`` are one light's.
+SCENE = ResourceSpec("scene", "rendergraph.scene.model:Scene", doc="camera, lights, materials and meshes",
+                     parts=("geometry", "materials", "lights", "light_poses", "camera"),
+                     qualified=("light", "light_pose"))
 SHADOW_MAP = ResourceSpec("shadow_map", "rendergraph.render.shadow_map:ShadowMap",
                           doc="light-space linear depth (R, R) and the light's view and projection")
 CRYPTOMATTE = ResourceSpec("cryptomatte", "rendergraph.render.cryptomatte:Cryptomatte",

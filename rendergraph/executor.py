@@ -46,7 +46,9 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+import dataclasses
+import hashlib
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -57,8 +59,10 @@ from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
 from .dump import make_dump
-from .errors import PassExecutionError, RenderGraphError
+from .buffers import ResourceSpec
+from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
+from .passdef import Pass
 from .memo import MEMO
 from .observers import (
     DumpObserver,
@@ -79,6 +83,9 @@ class _Keys:
     node: dict[str, str]  # node id -> node key
     out: dict[PortRef, str]  # output -> output key
     token_seconds: dict[str, float]  # node id -> time spent keying its files
+    reads: dict[str, dict[str, frozenset[str]]] = field(default_factory=dict)  # node -> port -> parts read
+    covered: dict[str, list[str]] = field(default_factory=dict)  # node -> parts its key covers
+    pruned: dict[str, str] = field(default_factory=dict)  # node -> why the data prunes it
 
 
 @dataclass
@@ -171,6 +178,9 @@ class Executor:
                 o.on_start(plan)
             wanted = {ref for o in watchers for ref in o.needs()}
             keys = self._plan_keys(plan, instances)
+            plan = self._prune_by_data(plan, keys, instances)
+            for o in watchers:
+                o.on_plan(plan)
             lookup = self._look_up(plan, keys, wanted, set(force))
             values = self._run_nodes(plan, instances, keys, lookup, _hooks(watchers, "on_node_start"),
                                      _hooks(ending, "on_node_end"))
@@ -213,23 +223,163 @@ class Executor:
 
     def _plan_keys(self, plan: Plan, instances: dict[str, Any]) -> _Keys:
         """Forward over the schedule: each node's key from its pass, code version, canonical
-        parameters, its inputs' keys and (for sources) a file-content token."""
-        out_keys: dict[PortRef, str] = {}
-        node_keys: dict[str, str] = {}
-        token_seconds: dict[str, float] = {}
+        parameters, its inputs' keys and (for sources) a file-content token.
+
+        An input of a parted resource (the scene) whose pass declares the parts it reads is
+        keyed by those parts alone: by the keys the value itself gives them when its producer
+        is a source that already holds it (:meth:`Pass.early_output`), else -- conservatively
+        -- by the producer's output key for every part.  Along the way each node may be
+        pruned by the data (:meth:`Pass.prune_reason`, or an input it needs pruned); a pruned
+        producer's consumers are keyed as if that input were not connected.
+        """
+        keys = _Keys({}, {}, {})
+        early: dict[PortRef, Any] = {}  # outputs of parted resources that sources already hold
+        origin: dict[str, str] = {}  # pruned node -> "'node': reason" of the prune that started it
         for n in plan.order:
             inst = instances[n.id]
+            reads = self._reads(n, inst)
+            reason = self._prune_reason(n, inst, reads, early, keys.pruned, origin)
+            if reason is not None:
+                keys.pruned[n.id] = reason
+                continue
             t_token = time.perf_counter()
             token = self._token(n, inst)
             # A source reads its files to key them (and keeps what it read for run()): that
             # time is the node's, so the report counts it.
-            token_seconds[n.id] = time.perf_counter() - t_token
-            in_keys = {port: out_keys[ref] for port, ref in sorted(n.inputs.items())}
+            keys.token_seconds[n.id] = time.perf_counter() - t_token
+            in_keys: dict[str, str] = {}
+            covered: set[str] = set()
+            for port, ref in sorted(n.inputs.items()):
+                if ref.node in keys.pruned:
+                    continue  # as if unconnected: run() receives None
+                spec = n.pass_cls.inputs[port].spec
+                parted = isinstance(spec, ResourceSpec) and bool(spec.parts)
+                parts = reads.get(port)
+                if parts is None:
+                    in_keys[port] = keys.out[ref]
+                    if parted:
+                        covered.update(spec.parts)
+                    continue
+                value = early.get(ref)
+                per_part = [[p, value.part_key(p) if value is not None else keys.out[ref]] for p in sorted(parts)]
+                in_keys[port] = hashlib.sha256(json.dumps(per_part).encode()).hexdigest()
+                covered |= parts
             k = node_key(n.pass_cls.name, n.pass_cls.code_version(), n.canonical_params, in_keys, token)
-            node_keys[n.id] = k
-            for port in n.output_specs:
-                out_keys[PortRef(n.id, port)] = output_key(k, port)
-        return _Keys(node_keys, out_keys, token_seconds)
+            keys.node[n.id] = k
+            keys.reads[n.id] = reads
+            if covered:
+                keys.covered[n.id] = sorted(covered)
+            for port, spec in n.output_specs.items():
+                ref = PortRef(n.id, port)
+                keys.out[ref] = output_key(k, port)
+                if n.pass_cls.is_source and isinstance(spec, ResourceSpec) and spec.parts:
+                    value = inst.early_output(port)
+                    if value is not None and hasattr(value, "part_key"):
+                        early[ref] = value
+        return keys
+
+    @staticmethod
+    def _reads(n: PlannedNode, inst: Any) -> dict[str, frozenset[str]]:
+        """``{port: parts}`` of the node's inputs that declare the parts they read (checked)."""
+        out: dict[str, frozenset[str]] = {}
+        for port, inp in n.pass_cls.inputs.items():
+            spec = inp.spec
+            if port not in n.inputs or not (isinstance(spec, ResourceSpec) and spec.parts):
+                continue
+            parts = inst.parts_read(port)
+            if parts is None:
+                continue
+            for part in parts:
+                why = spec.check_part(part)
+                if why:
+                    raise PassDefinitionError(f"parts_read('{port}') returned {sorted(parts)}: {why}", node=n.id,
+                                              port=port, pass_name=n.pass_cls.name,
+                                              hint="return names of the resource's parts (or None for all of it)")
+            out[port] = frozenset(parts)
+        return out
+
+    @staticmethod
+    def _prune_reason(n: PlannedNode, inst: Any, reads: dict[str, frozenset[str]], early: dict[PortRef, Any],
+                      pruned: dict[str, str], origin: dict[str, str]) -> str | None:
+        """Why the data prunes ``n``: an input it needs comes from a pruned node (a required
+        one, or every one it has), or its own :meth:`Pass.prune_reason` says so."""
+        gone = [port for port, ref in n.inputs.items() if ref.node in pruned]
+        if gone:
+            required = [p for p in gone if not n.pass_cls.inputs[p].optional]
+            if required or len(gone) == len(n.inputs):
+                port = (required or gone)[0]
+                src = n.inputs[port].node
+                origin[n.id] = origin[src]
+                what = "its input" if required else "every input it has, such as"
+                return f"{what} '{port}' comes from '{src}', which was pruned ({origin[src]})"
+        if type(inst).prune_reason is Pass.prune_reason:
+            return None
+        known = {}
+        for port, ref in n.inputs.items():
+            if ref in early and ref.node not in pruned:
+                value = early[ref]
+                known[port] = value if port not in reads else \
+                    value.part_view(reads[port], f"pass '{n.pass_cls.name}' (node '{n.id}')")
+        if not known:
+            return None
+        try:
+            reason = inst.prune_reason(known)
+        except RenderGraphError as exc:
+            if exc.node is None:
+                raise exc.with_context(node=n.id, pass_name=n.pass_cls.name) from exc
+            raise
+        if reason:
+            origin[n.id] = f"'{n.id}': {reason}"
+            return str(reason)
+        return None
+
+    @staticmethod
+    def _prune_by_data(plan: Plan, keys: _Keys, instances: dict[str, Any]) -> Plan:
+        """The plan less the nodes the data pruned, and less what only they needed; each
+        remaining node's inputs, demanded outputs and the buffers' last uses recomputed.
+
+        Raises:
+            GraphError: a requested output belongs to a pruned node.
+        """
+        pruned = dict(keys.pruned)
+        if not pruned:
+            return plan
+        for ref in plan.requested:
+            if ref.node in pruned:
+                raise GraphError(f"requested output '{ref}' cannot be computed for this scene: node '{ref.node}' "
+                                 f"is pruned ({pruned[ref.node]})", file=plan.graph.source, node=ref.node,
+                                 port=ref.port, hint="request another output, or change the scene (e.g. give the "
+                                                     "light \"casts_shadows\": true)")
+        kept = {n.id: n for n in plan.order if n.id not in pruned}
+        needed: set[str] = set()
+        stack = [ref.node for ref in plan.requested]
+        while stack:
+            nid = stack.pop()
+            if nid in needed:
+                continue
+            needed.add(nid)
+            stack.extend(ref.node for ref in kept[nid].inputs.values() if ref.node in kept)
+        for nid in kept:
+            if nid not in needed:
+                pruned[nid] = "not needed: it fed only nodes that were pruned"
+        demanded: dict[str, set[str]] = {nid: set() for nid in needed}
+        for ref in plan.requested:
+            demanded[ref.node].add(ref.port)
+        order: list[PlannedNode] = []
+        last_use: dict[PortRef, str] = {}
+        for n in plan.order:
+            if n.id not in needed:
+                continue
+            inputs = {port: ref for port, ref in n.inputs.items() if ref.node in needed}
+            instances[n.id].pruned_inputs = frozenset(n.inputs) - frozenset(inputs)
+            for ref in inputs.values():
+                demanded[ref.node].add(ref.port)
+                last_use[ref] = n.id
+            order.append(dataclasses.replace(n, inputs=inputs))
+        for n in order:
+            n.demanded = frozenset(demanded[n.id])
+            instances[n.id].demanded = n.demanded
+        return dataclasses.replace(plan, order=order, pruned={**plan.pruned, **pruned}, last_use=last_use)
 
     def _look_up(self, plan: Plan, keys: _Keys, wanted: set[PortRef], force: set[str]) -> _Lookup:
         """Backward over the schedule: which outputs are needed (the requested ones and
@@ -266,12 +416,12 @@ class Executor:
         requested = set(plan.requested)
         for n in plan.order:
             report = NodeReport(n.id, n.pass_cls.name, "skipped", key=keys.node[n.id],
-                                seconds=keys.token_seconds[n.id])
+                                seconds=keys.token_seconds[n.id], scene_parts=keys.covered.get(n.id))
             for hook in node_started:
                 hook(n)
             produced: list[tuple[PortRef, Any]] = []
             if n.id in lookup.must_run:
-                result, seconds = self._run_node(n, instances[n.id], values)
+                result, seconds = self._run_node(n, instances[n.id], values, keys.reads.get(n.id))
                 report.seconds += seconds
                 report.status = "ran"
                 produced = [(PortRef(n.id, port), v) for port, v in result.items()]
@@ -309,7 +459,9 @@ class Executor:
         any pass (sources do read their files, to key them)."""
         plan, instances = self._prepare(graph, outputs, overrides, scene)
         self._share_budget()
-        return self._plan_keys(plan, instances).node
+        keys = self._plan_keys(plan, instances)
+        plan = self._prune_by_data(plan, keys, instances)
+        return {n.id: keys.node[n.id] for n in plan.order}
 
     # -- pieces ------------------------------------------------------------------------------
 
@@ -356,10 +508,15 @@ class Executor:
             self.disk.put(key, value, spec)
 
     @staticmethod
-    def _run_node(n: PlannedNode, inst: Any, values: dict[PortRef, Any]) -> tuple[dict[str, Any], float]:
-        """Run one node on its inputs from ``values``; check what it returns against its
-        declaration.  Returns ``(outputs, seconds)``."""
+    def _run_node(n: PlannedNode, inst: Any, values: dict[PortRef, Any],
+                  reads: dict[str, frozenset[str]] | None = None) -> tuple[dict[str, Any], float]:
+        """Run one node on its inputs from ``values`` (a parted resource as the view its
+        declared parts allow: ``reads``); check what it returns against its declaration.
+        Returns ``(outputs, seconds)``."""
         inputs = {port: values[ref] for port, ref in n.inputs.items()}
+        for port, parts in (reads or {}).items():
+            if port in inputs and hasattr(inputs[port], "part_view"):
+                inputs[port] = inputs[port].part_view(parts, f"pass '{n.pass_cls.name}' (node '{n.id}')")
         for port in n.pass_cls.inputs:
             inputs.setdefault(port, None)
         t = time.perf_counter()

@@ -8,6 +8,9 @@ Events, in order, for one run::
 
     on_start(plan)                        after compiling, before any key or look-up
     needs()                               outputs the observer wants in ``values`` (default none)
+    on_plan(plan)                         after the keys: the plan as it will run, less the
+                                          nodes the scene's data pruned (a shadow map of a
+                                          light that casts no shadows; reasons in plan.pruned)
     on_node_start(node)                   for each scheduled node, in run order ...
     on_node_end(node, report, values)     ... whether it ran, was cached or was skipped
     on_end(result)                        the finished RunResult
@@ -59,6 +62,11 @@ class RunObserver:
         nothing downstream reads them."""
         return ()
 
+    def on_plan(self, plan: Plan) -> None:
+        """The keys are planned: ``plan`` is what will run (the compiled plan when the data
+        pruned nothing; otherwise a copy without the pruned nodes, whose reasons are in
+        ``plan.pruned``)."""
+
     def on_node_start(self, node: PlannedNode) -> None:
         """``node`` is next: it will run now, or be served from the cache, or be skipped."""
 
@@ -86,6 +94,9 @@ class ReportObserver(RunObserver):
         self._plan = plan
         self.nodes = []
         self._before = self.memo.stats()
+
+    def on_plan(self, plan: Plan) -> None:
+        self._plan = plan
 
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
         report.outputs = {port: _describe_value(v) for port, v in values.items()}
@@ -178,6 +189,9 @@ class ProgressObserver(RunObserver):
     def on_start(self, plan: Plan) -> None:
         self._i, self._n = 0, len(plan.order)
 
+    def on_plan(self, plan: Plan) -> None:
+        self._n = len(plan.order)
+
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
         self._i += 1
         self.callback(self._i, self._n, node.id, node.pass_cls.name, report.status, report.seconds)
@@ -193,6 +207,9 @@ class TerminalProgress(RunObserver):
 
     def on_start(self, plan: Plan) -> None:
         self._i, self._n = 0, len(plan.order)
+
+    def on_plan(self, plan: Plan) -> None:
+        self._n = len(plan.order)
 
     def on_node_start(self, node: PlannedNode) -> None:
         self._i += 1

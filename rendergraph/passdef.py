@@ -46,13 +46,21 @@ class Input:
         default: for optional inputs, what the pass assumes when unconnected (documentation
             shown by ``rendergraph passes``, e.g. ``"1 (unoccluded)"``).
         doc: one line for ``rendergraph passes``.
+        reads: for a parted resource (the scene), the parts the pass reads, e.g.
+            ``("geometry", "camera")``: the node's cache key covers only those, and ``run``
+            receives a view of the value on which reading any other part raises.  ``None``
+            (the default) reads all of it.  Part names are checked when the class is defined;
+            :meth:`Pass.parts_read` may narrow them by parameter.
     """
 
-    def __init__(self, spec: TypeSpec, *, optional: bool = False, default: str = "", doc: str = "") -> None:
+    def __init__(self, spec: TypeSpec, *, optional: bool = False, default: str = "", doc: str = "",
+                 reads: Sequence[str] | None = None) -> None:
         self.spec = spec
         self.optional = optional
         self.default = default
         self.doc = doc
+        self.reads: tuple[str, ...] | None = None if reads is None else (
+            (reads,) if isinstance(reads, str) else tuple(reads))
         self.name = ""
 
     def __set_name__(self, owner: type, name: str) -> None:
@@ -243,6 +251,8 @@ class Pass:
             these (it may return more; extras are dropped).
         node_id: this node's id in the graph.
         context: the :class:`~rendergraph.executor.RunContext` (graph file, scene override).
+        pruned_inputs: the connected inputs whose producers the scene's data pruned
+            (:meth:`prune_reason`); ``run`` receives ``None`` for them.
     """
 
     name: ClassVar[str] = ""  # set by register_pass
@@ -266,6 +276,7 @@ class Pass:
         self.node_id = node_id or self.name
         self.demanded = frozenset(self.outputs) if demanded is None else demanded
         self.context = context
+        self.pruned_inputs: frozenset[str] = frozenset()
 
     # -- hooks -------------------------------------------------------------------------------
 
@@ -274,6 +285,40 @@ class Pass:
 
     def cache_token(self) -> str | None:
         """Extra cache-key material: source passes return a hash of the content they read."""
+        return None
+
+    def parts_read(self, port: str) -> frozenset[str] | None:
+        """The parts of input ``port`` (a parted resource, such as the scene) this node reads,
+        or ``None`` for all of it.
+
+        By default the declaration (``Input(SCENE, reads=(...))``).  Override it when the
+        parts depend on the parameters -- ``shadow_map`` reads one light's pose, and the
+        camera only when its map is fitted to the view.  The node's key covers exactly these
+        parts, and :meth:`run` (and :meth:`prune_reason`) see a view of the value that lets
+        nothing else be read, so a declaration cannot silently go stale.
+        """
+        reads = self.inputs[port].reads
+        return None if reads is None else frozenset(reads)
+
+    def early_output(self, port: str) -> Any | None:
+        """Sources: the value of output ``port`` when :meth:`cache_token` already produced it
+        (the scene pass loads the scene to key it), else ``None``.
+
+        The executor keys the consumers of a parted resource by the parts they read of this
+        value, and hands it to their :meth:`prune_reason` before anything runs.
+        """
+        return None
+
+    def prune_reason(self, known: Mapping[str, Any]) -> str | None:
+        """Why this node should not run for this data, or ``None`` (the default) to run it.
+
+        Consulted after its inputs are keyed, before anything runs; ``known`` holds the
+        inputs a source has already produced (see :meth:`early_output`), as :meth:`run` would
+        receive them -- typically the scene view.  A pruned node's consumers lose that input:
+        one that required it is pruned too, an optional one receives ``None``.  Example:
+        ``shadow_map`` for a light that casts no shadows.  What the hook reads must be part
+        of the node's key, which the guarded view enforces.
+        """
         return None
 
     @classmethod
@@ -339,6 +384,15 @@ def _finalize_pass_class(cls: type[Pass]) -> None:
             _fail(cls, f"port '{name}' needs a BufferSpec or ResourceSpec, got {port.spec!r}")
         if name.startswith("_") or not name.isidentifier():
             _fail(cls, f"port name {name!r} must be a public identifier")
+    for name, port in inputs.items():
+        if port.reads is None:
+            continue
+        if not (isinstance(port.spec, ResourceSpec) and port.spec.parts):
+            _fail(cls, f"input '{name}' declares reads={port.reads!r}, but {port.spec.describe()} has no parts")
+        for part in port.reads:
+            why = port.spec.check_part(part)
+            if why:
+                _fail(cls, f"input '{name}' declares reads={port.reads!r}: {why}")
     for name, port in outputs.items():
         if not port.spec.is_concrete:
             _fail(cls, f"output '{name}' has an open spec {port.spec.describe()}; outputs must be concrete")

@@ -20,12 +20,14 @@ class NodeReport:
 
     node: str
     pass_name: str
-    status: str  # "ran" | "cached" | "skipped" | "pruned"
+    status: str  # "ran" | "cached" | "skipped" | "pruned" (``reason`` says why)
     seconds: float = 0.0
     peak_bytes: int = 0
     outputs: dict[str, dict[str, Any]] = field(default_factory=dict)
     key: str = ""
     reason: str = ""
+    #: The scene parts (of its parted inputs) the node's key covers; ``None`` when it reads no scene.
+    scene_parts: list[str] | None = None
 
     def to_json(self) -> dict[str, Any]:
         d: dict[str, Any] = {"node": self.node, "pass": self.pass_name, "status": self.status,
@@ -33,6 +35,8 @@ class NodeReport:
                              "outputs": self.outputs}
         if self.key:
             d["key"] = self.key
+        if self.scene_parts is not None:
+            d["scene_parts"] = list(self.scene_parts)
         if self.reason:
             d["reason"] = self.reason
         return d

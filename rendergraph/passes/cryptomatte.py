@@ -32,7 +32,7 @@ class CryptomattePass(Pass):
     header (``docs/cache-and-dumps.md``).  Cost: one sort of every pixel's samples.
     """
 
-    scene = Input(SCENE, doc="the object and material names")
+    scene = Input(SCENE, reads=("geometry", "materials"), doc="the object and material names")
     object_id = Input(OBJECT_ID, doc="index into the scene's objects; -1 where empty")
     material_id = Input(OBJECT_ID, optional=True, doc="index into the scene's materials; -1 where empty")
     object = Output(CRYPTOMATTE, doc="CryptoObject: object names, ranked (id, coverage) pairs")

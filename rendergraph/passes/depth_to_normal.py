@@ -23,7 +23,7 @@ class DepthToNormalPass(Pass):
     Cost: a few whole-buffer numpy passes (shifted copies), linear in pixels.
     """
 
-    scene = Input(SCENE, doc="its camera's projection unprojects the pixels")
+    scene = Input(SCENE, reads=("camera",), doc="its camera's projection unprojects the pixels")
     depth = Input(DEPTH, doc="linear view depth; +inf where empty")
     normal = Output(NORMAL_VIEW, doc="view-space unit normal facing the eye; 0 where empty")
 

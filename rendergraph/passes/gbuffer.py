@@ -39,7 +39,7 @@ class GBufferPass(Pass):
     the graph consumes are computed.
     """
 
-    scene = Input(SCENE)
+    scene = Input(SCENE, reads=("geometry", "materials", "camera"))
     position = Output(POSITION_VIEW, doc="view-space position; 0 where empty")
     normal = Output(NORMAL_VIEW, doc="view-space unit normal; 0 where empty")
     depth = Output(DEPTH, doc="linear view depth (-z_view); +inf where empty")

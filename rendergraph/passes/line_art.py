@@ -25,7 +25,7 @@ class LineArtPass(Pass):
     rasterization when no ``depth`` is connected.
     """
 
-    scene = Input(SCENE, doc="geometry and camera")
+    scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry and camera")
     depth = Input(DEPTH, optional=True, default="rendered here (front faces)",
                   doc="surface depth from a G-buffer of the same scene")
     color = Output(COLOR, doc="lines over the background colour")

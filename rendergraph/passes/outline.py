@@ -28,7 +28,7 @@ class OutlinePass(Pass):
     vertex, one rasterization of the hull (back faces only) and one depth interpolation.
     """
 
-    scene = Input(SCENE, doc="geometry and camera")
+    scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry and camera")
     surface_depth = Input(DEPTH, optional=True, default="no surfaces: the whole hull shows",
                           doc="surface depth (G-buffer); hull pixels show where nearer than it")
     background = Input(COLOR, optional=True, default="background_color",

@@ -35,7 +35,7 @@ class PhongPass(Pass):
     pixels x lights.
     """
 
-    scene = Input(SCENE, doc="lights and camera")
+    scene = Input(SCENE, reads=("lights", "camera"), doc="lights and camera")
     position = Input(POSITION_VIEW)
     normal = Input(NORMAL_VIEW)
     albedo = Input(ALBEDO)

@@ -27,7 +27,7 @@ class RaytracedAOPass(Pass):
     Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).
     """
 
-    scene = Input(SCENE, doc="geometry to cast rays against, and the camera")
+    scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry to cast rays against, and the camera")
     position = Input(POSITION_VIEW, doc="view-space positions")
     normal = Input(NORMAL_VIEW, doc="view-space unit normals")
     depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")

@@ -5,13 +5,16 @@ The math lives in :mod:`rendergraph.render.raytraced_shadow`; this module only d
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any, TYPE_CHECKING
 
 from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, SCENE, VISIBILITY
+from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.raytrace import ENGINES
 from ..render.raytraced_shadow import raytraced_visibility
+from ..scene.parts import shadow_channel, shadow_light_parts
 
 if TYPE_CHECKING:
     from ..scene.model import Scene
@@ -27,7 +30,8 @@ class RaytracedShadowPass(Pass):
     once per scene geometry, rays split across threads).
     """
 
-    scene = Input(SCENE, doc="camera, lights and the occluding geometry")
+    scene = Input(SCENE, reads=("geometry", "light_poses", "camera"),
+                  doc="camera, the light's pose and the occluding geometry")
     position = Input(POSITION_VIEW)
     normal = Input(NORMAL_VIEW)
     mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
@@ -36,13 +40,30 @@ class RaytracedShadowPass(Pass):
 
     @dataclass(frozen=True)
     class Params:
-        light: int = param(0, range=(0, 255), doc="index among the scene's shadow-casting lights (phong's channel)")
+        light: int | str = param(0, range=(0, 255),
+                                 doc="the light's name, or its index among the shadow-casting lights (phong's "
+                                     "channel); a light that casts no shadows prunes this node")
         offset: float = param(1e-4, range=(0.0, 0.1),
                               doc="ray origin offset along the normal, as a fraction of the scene's bounding radius")
         engine: str = param("numba", choices=ENGINES,
                             doc="ray caster: numba (float64 BVH) or embree (float32, needs embreex)")
 
+    def parts_read(self, port: str) -> frozenset[str]:
+        return frozenset({"geometry", "camera", *shadow_light_parts(self.params.light)})
+
+    def prune_reason(self, known: Mapping[str, Any]) -> str | None:
+        scene = known.get("scene")
+        if scene is None:
+            return None
+        channel, why = shadow_channel(scene, self.params.light)
+        return why if channel is None else None
+
     def run(self, scene: Scene, position, normal, mask) -> dict[str, Any]:
         p = self.params
-        return {"visibility": raytraced_visibility(scene, position, normal, p.light, mask=mask, offset=p.offset,
+        channel, why = shadow_channel(scene, p.light)
+        if channel is None:
+            raise ParameterError(f"no light to trace: {why}", param="light",
+                                 hint="set \"casts_shadows\": true on the light (fed by a scene node, this node "
+                                      "is pruned instead)")
+        return {"visibility": raytraced_visibility(scene, position, normal, channel, mask=mask, offset=p.offset,
                                                    engine=p.engine)}

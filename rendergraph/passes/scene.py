@@ -13,6 +13,7 @@ from ..passdef import Output, Pass, param
 from ..registry import register_pass
 from ..scene import Scene, load_scene
 from ..scene.builtin import BUILTIN_PREFIX
+from ..scene.framing import orbit_camera
 
 
 def _signature(scene: Scene) -> tuple | None:
@@ -62,7 +63,9 @@ class ScenePass(Pass):
 
     With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it). Its
     cache key is the hash of the scene description and of every file it read, so editing a
-    mesh re-renders and nothing else does.
+    mesh re-renders and nothing else does.  Its consumers are keyed only by the scene *parts*
+    they read (geometry, materials, lights, camera: ``docs/cache-and-dumps.md``), so moving
+    the camera (``orbit_deg``, ``elevation_deg``: a turntable) re-runs only what reads it.
     """
 
     scene = Output(SCENE, doc="the loaded scene")
@@ -76,6 +79,12 @@ class ScenePass(Pass):
         supersample: int = param(1, choices=(1, 2, 4, 8, 16),
                                  doc="render every camera-space raster pass at this many samples per pixel "
                                      "along each axis; resolve with a `resolve` node of the same factor")
+        orbit_deg: float = param(0.0, range=(-360.0, 360.0),
+                                 doc="turn the camera this many degrees round the vertical axis through its "
+                                     "target, from +Z towards +X (a turntable frame; 0 = keep)")
+        elevation_deg: float = param(0.0, range=(-179.0, 179.0),
+                                     doc="raise the camera this many degrees on the sphere about its target; "
+                                         "its elevation must stay within (-90, 90) (0 = keep)")
 
     def _load(self) -> Scene:
         cached = getattr(self, "_scene", None)
@@ -88,6 +97,8 @@ class ScenePass(Pass):
                              hint='set "scene" in the graph, the node\'s "path" parameter, or pass --scene FILE')
         scene = _loaded(path, load_scene)
         p = self.params
+        if p.orbit_deg or p.elevation_deg:
+            scene = scene.with_camera(orbit_camera(scene.camera, p.orbit_deg, p.elevation_deg))
         if p.width or p.height or p.supersample != 1:
             w, h = p.width or scene.camera.width, p.height or scene.camera.height
             scene = scene.with_resolution(w * p.supersample, h * p.supersample)
@@ -96,6 +107,10 @@ class ScenePass(Pass):
 
     def cache_token(self) -> str:
         return self._load().content_key()
+
+    def early_output(self, port: str) -> Scene:
+        # Loaded to key it: consumers are keyed by the parts they read of it.
+        return self._load()
 
     def run(self) -> dict[str, Any]:
         return {"scene": self._load()}

@@ -27,7 +27,7 @@ class ShadowPass(Pass):
     threads), ``pcf**2`` texel reads each.
     """
 
-    scene = Input(SCENE, doc="the camera that made the G-buffer")
+    scene = Input(SCENE, reads=("camera",), doc="the camera that made the G-buffer")
     shadow_map = Input(SHADOW_MAP, doc="the light's depth map (shadow_map pass)")
     position = Input(POSITION_VIEW)
     normal = Input(NORMAL_VIEW)

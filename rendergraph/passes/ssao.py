@@ -26,7 +26,7 @@ class SSAOPass(Pass):
     ``range_check`` and ``lookup``). Cost: one parallel pass, linear in pixels x samples (numba).
     """
 
-    scene = Input(SCENE, doc="the camera's projection")
+    scene = Input(SCENE, reads=("camera",), doc="the camera's projection")
     position = Input(POSITION_VIEW, doc="view-space positions")
     normal = Input(NORMAL_VIEW, doc="view-space unit normals")
     depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")

@@ -3,6 +3,12 @@
 Phong's ``visibility`` input is ``float32xK``: channel ``k`` is the visibility of the ``k``-th
 shadow-casting light.  ``shadow`` and ``raytraced_shadow`` make one ``float32x1`` buffer per
 light; this pass stacks ``v0 .. v{K-1}`` in order.
+
+Wire ``v0 .. v{K-1}`` in the scene's order of shadow-casting lights.  When the scene prunes
+some of their shadow chains (a light that casts no shadows), the lights that still cast keep
+their order and are renumbered from 0, so the buffers that are left move down to the first
+channels and the channels after them are 1 (lit): channel ``k`` is still the ``k``-th
+shadow-casting light.
 """
 
 from __future__ import annotations
@@ -38,6 +44,9 @@ def stack_visibility(buffers: list[np.ndarray]) -> np.ndarray:
 class StackVisibilityPass(Pass):
     """Stack ``v0 .. v{count-1}`` (one visibility per shadow-casting light, in light order) for phong.
 
+    Inputs the scene pruned (their light casts no shadows) leave the stack: the others move
+    down a channel each and the last channels are 1, so channel k stays the k-th shadow caster.
+
     ``count`` must equal the number of connected inputs: graphs are typed before they run, and
     the output's channel count is part of its type.  Cost: one copy of the buffers.
     """
@@ -62,11 +71,14 @@ class StackVisibilityPass(Pass):
     def run(self, v0, v1, v2, v3) -> dict[str, Any]:
         given = [v0, v1, v2, v3]
         k = self.params.count
-        connected = [f"v{i}" for i, v in enumerate(given) if v is not None]
+        # Inputs whose shadow chain the scene pruned count as wired (and arrive as None).
+        connected = [f"v{i}" for i, v in enumerate(given) if v is not None or f"v{i}" in self.pruned_inputs]
         expected = [f"v{i}" for i in range(k)]
         if connected != expected:
             raise ParameterError(f"count is {k}, so exactly {', '.join(expected)} must be connected; "
                                  f"connected: {', '.join(connected) or 'none'}", param="count",
                                  hint=f"set count to {len(connected)} and wire v0 .. v{len(connected) - 1}"
                                  if connected else "wire v0")
-        return {"visibility": stack_visibility(given[:k])}
+        live = [v for v in given[:k] if v is not None]  # every pruned one leaves, the rest move down
+        lit = [np.ones_like(live[0])] * (k - len(live))
+        return {"visibility": stack_visibility(live + lit)}

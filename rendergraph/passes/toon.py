@@ -38,7 +38,7 @@ class ToonPass(Pass):
     pixels x lights x bands.
     """
 
-    scene = Input(SCENE, doc="lights and camera")
+    scene = Input(SCENE, reads=("lights", "camera"), doc="lights and camera")
     position = Input(POSITION_VIEW)
     normal = Input(NORMAL_VIEW)
     albedo = Input(ALBEDO, doc="base colour; also reflects the ambient light")

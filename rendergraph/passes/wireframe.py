@@ -28,7 +28,7 @@ class WireframePass(Pass):
     numba loop over the visible pixels of the segments; no Python loop over edges.
     """
 
-    scene = Input(SCENE, doc="geometry and camera")
+    scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry and camera")
     depth = Input(DEPTH, optional=True, default="no hidden-line removal",
                   doc="surface depth (G-buffer) for hidden-line removal")
     background = Input(COLOR, optional=True, default="background_color",

@@ -7,9 +7,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rendergraph.errors import SceneError
 from rendergraph.scene.model import Camera, Light
 
-__all__ = ["frame_bounds", "default_lights", "DEFAULT_SUN_DIRECTION"]
+__all__ = ["frame_bounds", "default_lights", "orbit_camera", "DEFAULT_SUN_DIRECTION"]
 
 #: The sun of default scenes: from the upper left and slightly in front (travel direction).
 DEFAULT_SUN_DIRECTION = (0.55, -1.0, -0.15)
@@ -47,3 +48,40 @@ def default_lights() -> tuple[Light, ...]:
     """A dim white ambient light and a shadow-casting sun (:data:`DEFAULT_SUN_DIRECTION`)."""
     return (Light("ambient", intensity=0.2, name="ambient"),
             Light("directional", direction=DEFAULT_SUN_DIRECTION, casts_shadows=True, name="sun"))
+
+
+def orbit_camera(camera: Camera, azimuth_deg: float = 0.0, elevation_deg: float = 0.0) -> Camera:
+    """``camera`` moved on the sphere about its target (a turntable step).
+
+    Args:
+        camera: the camera to move; its target, distance to the target, field of view,
+            clip planes and resolution are kept.
+        azimuth_deg: degrees round the vertical (+Y) axis through the target, from +Z towards
+            +X (as :func:`frame_bounds`); ``up`` turns with the camera.
+        elevation_deg: degrees added to the camera's elevation above the target's horizontal
+            plane; the result must stay strictly between -90 and 90.
+
+    Raises:
+        SceneError: the elevation leaves (-90, 90), or the camera looks straight down or up
+            and an elevation change is asked (its azimuth is undefined).
+    """
+    if azimuth_deg == 0.0 and elevation_deg == 0.0:
+        return camera
+    d = camera.position - camera.target
+    dist = float(np.linalg.norm(d))
+    horizontal = math.hypot(float(d[0]), float(d[2]))
+    if elevation_deg != 0.0:
+        if horizontal <= 1e-12 * dist:
+            raise SceneError("the camera looks straight down (or up) at its target, so it has no elevation to "
+                             "change", param="elevation_deg", hint="move the camera off the vertical axis")
+        elevation = math.degrees(math.atan2(float(d[1]), horizontal)) + float(elevation_deg)
+        if not -90.0 < elevation < 90.0:
+            raise SceneError(f"the camera's elevation would be {elevation:g} degrees, outside (-90, 90)",
+                             param="elevation_deg", hint="use a smaller elevation_deg")
+        e = math.radians(elevation)
+        d = np.array([d[0] / horizontal * math.cos(e), math.sin(e), d[2] / horizontal * math.cos(e)]) * dist
+    a = math.radians(float(azimuth_deg))
+    c, s = math.cos(a), math.sin(a)
+    turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return Camera(camera.target + turn @ d, camera.target, turn @ camera.up, camera.fov_y_deg, camera.near,
+                  camera.far, camera.width, camera.height)

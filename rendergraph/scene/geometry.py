@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from rendergraph.render import transforms
 from rendergraph.scene.tangents import TangentFrames, compute_tangents
 
-__all__ = ["SceneGeometry", "flatten"]
+__all__ = ["SceneGeometry", "flatten", "objects_key"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,23 +93,30 @@ class SceneGeometry:
 
     @cached_property
     def _content_key(self) -> str:
-        h = hashlib.sha256(b"rendergraph.scene.geometry/1")
         objects = self.__dict__.get("_objects")
         if objects is not None:
-            for o in objects:
-                h.update(f"{o.name!r} {o.material_index}".encode())
-                for a in (o.positions, o.faces, o.normals, o.uv, o.transform):
-                    _update(h, a)
-        else:
-            for a in (self.positions, self.normals, self.uv, self.has_uv, self.faces, self.face_object,
-                      self.face_material, self.vertex_object):
-                _update(h, a)
-            h.update(repr(self.object_names).encode())
+            return objects_key(objects)
+        h = hashlib.sha256(b"rendergraph.scene.geometry/1")  # built directly from arrays
+        for a in (self.positions, self.normals, self.uv, self.has_uv, self.faces, self.face_object,
+                  self.face_material, self.vertex_object):
+            _update(h, a)
+        h.update(repr(self.object_names).encode())
         return h.hexdigest()
 
     def triangles(self) -> NDArray[np.float64]:
         """``(F, 3, 3) float64`` world-space corner positions per face."""
         return self.positions[self.faces]
+
+
+def objects_key(objects: Sequence) -> str:
+    """The :meth:`SceneGeometry.content_key` of ``flatten(objects)``, without flattening: each
+    object's name, material index, object-space arrays and transform."""
+    h = hashlib.sha256(b"rendergraph.scene.geometry/1")
+    for o in objects:
+        h.update(f"{o.name!r} {o.material_index}".encode())
+        for a in (o.positions, o.faces, o.normals, o.uv, o.transform):
+            _update(h, a)
+    return h.hexdigest()
 
 
 def flatten(objects: Sequence) -> SceneGeometry:

@@ -28,7 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from rendergraph.errors import SceneError
 from rendergraph.render import transforms
-from rendergraph.scene.geometry import SceneGeometry, flatten
+from rendergraph.scene.geometry import SceneGeometry, flatten, objects_key
+from rendergraph.scene.parts import SceneView
+from rendergraph.scene.parts import part_key as scene_part_key
 from rendergraph.scene.textures import MaterialTextures, Texture, material_textures
 from rendergraph.scene.validate import prepare_mesh
 
@@ -494,13 +496,44 @@ class Scene:
     def geometry(self) -> SceneGeometry:
         """All objects flattened into world space (:class:`~rendergraph.scene.geometry.SceneGeometry`).
 
-        Computed on the first call and cached; later calls return the same object.
+        Computed on the first call and cached; later calls return the same object, and so do
+        those of every scene derived from this one with the same objects (another camera,
+        other lights).
         """
-        return self._geometry
+        return self._objects_data.geometry
+
+    def geometry_key(self) -> str:
+        """``geometry().content_key()``, computed without flattening (and shared like it)."""
+        return self._objects_data.key
 
     @cached_property
-    def _geometry(self) -> SceneGeometry:
-        return flatten(self.objects)
+    def _objects_data(self) -> _ObjectsData:
+        return _ObjectsData(self.objects)
+
+    def part_key(self, part: str) -> str:
+        """The content key of one part of the scene (:mod:`rendergraph.scene.parts`):
+        ``"geometry"``, ``"materials"``, ``"lights"``, ``"light_poses"``, ``"camera"``,
+        ``"light:NAME"`` or ``"light_pose:NAME"``.  Computed once per scene; a derived scene
+        keeps the keys of the parts it did not change."""
+        keys = self._part_keys
+        k = keys.get(part)
+        if k is None:
+            parent = self.__dict__.get("_derived_from")
+            if parent is not None and not _touches(parent[1], part):
+                k = parent[0].part_key(part)  # kept (and computed, once) on the scene derived from
+            else:
+                k = scene_part_key(self, part)
+            keys[part] = k
+        return k
+
+    @cached_property
+    def _part_keys(self) -> dict[str, str]:
+        return {}
+
+    def part_view(self, parts: frozenset[str], reader: str) -> SceneView:
+        """This scene as a pass that declared ``parts`` sees it (:class:`~rendergraph.scene.parts.SceneView`);
+        ``reader`` names the pass in errors."""
+        return SceneView(self, parts, reader)
 
     def material_textures(self) -> MaterialTextures | None:
         """Every material's textures, decoded now (:func:`rendergraph.scene.textures.material_textures`);
@@ -518,12 +551,11 @@ class Scene:
 
     @cached_property
     def _content_key(self) -> str:
+        # From the parts' keys, which together cover every object, material, light and the
+        # camera, so a scene derived with another camera hashes its meshes no more.
         desc = {
-            "format": "rendergraph.scene.key/1",
-            "camera": self.camera.describe(),
-            "lights": [light.describe() for light in self.lights],
-            "materials": [m.describe() for m in self.materials],
-            "objects": [o.describe() for o in self.objects],
+            "format": "rendergraph.scene.key/2",
+            "parts": {p: self.part_key(p) for p in ("geometry", "materials", "lights", "camera")},
             "files": [h for _, h in self.source_files],
         }
         return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()
@@ -541,8 +573,13 @@ class Scene:
 
     def _derive(self, **changes: Any) -> Scene:
         new = dataclasses.replace(self, **changes)
-        if "objects" not in changes and "_geometry" in self.__dict__:
-            new.__dict__["_geometry"] = self.__dict__["_geometry"]  # geometry does not depend on the camera
+        if "objects" not in changes:
+            # The flattened geometry and its key do not depend on the camera or the lights:
+            # one holder, filled lazily, serves this scene and every scene derived from it.
+            new.__dict__["_objects_data"] = self._objects_data
+        # The parts a change leaves alone keep their keys: asked of the new scene, they are
+        # answered by this one (so a turntable's frames share one hash of the meshes).
+        new.__dict__["_derived_from"] = (self, frozenset(changes))
         return new
 
     def with_camera(self, camera: Camera | None = None, /, **changes: Any) -> Scene:
@@ -565,6 +602,42 @@ class Scene:
     def __repr__(self) -> str:
         return (f"Scene({self.name!r}, {len(self.objects)} objects, {len(self.lights)} lights, "
                 f"{len(self.materials)} materials, {self.camera.width}x{self.camera.height})")
+
+
+#: Which parts a change of each Scene field can change.
+_FIELD_PARTS: dict[str, tuple[str, ...]] = {
+    "camera": ("camera",),
+    "lights": ("lights", "light_poses", "light", "light_pose"),
+    "materials": ("materials",),
+    "objects": ("geometry", "materials"),  # the material assignment is the objects'
+}
+
+
+def _touches(fields: frozenset[str], part: str) -> bool:
+    """Whether changing ``fields`` of a scene can change ``part``'s key (unknown fields: yes)."""
+    family = part.partition(":")[0]
+    return any(family in _FIELD_PARTS.get(f, (family,)) for f in fields)
+
+
+class _ObjectsData:
+    """What a scene derives from its objects alone, computed on first use and shared by the
+    scenes derived from it with the same objects."""
+
+    def __init__(self, objects: tuple[MeshObject, ...]) -> None:
+        self.objects = objects
+
+    @cached_property
+    def key(self) -> str:
+        if "geometry" in self.__dict__:
+            return self.geometry.content_key()
+        return objects_key(self.objects)
+
+    @cached_property
+    def geometry(self) -> SceneGeometry:
+        geometry = flatten(self.objects)
+        if "key" in self.__dict__:
+            geometry.__dict__["_content_key"] = self.key  # the same digest, hashed once
+        return geometry
 
 
 def file_sha256(path: str | Path) -> str:
