@@ -35,12 +35,16 @@ def _param_schema(info: ParamInfo) -> dict[str, Any]:
     s = _type_schema(info.type)
     if info.choices is not None:
         s = {**s, "enum": list(info.choices)}
-    if info.range is not None and s.get("type") in ("integer", "number"):
+    if info.range is not None:
         lo, hi = info.range
-        if lo is not None:
-            s["exclusiveMinimum" if info.open_range else "minimum"] = lo
-        if hi is not None:
-            s["exclusiveMaximum" if info.open_range else "maximum"] = hi
+        # On the number itself, or on the numeric branches of a union (``int | str``).
+        for branch in s.get("anyOf", [s]):
+            if branch.get("type") not in ("integer", "number"):
+                continue
+            if lo is not None:
+                branch["exclusiveMinimum" if info.open_range else "minimum"] = lo
+            if hi is not None:
+                branch["exclusiveMaximum" if info.open_range else "maximum"] = hi
     s["default"] = list(info.default) if isinstance(info.default, tuple) else info.default
     if info.doc:
         s["description"] = info.doc

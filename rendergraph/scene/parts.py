@@ -33,8 +33,9 @@ the scene node's key but no part's.
 
 A pass that declared its parts receives a :class:`SceneView`: reading an attribute outside
 them raises :class:`UndeclaredSceneRead`, naming the pass, the attribute and the declaration
-that would allow it.  The view costs one attribute look-up per access (see
-``benchmarks/framework.py``, case ``scene_view``), so it is always on.
+that would allow it.  A read through the view costs well under a microsecond and a run
+of the default look is no slower with it (``benchmarks/scene_parts.py``), so it is always
+on, not only in tests: a stale declaration fails loudly instead of serving a stale image.
 """
 
 from __future__ import annotations
