@@ -14,7 +14,9 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-SHARED_MESHES = ROOT.parent / "shared" / "data" / "meshes"
+# shared/ sits next to the repository; a git worktree under wt/ has it one level further up.
+SHARED_MESHES = next((p / "shared" / "data" / "meshes" for p in (ROOT.parent, ROOT.parent.parent)
+                      if (p / "shared" / "data" / "meshes").is_dir()), ROOT.parent / "shared" / "data" / "meshes")
 
 
 def scene_path(name: str) -> str:

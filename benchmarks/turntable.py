@@ -5,7 +5,9 @@ camera ``360 * i / frames`` degrees about its target).  ``long-lived`` renders e
 with one :class:`~rendergraph.executor.Executor`, so what does not read the camera -- the
 loaded mesh, the scene-fitted shadow map -- is kept between frames; ``fresh`` renders each
 frame with a new executor and an empty process memo, as a separate ``rendergraph run`` per
-frame would (less interpreter start-up and numba's cache load).  Frame 0 warms the
+frame would (less interpreter start-up and numba's cache load); ``fresh_executor_memo_kept``
+renders each frame with a new executor in the same process, whose memo still holds the
+loaded mesh (what the node cache alone adds).  Frame 0 warms the
 long-lived executor and is reported on its own; the per-frame figures are over the rest.
 
 Prints JSON: per-frame medians and means of both, and per node of the long-lived run how
@@ -72,6 +74,11 @@ def main() -> None:
         t = time.perf_counter()
         Executor().run(g, scene=src, overrides=frame(i))
         fresh_ms.append((time.perf_counter() - t) * 1e3)
+    kept_ms: list[float] = []  # a new executor per frame, but the loaded mesh kept in the memo
+    for i in range(1, args.frames):
+        t = time.perf_counter()
+        Executor().run(g, scene=src, overrides=frame(i))
+        kept_ms.append((time.perf_counter() - t) * 1e3)
 
     def summary(ms: list[float]) -> dict[str, float]:
         return {"median_ms": round(statistics.median(ms), 1), "mean_ms": round(statistics.mean(ms), 1),
@@ -85,6 +92,7 @@ def main() -> None:
     print(json.dumps({"machine": machine(), "scene": args.scene, "size": args.size, "frames": args.frames,
                       "long_lived": {"first_frame_ms": round(first_ms, 1), **summary(long_ms)},
                       "fresh_per_frame": summary(fresh_ms),
+                      "fresh_executor_memo_kept": summary(kept_ms),
                       "speedup": round(statistics.median(fresh_ms) / statistics.median(long_ms), 2),
                       "memo_over_frames_1_on": memo, "nodes": nodes}, indent=2))
 

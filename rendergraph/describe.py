@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+from typing import Any
 
 from .passdef import Pass
 
@@ -39,6 +40,9 @@ def pass_detail(cls: type[Pass]) -> str:
     for name, inp in cls.inputs.items():
         req = f"optional; when unconnected: {inp.default or 'none'}" if inp.optional else "required"
         out.append(f"    {name}: {inp.spec.describe()}  [{req}]")
+        reads = _reads(cls, inp)
+        if reads:
+            out.append(f"        {reads}")
         if inp.doc:
             out.append(f"        {inp.doc}")
     out.append("outputs:")
@@ -73,8 +77,9 @@ def passes_markdown(passes: dict[str, type[Pass]]) -> str:
         if cls.inputs:
             out += ["| input | type | required | when unconnected | notes |", "| --- | --- | --- | --- | --- |"]
             for pname, inp in cls.inputs.items():
+                notes = "; ".join(x for x in (_reads(cls, inp), inp.doc) if x)
                 out.append(f"| `{pname}` | {inp.spec.describe()} | {'no' if inp.optional else 'yes'} | "
-                           f"{inp.default if inp.optional else ''} | {inp.doc} |")
+                           f"{inp.default if inp.optional else ''} | {notes} |")
             out.append("")
         if getattr(cls, "dynamic_outputs", False):
             out += ["Outputs: the ports recorded in the file, with their recorded types.", ""]
@@ -86,7 +91,20 @@ def passes_markdown(passes: dict[str, type[Pass]]) -> str:
         if cls.param_info:
             out += ["| parameter | type | default | range | notes |", "| --- | --- | --- | --- | --- |"]
             for pname, info in cls.param_info.items():
-                out.append(f"| `{pname}` | {info.type_name} | `{info.default!r}` | {info.describe_range()} | "
+                out.append(f"| `{pname}` | {info.type_name.replace('|', chr(92) + '|')} | `{info.default!r}` | "
+                           f"{info.describe_range()} | "
                            f"{info.doc} |")
             out.append("")
     return "\n".join(out).rstrip() + "\n"
+
+
+def _reads(cls: type[Pass], inp: Any) -> str:
+    """``reads geometry, camera`` for an input that declares the parts it reads, else ``""``."""
+    spec = inp.spec
+    if not getattr(spec, "parts", ()):
+        return ""
+    hooked = type.__getattribute__(cls, "parts_read") is not Pass.parts_read
+    if inp.reads is None:
+        return "" if not hooked else "reads: depends on the parameters"
+    parts = ", ".join(inp.reads) or "nothing"
+    return f"reads {parts}" + (" (by default; the parameters decide)" if hooked else "")

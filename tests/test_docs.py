@@ -55,6 +55,7 @@ def test_writing_a_pass_examples_run():
         run_python_blocks("writing-a-pass.md", codes)
     finally:
         unregister_pass("docs_fog")
+        unregister_pass("docs_sky")
 
 
 def test_testing_examples_run():

@@ -33,9 +33,10 @@ the scene node's key but no part's.
 
 A pass that declared its parts receives a :class:`SceneView`: reading an attribute outside
 them raises :class:`UndeclaredSceneRead`, naming the pass, the attribute and the declaration
-that would allow it.  A read through the view costs well under a microsecond and a run
-of the default look is no slower with it (``benchmarks/scene_parts.py``), so it is always
-on, not only in tests: a stale declaration fails loudly instead of serving a stale image.
+that would allow it.  A read through the view costs 0.3-0.6 us and building one 2.5 us,
+and a run of the default look is no slower with it (``benchmarks/scene_parts.py``), so it
+is always on, not only in tests: a stale declaration fails loudly instead of serving a
+stale image.
 """
 
 from __future__ import annotations
@@ -220,7 +221,27 @@ class SceneView:
     def with_lights(self, lights: Iterable[Light]) -> SceneView:
         return SceneView(self._scene.with_lights(tuple(lights)), self._access.parts | {"lights"}, self._reader)
 
-    # -- typed shortcuts (so the type checker sees them; __getattr__ guards the rest) ----
+    # -- the common reads as properties (no failed look-up before __getattr__) ----------
+
+    @property
+    def camera(self) -> Camera:
+        if "camera" not in self._access.parts:
+            raise self._deny("camera", "camera")
+        return self._scene.camera
+
+    @property
+    def lights(self) -> tuple[Any, ...]:
+        return self._lights()
+
+    @property
+    def objects(self) -> tuple[Any, ...]:
+        self._need("geometry", "objects")
+        return self._scene.objects
+
+    @property
+    def materials(self) -> tuple[Any, ...]:
+        self._need("materials", "materials")
+        return self._scene.materials
 
     def geometry(self) -> SceneGeometry:
         self._need("geometry", "geometry()")
