@@ -5,10 +5,16 @@
 1. **Compile** (:func:`~rendergraph.compile.compile_graph`): validate, prune, schedule.
 2. **Plan keys** (forward, no pass runs): each node's content key from its pass, code
    version, canonical parameters, its inputs' keys and (for sources) a file-content token.
+   A scene input that declares the parts it reads is keyed by those parts alone
+   (:mod:`rendergraph.scene.parts`).  Nodes the scene's data rules out (a shadow map of a
+   light that casts no shadows: :meth:`Pass.prune_reason <rendergraph.passdef.Pass.prune_reason>`)
+   are pruned here, with what only they needed; observers learn the resulting plan in
+   ``on_plan``.
 3. **Look up** (backward): starting from the requested outputs (and what observers ask
    for: the nodes to dump and their scenes), a node whose needed outputs are all cached is served from the cache and its own inputs are
    not needed; otherwise it must run and everything it reads is needed.
-4. **Run**, in order: each node that must run gets its inputs and runs; every output is
+4. **Run**, in order: each node that must run gets its inputs (a scene as the view its
+   declared parts allow) and runs; every output is
    checked against its declared spec -- shape, dtype, and no NaN/Inf (``+inf`` only where
    the spec allows it) -- before anyone downstream sees it, then stored in the caches.
 5. **Release**, after each node: a buffer leaves the working set as soon as its last
@@ -234,7 +240,7 @@ class Executor:
         """
         keys = _Keys({}, {}, {})
         early: dict[PortRef, Any] = {}  # outputs of parted resources that sources already hold
-        origin: dict[str, str] = {}  # pruned node -> "'node': reason" of the prune that started it
+        origin: dict[str, tuple[str, str]] = {}  # pruned node -> (node, reason) of the prune that started it
         for n in plan.order:
             inst = instances[n.id]
             reads = self._reads(n, inst)
@@ -300,7 +306,7 @@ class Executor:
 
     @staticmethod
     def _prune_reason(n: PlannedNode, inst: Any, reads: dict[str, frozenset[str]], early: dict[PortRef, Any],
-                      pruned: dict[str, str], origin: dict[str, str]) -> str | None:
+                      pruned: dict[str, str], origin: dict[str, tuple[str, str]]) -> str | None:
         """Why the data prunes ``n``: an input it needs comes from a pruned node (a required
         one, or every one it has), or its own :meth:`Pass.prune_reason` says so."""
         gone = [port for port, ref in n.inputs.items() if ref.node in pruned]
@@ -310,8 +316,10 @@ class Executor:
                 port = (required or gone)[0]
                 src = n.inputs[port].node
                 origin[n.id] = origin[src]
-                what = "its input" if required else "every input it has, such as"
-                return f"{what} '{port}' comes from '{src}', which was pruned ({origin[src]})"
+                what = "its input" if required else "every input it has is gone, e.g."
+                first, why = origin[src]
+                after = why if first == src else f"after '{first}': {why}"
+                return f"{what} '{port}' comes from '{src}', which is pruned ({after})"
         if type(inst).prune_reason is Pass.prune_reason:
             return None
         known = {}
@@ -329,7 +337,7 @@ class Executor:
                 raise exc.with_context(node=n.id, pass_name=n.pass_cls.name) from exc
             raise
         if reason:
-            origin[n.id] = f"'{n.id}': {reason}"
+            origin[n.id] = (n.id, str(reason))
             return str(reason)
         return None
 
@@ -347,7 +355,7 @@ class Executor:
         for ref in plan.requested:
             if ref.node in pruned:
                 raise GraphError(f"requested output '{ref}' cannot be computed for this scene: node '{ref.node}' "
-                                 f"is pruned ({pruned[ref.node]})", file=plan.graph.source, node=ref.node,
+                                 f"is pruned, {pruned[ref.node]}", file=plan.graph.source, node=ref.node,
                                  port=ref.port, hint="request another output, or change the scene (e.g. give the "
                                                      "light \"casts_shadows\": true)")
         kept = {n.id: n for n in plan.order if n.id not in pruned}

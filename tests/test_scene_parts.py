@@ -284,7 +284,7 @@ def test_a_stack_whose_every_input_is_pruned_is_pruned_and_phong_renders_lit(tmp
     result = Executor().run(two_light_graph("name"), scene=write_scene(tmp_path, "none", none_cast))
     st = statuses(result)
     assert st["vis"] == "pruned" and st["lit"] == "ran"
-    assert "every input" in {n.node: n.reason for n in result.nodes}["vis"]
+    assert "every input it has is gone" in {n.node: n.reason for n in result.nodes}["vis"]
 
 
 # -- declarations and the guard ----------------------------------------------------------------
