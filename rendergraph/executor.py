@@ -464,7 +464,8 @@ class Executor:
     def keys(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
              overrides: Iterable[str | tuple[str, str, Any]] = (), scene: str | None = None) -> dict[str, str]:
         """The content key of every node :meth:`run` would schedule, computed without running
-        any pass (sources do read their files, to key them)."""
+        any pass (sources do read their files, to key them); nodes the scene's data prunes
+        are left out."""
         plan, instances = self._prepare(graph, outputs, overrides, scene)
         self._share_budget()
         keys = self._plan_keys(plan, instances)

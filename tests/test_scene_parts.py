@@ -493,3 +493,35 @@ def test_a_shadow_pass_fed_a_scene_that_is_not_a_source_still_says_why(tmp_path)
     pass_ = ShadowMapPass(ShadowMapPass.Params(), node_id="m")
     with pytest.raises(ParameterError, match="no shadow-casting light"):
         pass_.run(scene)
+
+
+@register_pass("test_parts_scene_relay")
+class SceneRelay(Pass):
+    """Not a source: hands its scene on (a pass that edits scenes would look like this)."""
+
+    scene = Input(SCENE)
+    out = Output(SCENE)
+
+    def run(self, scene):
+        return {"out": scene}
+
+
+def relayed_graph() -> Graph:
+    return Graph.from_json({"format": "rendergraph.graph", "version": 1, "nodes": [
+        {"id": "scene", "pass": "scene"},
+        {"id": "relay", "pass": "test_parts_scene_relay", "inputs": {"scene": "scene.scene"}},
+        {"id": "map", "pass": "shadow_map", "params": {"resolution": 64}, "inputs": {"scene": "relay.out"}}],
+        "outputs": ["map.map"]})
+
+
+def test_a_scene_from_a_node_that_is_not_a_source_keys_every_part_conservatively(tmp_path) -> None:
+    ex = Executor()
+    scene = write_scene(tmp_path, "a")
+    first = ex.run(relayed_graph(), scene=scene)
+    assert {n.node: n.scene_parts for n in first.nodes}["map"] == ["geometry", "light_poses"]
+    # The relay's output key changes with the camera, so the map re-runs: correct, if not minimal.
+    assert "map" in ran(ex.run(relayed_graph(), scene=scene, overrides=["scene.orbit_deg=20"]))
+    assert "map" not in ran(ex.run(relayed_graph(), scene=scene, overrides=["scene.orbit_deg=20"]))
+    # Its scene is not known before it runs, so nothing is pruned: the shadow map says why it cannot run.
+    with pytest.raises(ParameterError, match="no shadow map to render: the scene has no shadow-casting light"):
+        ex.run(relayed_graph(), scene=write_scene(tmp_path, "dark", no_shadows))
