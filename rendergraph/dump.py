@@ -51,6 +51,7 @@ import numpy as np
 
 from .buffers import CHANNEL_NAMES, BufferSpec, ResourceSpec, TypeSpec, spec_from_json
 from .errors import ExrError, RenderGraphError
+from .exr import ExrPart, read_exr_parts, write_exr, write_exr_parts
 from .graph import PortRef
 from .imageio import linear_to_srgb, srgb_to_linear
 
@@ -361,8 +362,6 @@ class DirectoryDump(Dump):
         return ""
 
     def _add(self, node: PlannedNode, layers: list[Layer], skipped: list[str], key: str) -> None:
-        from .exr import write_exr
-
         self.directory.mkdir(parents=True, exist_ok=True)
         for i, group in enumerate(_groups(layers)):
             std, custom = _camera_parts(group[0].camera)
@@ -399,8 +398,6 @@ class MultiLayerDump(Dump):
         self._layers += [(node, layer, skipped, key) for layer in layers]
 
     def close(self) -> list[str]:
-        from .exr import ExrPart, write_exr_parts
-
         if not self._layers:
             return self.written
         groups: dict[tuple[Any, ...], list[tuple[PlannedNode, Layer, list[str], str]]] = {}
@@ -473,8 +470,6 @@ def read_dump(path: str | Path, resources: Mapping[str, ResourceSpec] | None = N
     Raises:
         ExrError: a multi-layer file and ``node`` is missing or not in it.
     """
-    from .exr import read_exr_parts
-
     where = str(path)
     parts = read_exr_parts(path)
     channels: dict[str, np.ndarray] = {}

@@ -44,8 +44,10 @@ from typing import Any
 
 import networkx as nx
 
+from .atomic import atomic_write
 from .errors import GraphError, GraphSyntaxError
 from .jsonfile import parse_json
+from .registry import get_pass
 
 FORMAT = "rendergraph.graph"
 VERSION = 1
@@ -118,10 +120,6 @@ class NodeRef:
         if port.startswith("_"):
             raise AttributeError(port)
         spec = self._graph.nodes[self._id]
-        from .registry import (
-            get_pass,  # local: graph objects do not need the registry to exist
-        )
-
         try:
             cls = get_pass(spec.pass_name)
         except GraphError:
@@ -248,8 +246,6 @@ class Graph:
 
     def save(self, path: str | Path) -> None:
         """Write the graph as JSON (atomically)."""
-        from .atomic import atomic_write
-
         with atomic_write(path, "w") as fh:
             json.dump(self.to_json(), fh, indent=2)
             fh.write("\n")

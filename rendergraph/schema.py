@@ -12,7 +12,7 @@ from typing import Any
 
 from .graph import FORMAT, VERSION
 from .passdef import ParamInfo, Pass
-from .registry import all_passes
+from .registry import BUILTIN_PASSES, all_passes, get_pass
 
 _PORT_REF = {"type": "string", "pattern": r"^[A-Za-z0-9_-]+\.[A-Za-z0-9_]+$"}
 
@@ -75,8 +75,6 @@ def _node_schema(cls: type[Pass]) -> dict[str, Any]:
 
 def builtin_passes() -> dict[str, type[Pass]]:
     """The built-in passes only (what docs/graph.schema.json describes)."""
-    from .registry import BUILTIN_PASSES, get_pass
-
     return {name: get_pass(name) for name in sorted(BUILTIN_PASSES)}
 
 

@@ -11,11 +11,10 @@ from ..dump import read_dump
 from ..errors import ExrError
 from ..passdef import Output, Pass, param
 from ..registry import register_pass
+from ..resources import known_resources
 
 
 def _resources() -> dict[str, Any]:
-    from ..resources import known_resources
-
     return known_resources()
 
 
