@@ -369,12 +369,24 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
                     t = moff / np.where(hit, pden, 1.0)
                     hit &= t > 0
                     xx, xy, xz = t * sx, t * sy, t * sz
-                # Fallback: the neighbour's own point, moved into the slice plane.
+                # Near grazing: the point of the neighbour's tangent plane nearest its own point
+                # that lies in the slice plane (still exact on planes).  It is no sample when
+                # that plane nearly is the slice plane, or when it lands on the other side of
+                # P (a plane seen edge-on meets the slice plane in a line nearly along the
+                # eye ray, and where along it the nearest point falls is then arbitrary).
                 qpx, qpy, qpz = pos64[rq, cq, 0], pos64[rq, cq, 1], pos64[rq, cq, 2]
                 e = (qpx - px) * ax + (qpy - py) * ay + (qpz - pz) * az
-                xx = np.where(hit, xx, qpx - e * ax)
-                xy = np.where(hit, xy, qpy - e * ay)
-                xz = np.where(hit, xz, qpz - e * az)
+                mu = mx * ax + my * ay + mz * az
+                det = 1.0 - mu * mu
+                fit = det > _GRAZING
+                rinv = 1.0 / np.where(fit, det, 1.0)
+                l1, l2 = mu * e * rinv, -e * rinv
+                fx, fy, fz = qpx + l1 * mx + l2 * ax, qpy + l1 * my + l2 * ay, qpz + l1 * mz + l2 * az
+                fit &= sg * ((fx - px) * ox + (fy - py) * oy + (fz - pz) * oz) > 0
+                valid &= hit | fit
+                xx = np.where(hit, xx, fx)
+                xy = np.where(hit, xy, fy)
+                xz = np.where(hit, xz, fz)
                 dx, dy, dz = xx - px, xy - py, xz - pz
                 d2 = dx * dx + dy * dy + dz * dz
                 dvv = dx * vx + dy * vy + dz * vz
@@ -490,12 +502,20 @@ def _gtao_kernel(position, planes, rows, jac, directions, spacing, radius, inv_f
                                 if t > 0.0:
                                     xx, xy, xz = t * sx, t * sy, t * sz
                                     hit = True
-                        if not hit:
+                        if not hit:  # see gtao_reference
                             qpx = np.float64(position[rq, cq, 0])
                             qpy = np.float64(position[rq, cq, 1])
                             qpz = np.float64(position[rq, cq, 2])
                             e = (qpx - px) * ax + (qpy - py) * ay + (qpz - pz) * az
-                            xx, xy, xz = qpx - e * ax, qpy - e * ay, qpz - e * az
+                            mu = mx * ax + my * ay + mz * az
+                            det = 1.0 - mu * mu
+                            if not det > _GRAZING:
+                                continue
+                            rinv = 1.0 / det
+                            l1, l2 = mu * e * rinv, -e * rinv
+                            xx, xy, xz = qpx + l1 * mx + l2 * ax, qpy + l1 * my + l2 * ay, qpz + l1 * mz + l2 * az
+                            if not sg * ((xx - px) * ox + (xy - py) * oy + (xz - pz) * oz) > 0:
+                                continue
                         dx, dy, dz = xx - px, xy - py, xz - pz
                         d2 = dx * dx + dy * dy + dz * dz
                         if not d2 > 0.0:
