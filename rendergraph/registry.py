@@ -36,6 +36,7 @@ BUILTIN_PASSES: dict[str, str] = {
     "depth_to_normal": "rendergraph.passes.depth_to_normal",
     "exr": "rendergraph.passes.exr_source",
     "gbuffer": "rendergraph.passes.gbuffer",
+    "gtao": "rendergraph.passes.gtao",
     "halftone": "rendergraph.passes.halftone",
     "line_art": "rendergraph.passes.line_art",
     "outline": "rendergraph.passes.outline",
