@@ -13,16 +13,10 @@ from typing import Any
 from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
-from ..render.gtao import DEFAULT_RADIUS, MAX_NOISE_SIZE, gtao
+from ..render.gtao import (DEFAULT_FALLOFF, DEFAULT_NOISE_SIZE, DEFAULT_RADIUS, DEFAULT_SLICES, DEFAULT_STEPS,
+                           DEFAULT_THICKNESS, MAX_NOISE_SIZE, gtao)
 from ..scene.model import Scene
 from .scene import SCENE  # the scene resource type is declared by the scene source
-
-#: Defaults, chosen with ``benchmarks/gtao_study.py`` (teapot and bunny, 512 x 512, against
-#: 256-ray ``raytraced_ao``, after the default 4 x 4 box blur); see :class:`GTAOPass`.
-DEFAULT_SLICES = 1
-DEFAULT_STEPS = 6
-DEFAULT_FALLOFF = 0.0
-DEFAULT_THICKNESS = 3.0
 
 
 @register_pass("gtao")
@@ -69,7 +63,8 @@ class GTAOPass(Pass):
         thickness: float = param(DEFAULT_THICKNESS, range=(0.0, None), open_range=True,
                                  doc="divides an occluder's offset along the view before the radius test; 1 = plain "
                                      "distance, > 1 = thick objects, < 1 = XeGTAO's thin-occluder compensation")
-        noise_size: int = param(4, range=(1, MAX_NOISE_SIZE), doc="side of the tiled noise pattern, pixels")
+        noise_size: int = param(DEFAULT_NOISE_SIZE, range=(1, MAX_NOISE_SIZE),
+                                doc="side of the tiled noise pattern, pixels; give blur the same size")
         seed: int = param(0, range=(0, None), doc="seed of the slice rotation and step jitter")
 
     def run(self, scene: Scene, position, normal, depth) -> dict[str, Any]:

@@ -70,6 +70,12 @@ MIN_OFFSET_PX = 1.3
 DISTRIBUTION_POWER = 2.0
 #: Largest noise tile side.
 MAX_NOISE_SIZE = 16
+#: Defaults of :func:`gtao` and the ``gtao`` pass (why these: the pass's docstring).
+DEFAULT_SLICES = 1
+DEFAULT_STEPS = 6
+DEFAULT_FALLOFF = 0.0
+DEFAULT_THICKNESS = 3.0
+DEFAULT_NOISE_SIZE = 4
 
 # cos(88.85 deg): closer to grazing than this, a neighbour's tangent plane is not intersected.
 _GRAZING = 0.02
@@ -211,7 +217,7 @@ def screen_jacobian(projection: NDArray[np.float64], width: int, height: int) ->
                      [-pm[1, 0] * (0.5 * height), -pm[1, 1] * (0.5 * height)]])
 
 
-#: Abramowitz & Stegun 4.4.46: ``acos(x) = sqrt(1 - x) * sum_k a_k x^k`` on ``[0, 1]``, error <= 2e-8 rad.
+#: Abramowitz & Stegun 4.4.46: ``acos(x) = sqrt(1 - x) * sum_k a_k x^k`` on ``[0, 1]``, error <= 2.2e-8 rad.
 #: Plain arithmetic, so numpy and numba round it identically (libm's ``acos`` differs between them by
 #: ulps, and costs about as much as the rest of a slice).
 _ACOS = (1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046, 0.0308918810, -0.0170881256, 0.0066700901,
@@ -219,7 +225,7 @@ _ACOS = (1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046, 0.0308918810,
 
 
 def acos_reference(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``arccos`` of ``x`` in ``[-1, 1]`` to 2e-8 rad (vectorized twin of :func:`_acos`)."""
+    """``arccos`` of ``x`` in ``[-1, 1]`` to 2.2e-8 rad (vectorized twin of :func:`_acos`)."""
     a = np.abs(x)
     p = _ACOS[7] * a + _ACOS[6]
     p = p * a + _ACOS[5]
@@ -259,8 +265,9 @@ def _row_order(h: int) -> NDArray[np.int64]:
 
 
 def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], projection: NDArray[np.float64], *,
-                   slices: int = 2, steps: int = 4, radius: float = DEFAULT_RADIUS, falloff: float = 0.0,
-                   thickness: float = 1.0, noise_size: int = 4, seed: int = 0,
+                   slices: int = DEFAULT_SLICES, steps: int = DEFAULT_STEPS, radius: float = DEFAULT_RADIUS,
+                   falloff: float = DEFAULT_FALLOFF, thickness: float = DEFAULT_THICKNESS,
+                   noise_size: int = DEFAULT_NOISE_SIZE, seed: int = 0,
                    depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
     """Ground-truth ambient occlusion, whole-buffer numpy (float64) formulation.
 
@@ -547,8 +554,9 @@ def _gtao_kernel(position, planes, rows, jac, directions, spacing, radius, inv_f
 
 
 def gtao(position: NDArray[np.float32], normal: NDArray[np.float32], projection: NDArray[np.float64], *,
-         slices: int = 2, steps: int = 4, radius: float = DEFAULT_RADIUS, falloff: float = 0.0,
-         thickness: float = 1.0, noise_size: int = 4, seed: int = 0,
+         slices: int = DEFAULT_SLICES, steps: int = DEFAULT_STEPS, radius: float = DEFAULT_RADIUS,
+         falloff: float = DEFAULT_FALLOFF, thickness: float = DEFAULT_THICKNESS, noise_size: int = DEFAULT_NOISE_SIZE,
+         seed: int = 0,
          depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
     """Same contract as :func:`gtao_reference`; one parallel pass over the rows (numba).
 
