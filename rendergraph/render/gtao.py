@@ -424,6 +424,13 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
 @njit(cache=True, parallel=True)
 def _gtao_kernel(position, planes, rows, jac, directions, spacing, radius, inv_fall, thick_k, ortho,
                  out):  # pragma: no cover - compiled
+    """The per-pixel loop of :func:`gtao_reference`, same operations in the same order.
+
+    ``position`` ``(H, W, 3)`` view space; ``planes`` ``(H, W, 4) float64`` from
+    :func:`tangent_planes`; ``rows`` ``(H,) int64`` the order rows are handed to threads in;
+    ``jac`` ``(2, 2)`` :func:`screen_jacobian`; ``directions``/``spacing`` from
+    :func:`slice_tables`; ``out`` ``(H, W, 1) float32``, written everywhere.
+    """
     h, w = position.shape[0], position.shape[1]
     ns = directions.shape[0]
     n_slices, n_steps = spacing.shape[2], spacing.shape[3]
