@@ -27,21 +27,30 @@ class GTAOPass(Pass):
     highest horizon within ``radius`` (view units, as for ``ssao`` and ``raytraced_ao``), and
     the cosine-weighted visible arc between the two horizons is integrated in closed form.
     It estimates what ``raytraced_ao`` measures (the cosine-weighted open fraction of the
-    hemisphere within ``radius``) from the G-buffer alone, so it misses occluders the camera
-    cannot see.  Noisy by design: follow it with ``blur`` (``size`` = ``noise_size``), whose
-    box averages all ``noise_size^2`` slice rotations.
+    hemisphere within ``radius``) from the G-buffer alone, so it cannot see occluders hidden
+    behind what the camera sees, or off screen.  Noisy by design: follow it with ``blur``
+    (``size`` = ``noise_size``), whose box averages all ``noise_size^2`` slice rotations.
 
-    Defaults sit on the time/error front measured by ``benchmarks/gtao_study.py``: after the
-    blur, the slice directions of 16 neighbours are averaged, so one slice per pixel is
-    enough and the budget goes to steps (more steps find thin, near occluders; more slices
-    mostly repeat what the blur already averages).  ``thickness`` 3 lets a surface up to three
-    radii in front of the pixel occlude if it is laterally within the radius: on the teapot
-    the floor under the body's overhang is occluded by geometry the camera does not see, and
-    trusting the visible front of the body as solid is what recovers it (plain distance,
-    ``thickness`` 1, doubles the teapot's error); the bunny, thinner, prefers 1-2.  A hard cut
-    at the radius (``falloff`` 0) matches the rays of fixed length.  Cost: one parallel pass,
-    linear in pixels x slices x steps (numba); the defaults take about as long as 12-sample
-    ``ssao``.
+    The defaults sit on the time/error front of ``benchmarks/gtao_study.py`` (teapot and
+    bunny at 512 x 512 against 256-ray ``raytraced_ao``, after the default box blur):
+
+    * ``slices`` 1: the blur already averages the 16 slice rotations of the 4 x 4 noise tile,
+      and a second slice costs as much as three or four steps for the same gain (teapot:
+      1 x 6 and 2 x 4 both RMSE 0.034, in 33 and 44 ms).
+    * ``steps`` 6: the knee (teapot RMSE 0.038 / 0.034 / 0.0335 at 4 / 6 / 8 steps, in
+      27 / 33 / 39 ms; the bunny is flat at 0.025-0.027).
+    * ``thickness`` 3: a surface up to three radii in front of the pixel occludes when it is
+      laterally within the radius.  Under the teapot's overhanging body the floor is
+      occluded by the body's underside, which the camera does not see; trusting the
+      visible front of the body as the face of a solid recovers it (teapot 0.063 with the
+      plain distance, ``thickness`` 1).  The bunny prefers 1.5 (0.018, against 0.026 at
+      3); 3 minimizes the worse of the two scenes, and is a guess about unseen geometry.
+    * ``falloff`` 0, a hard cut: the reference's rays have one length, and any fade leaves
+      near-radius occluders out (teapot 0.038 at 0.1, 0.050 at 0.3).
+
+    Cost: one parallel pass, linear in pixels x slices x steps (numba); at 512 x 512 the
+    defaults plus the blur took 33 ms on the teapot where 16-sample ``ssao`` took 55 ms
+    (2 cores).
     """
 
     scene = Input(SCENE, doc="the camera's projection")
