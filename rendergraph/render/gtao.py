@@ -15,8 +15,9 @@ Per covered pixel with view-space position ``P``, unit normal ``N`` and view vec
    occluders matter most; 1.3 px skips the pixel itself, as XeGTAO does).  A sample reads
    the pixel it falls in and rebuilds the surface point under the *exact* sample position:
    the eye ray through it meets that pixel's tangent plane (exact on planes, sub-pixel, and
-   in the slice plane, so an open plane never raises its own horizon; within ~1 degree of
-   grazing the pixel's own position, moved into the slice plane, is used instead).  The
+   in the slice plane, so an open plane never raises its own horizon).  Where that ray is
+   within ~1 degree of the plane, the point of the plane nearest the pixel's own point within
+   the slice plane is used instead, and dropped if it falls on the wrong side of ``P``.  The
    sample's horizon cosine ``cos h = (X - P) . V / |X - P|`` raises that side's horizon
    after a blend toward the tangent-plane horizon ``cos(n +- pi/2)`` by the falloff weight
    ``w = clamp((radius - D) / (falloff * radius), 0, 1)`` (with ``falloff`` 0, ``w = [D < radius]``).
