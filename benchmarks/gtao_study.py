@@ -15,7 +15,9 @@ setting of
 each followed by the default blur (box, size 4).  ``ms`` is the median (and ``min ms`` the
 best) of ``--repeat`` runs of the AO function plus the blur only (the graph's ``ao`` and
 ``ao_blur`` nodes), after a warm-up run; the runs are interleaved across settings, so a busy
-spell on a shared machine tends to slow every setting alike rather than one.  Errors are over covered pixels (``gb.mask``), from
+spell on a shared machine tends to slow every setting alike rather than one.  For the
+target itself, 16-sample SSAO and the GTAO defaults are also run back to back ``--pairs``
+times, and the median of the per-pair time ratios is reported.  Errors are over covered pixels (``gb.mask``), from
 ``rendergraph.metrics.compare_buffers``.  ``front`` marks the settings no other setting
 beats in both time and RMSE on that scene.
 
@@ -140,8 +142,26 @@ def label(cfg: dict[str, Any]) -> str:
     return f"gtao {cfg['slices']}x{cfg['steps']} thickness={cfg['thickness']:g} falloff={cfg['falloff']:g}"
 
 
+def head_to_head(runs: list, pairs: int) -> dict[str, Any]:
+    """``ssao`` 16 and the ``gtao`` defaults run back to back ``pairs`` times (alternating which goes
+    first): each pair sees the same load, so the median of the per-pair ratios is the figure
+    least moved by other work on the machine."""
+    a_ms, b_ms = [], []
+    for k in range(pairs):
+        order = (0, 1) if k % 2 == 0 else (1, 0)
+        t = [0.0, 0.0]
+        for which in order:
+            t0 = time.perf_counter()
+            runs[which]()
+            t[which] = time.perf_counter() - t0
+        a_ms.append(t[0] * 1e3)
+        b_ms.append(t[1] * 1e3)
+    return {"pairs": pairs, "ssao16_ms": round(statistics.median(a_ms), 1), "gtao_ms": round(statistics.median(b_ms), 1),
+            "ratio": round(statistics.median(b / a for a, b in zip(a_ms, b_ms)), 3)}
+
+
 def study(name: str, size: int, repeat: int, ref_samples: int, cache: Path, shared: str | None,
-          quick: bool) -> dict[str, Any]:
+          quick: bool, pairs: int) -> dict[str, Any]:
     scene = load(name, size, shared)
     g = render_gbuffer(scene)
     ref, rt_seconds, cached = reference(scene, g, ref_samples, cache)
@@ -161,13 +181,18 @@ def study(name: str, size: int, repeat: int, ref_samples: int, cache: Path, shar
         rows.append({"scene": name, **cfg, "ms": round(statistics.median(ts) * 1e3, 1),
                      "ms_min": round(min(ts) * 1e3, 1), "rmse": round(m["rmse"], 4), "mean_bias": round(m["mean_bias"], 4),
                      "max_error": round(m["max_error"], 3)})
+    d = GTAOPass.Params()
+    i16 = next(k for k, c in enumerate(cfgs) if c == {"method": "ssao", "samples": 16})
+    idef = next(k for k, c in enumerate(cfgs) if c == {"method": "gtao", "slices": d.slices, "steps": d.steps,
+                                                         "thickness": d.thickness, "falloff": d.falloff})
+    h2h = head_to_head([runs[i16], runs[idef]], pairs)
     for r in rows:
         r["front"] = not any(o["ms"] <= r["ms"] and o["rmse"] <= r["rmse"] and (o["ms"], o["rmse"]) != (r["ms"], r["rmse"])
                              for o in rows)
     return {"scene": name, "size": f"{size}x{size}", "pixels": int(mask.sum()),
             "reference": f"raytraced_ao, {ref_samples} rays, radius {RADIUS}, numba engine",
             "reference_seconds": None if rt_seconds is None else round(rt_seconds, 2), "reference_cached": cached,
-            "rows": rows}
+            "head_to_head": h2h, "rows": rows}
 
 
 def table(res: dict[str, Any]) -> str:
@@ -189,11 +214,11 @@ def summary(results: list[dict[str, Any]]) -> str:
         ours = next(r for r in res["rows"] if r["method"] == "gtao" and (r["slices"], r["steps"], r["thickness"],
                                                                             r["falloff"]) == (d.slices, d.steps,
                                                                                               d.thickness, d.falloff))
-        met = ours["rmse"] <= 0.04 and ours["ms"] <= s16["ms"]
-        lines.append(f"{res['scene']}: ssao16 {s16['ms']} ms (min {s16['ms_min']}) RMSE {s16['rmse']}; gtao "
-                     f"{ours['ms']} ms (min {ours['ms_min']}) RMSE {ours['rmse']}; time ratio "
-                     f"{ours['ms'] / s16['ms']:.2f} (min {ours['ms_min'] / s16['ms_min']:.2f}); "
-                     f"target (RMSE <= 0.04, ms <= ssao16) {'met' if met else 'NOT met'}")
+        h = res["head_to_head"]
+        met = ours["rmse"] <= 0.04 and h["ratio"] <= 1.0
+        lines.append(f"{res['scene']}: ssao16 RMSE {s16['rmse']}, gtao RMSE {ours['rmse']}; back to back x{h['pairs']}: "
+                     f"ssao16 {h['ssao16_ms']} ms, gtao {h['gtao_ms']} ms, median ratio {h['ratio']:.2f}; "
+                     f"target (RMSE <= 0.04, time <= ssao16) {'met' if met else 'NOT met'}")
     return "\n".join(lines)
 
 
@@ -208,6 +233,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="128 x 128 and a small grid")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all)")
+    ap.add_argument("--pairs", type=int, default=15, help="back-to-back runs of ssao 16 and the gtao defaults")
     a = ap.parse_args()
     size = a.size or (128 if a.quick else 512)
     import numba
@@ -218,7 +244,8 @@ def main() -> None:
     machine = {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
                "engines": list(raytrace.available_engines()),
                "load_average_before": [round(x, 2) for x in os.getloadavg()]}
-    results = [study(n, size, a.repeat, a.ref_samples, Path(a.cache), a.shared, a.quick) for n in a.scenes.split(",")]
+    results = [study(n, size, a.repeat, a.ref_samples, Path(a.cache), a.shared, a.quick, a.pairs)
+               for n in a.scenes.split(",")]
     machine["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print(f"machine: {json.dumps(machine)}\n")
     for res in results:
