@@ -36,9 +36,9 @@ class GTAOPass(Pass):
 
     * ``slices`` 1: the blur already averages the 16 slice rotations of the 4 x 4 noise tile,
       and a second slice costs as much as three or four steps for the same gain (teapot:
-      1 x 6 and 2 x 4 both RMSE 0.034, in 33 and 44 ms).
-    * ``steps`` 6: the knee (teapot RMSE 0.038 / 0.034 / 0.0335 at 4 / 6 / 8 steps, in
-      27 / 33 / 39 ms; the bunny is flat at 0.025-0.027).
+      1 x 6 and 2 x 4 both RMSE 0.034, the second a third slower).
+    * ``steps`` 6: the knee (teapot RMSE 0.038 / 0.034 / 0.0335 at 4 / 6 / 8 steps, each
+      two steps about a fifth more time; the bunny is flat at 0.025-0.027).
     * ``thickness`` 3: a surface up to three radii in front of the pixel occludes when it is
       laterally within the radius.  Under the teapot's overhanging body the floor is
       occluded by the body's underside, which the camera does not see; trusting the
@@ -48,9 +48,11 @@ class GTAOPass(Pass):
     * ``falloff`` 0, a hard cut: the reference's rays have one length, and any fade leaves
       near-radius occluders out (teapot 0.038 at 0.1, 0.050 at 0.3).
 
-    Cost: one parallel pass, linear in pixels x slices x steps (numba); at 512 x 512 the
-    defaults plus the blur took 33 ms on the teapot where 16-sample ``ssao`` took 55 ms
-    (2 cores).
+    Cost: one parallel pass, linear in pixels x slices x steps (numba).  At 512 x 512, run
+    back to back with 16-sample ``ssao`` (each followed by the blur), the defaults took
+    0.68 of its time on the teapot (39 against 56 ms) and 0.58 on the bunny (2 cores, shared);
+    on one thread the ratio is about 0.9 (this kernel also hands rows to threads
+    interleaved, which balances them better).
     """
 
     scene = Input(SCENE, doc="the camera's projection")
