@@ -15,13 +15,13 @@ from __future__ import annotations
 import re
 import shlex
 import shutil
+import subprocess
 import sys
 import types
 from pathlib import Path
 
 import pytest
 
-from rendergraph.cli import main as cli_main
 from rendergraph.registry import unregister_pass
 
 ROOT = Path(__file__).parent.parent
@@ -87,10 +87,15 @@ def test_testing_walkthrough_runs_in_a_users_project(pytester, monkeypatch):
                 argv = shlex.split(line, comments=True)
                 if not argv:
                     continue
+                # Both in subprocesses: the pytester fixture restores sys.modules when the test
+                # ends, and numba modules first imported in between would be imported a second
+                # time by later tests (numba then fails with "cannot augment Function(eq)").
                 if argv[0] == "rendergraph":
-                    assert cli_main(argv[1:] + ["-q"]) == 0, line
+                    done = subprocess.run([sys.executable, "-m", "rendergraph", *argv[1:], "-q"], cwd=pytester.path,
+                                          capture_output=True, text=True)
+                    assert done.returncode == 0, f"{line}\n{done.stderr}"
                 elif argv[0] == "pytest":
-                    result = pytester.runpytest(*argv[1:])
+                    result = pytester.runpytest_subprocess(*argv[1:])
                     assert result.ret == 0, f"{line}\n{result.stdout.str()}"
                     result.assert_outcomes(passed=1)
                     pytest_runs += 1
