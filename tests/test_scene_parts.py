@@ -5,6 +5,7 @@ the run report's statuses."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -451,20 +452,16 @@ def test_part_keys_follow_their_parts() -> None:
     assert all(moved.part_key(p) == scene.part_key(p) for p in same)
     assert moved.part_key("camera") != scene.part_key("camera")
     assert moved.content_key() != scene.content_key()
-    dimmer = scene.with_lights([scene.lights[0], dataclass_replace(scene.lights[1], intensity=0.5)])
+    dimmer = scene.with_lights([scene.lights[0], dataclasses.replace(scene.lights[1], intensity=0.5)])
     assert dimmer.part_key("lights") != scene.part_key("lights")
     assert dimmer.part_key("light_pose:sun") == scene.part_key("light_pose:sun")
     assert dimmer.part_key("light:sun") != scene.part_key("light:sun")
     assert dimmer.part_key("light_poses") == scene.part_key("light_poses")
-    turned = scene.with_lights([scene.lights[0], dataclass_replace(scene.lights[1], direction=(0.0, -1.0, 0.0))])
+    turned = scene.with_lights([scene.lights[0], dataclasses.replace(scene.lights[1], direction=(0.0, -1.0, 0.0))])
     assert turned.part_key("light_pose:sun") != scene.part_key("light_pose:sun")
     assert turned.part_key("camera") == scene.part_key("camera")
 
 
-def dataclass_replace(obj, **changes):
-    import dataclasses
-
-    return dataclasses.replace(obj, **changes)
 
 
 def test_orbit_camera_turns_about_the_target() -> None:

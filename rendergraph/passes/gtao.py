@@ -62,7 +62,7 @@ class GTAOPass(Pass):
     interleaved, which balances them better).
     """
 
-    scene = Input(SCENE, doc="the camera's projection")
+    scene = Input(SCENE, reads=("camera",), doc="the camera's projection")
     position = Input(POSITION_VIEW, doc="view-space positions")
     normal = Input(NORMAL_VIEW, doc="view-space unit normals")
     depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")
