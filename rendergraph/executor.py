@@ -25,8 +25,9 @@ Everything else watches the run as a :class:`~rendergraph.observers.RunObserver`
 (:class:`~rendergraph.observers.TerminalProgress`, or any ``progress`` callback), per-node
 memory peaks (:class:`~rendergraph.observers.MemoryObserver`) and the run report
 (:class:`~rendergraph.observers.ReportObserver`).  An observer overrides any of
-``on_start(plan)``, ``on_node_start(node)``, ``on_node_end(node, report, values)``,
-``on_end(result)`` and ``on_abort(error)``; for example, one that records how long each node
+``on_start(plan)``, ``on_node_start(node)``, ``on_node_progress(node, fraction)`` (what a
+long pass reports with :meth:`Pass.report_progress <rendergraph.passdef.Pass.report_progress>`),
+``on_node_end(node, report, values)``, ``on_end(result)`` and ``on_abort(error)``; for example, one that records how long each node
 took from its start event to its end event::
 
     class Timings(RunObserver):
@@ -189,7 +190,7 @@ class Executor:
                 o.on_plan(plan)
             lookup = self._look_up(plan, keys, wanted, set(force))
             values = self._run_nodes(plan, instances, keys, lookup, _hooks(watchers, "on_node_start"),
-                                     _hooks(ending, "on_node_end"))
+                                     _hooks(ending, "on_node_end"), _hooks(watchers, "on_node_progress"))
         except BaseException as exc:
             for o in ending:
                 o.on_abort(exc)
@@ -416,20 +417,28 @@ class Executor:
         return _Lookup(needed, cached, must_run)
 
     def _run_nodes(self, plan: Plan, instances: dict[str, Any], keys: _Keys, lookup: _Lookup,
-                   node_started: list[Callable[..., None]], node_ended: list[Callable[..., None]]
-                   ) -> dict[PortRef, Any]:
-        """In schedule order: run (or serve) each node, tell the observers, store its outputs,
-        release what its last consumer has used.  Returns the requested outputs."""
+                   node_started: list[Callable[..., None]], node_ended: list[Callable[..., None]],
+                   node_progress: list[Callable[..., None]] = ()) -> dict[PortRef, Any]:
+        """In schedule order: run (or serve) each node, tell the observers (and, while a pass
+        runs, what it reports of its progress), store its outputs, release what its last
+        consumer has used.  Returns the requested outputs."""
         values: dict[PortRef, Any] = {}
         requested = set(plan.requested)
         for n in plan.order:
+            inst = instances[n.id]
             report = NodeReport(n.id, n.pass_cls.name, "skipped", key=keys.node[n.id],
-                                seconds=keys.token_seconds[n.id], scene_parts=keys.covered.get(n.id))
+                                seconds=keys.token_seconds[n.id], scene_parts=keys.covered.get(n.id),
+                                files=[str(f) for f in inst.files_read()] if n.pass_cls.is_source else [])
             for hook in node_started:
                 hook(n)
             produced: list[tuple[PortRef, Any]] = []
             if n.id in lookup.must_run:
-                result, seconds = self._run_node(n, instances[n.id], values, keys.reads.get(n.id))
+                if node_progress:
+                    inst._progress_sink = _forward_progress(n, node_progress)
+                try:
+                    result, seconds = self._run_node(n, inst, values, keys.reads.get(n.id))
+                finally:
+                    inst._progress_sink = None
                 report.seconds += seconds
                 report.status = "ran"
                 produced = [(PortRef(n.id, port), v) for port, v in result.items()]
@@ -567,6 +576,16 @@ def _hooks(observers: list[RunObserver], event: str) -> list[Callable[..., None]
     call per node otherwise)."""
     default = getattr(RunObserver, event)
     return [getattr(o, event) for o in observers if getattr(type(o), event, default) is not default]
+
+
+def _forward_progress(n: PlannedNode, hooks: Sequence[Callable[..., None]]) -> Callable[[float], None]:
+    """What :meth:`Pass.report_progress` calls while ``n`` runs: each observer's
+    ``on_node_progress(n, fraction)``."""
+    def forward(fraction: float) -> None:
+        for hook in hooks:
+            hook(n, fraction)
+
+    return forward
 
 
 def _freeze(value: Any) -> None:

@@ -12,6 +12,8 @@ Events, in order, for one run::
                                           nodes the scene's data pruned (a shadow map of a
                                           light that casts no shadows; reasons in plan.pruned)
     on_node_start(node)                   for each scheduled node, in run order ...
+    on_node_progress(node, fraction)      ... while it runs, as often as its pass reports
+                                          (Pass.report_progress; never, for most passes) ...
     on_node_end(node, report, values)     ... whether it ran, was cached or was skipped
     on_end(result)                        the finished RunResult
     on_abort(error)                       instead of on_end, when the run raises
@@ -41,6 +43,7 @@ from .compile import Plan, PlannedNode
 from .dump import Dump
 from .graph import PortRef
 from .memo import MEMO, ProcessMemo
+from .progress import Segment, StatusLine, format_seconds, is_terminal
 from .runreport import NodeReport, RunResult
 
 __all__ = ["DumpObserver", "MemoryObserver", "ProgressFn", "ProgressObserver", "ReportObserver", "RunObserver",
@@ -69,6 +72,11 @@ class RunObserver:
 
     def on_node_start(self, node: PlannedNode) -> None:
         """``node`` is next: it will run now, or be served from the cache, or be skipped."""
+
+    def on_node_progress(self, node: PlannedNode, fraction: float) -> None:
+        """``node`` is running and has done ``fraction`` (0 to 1) of its work, as its pass
+        reported (:meth:`Pass.report_progress <rendergraph.passdef.Pass.report_progress>`).
+        Called from inside the pass's ``run``: keep it quick, and do not raise."""
 
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
         """``node`` is done; ``report.status`` says how (``ran``, ``cached``, ``skipped``)."""
@@ -198,12 +206,36 @@ class ProgressObserver(RunObserver):
 
 
 class TerminalProgress(RunObserver):
-    """One self-overwriting status line: the node running now, then how it finished."""
+    """The node running now on one self-overwriting terminal line
+    (:class:`~rendergraph.progress.StatusLine`): ``[2/3] ao (raytraced_ao) 43% 3.1 s | about
+    4.0 s left`` -- its place in the schedule, its pass, the fraction done when the pass
+    reports one, the time it has taken, and the time left; then how it finished (``ran
+    25.1 s``, ``cached``).
 
-    def __init__(self, stream: Any) -> None:
-        self.stream = stream
+    Args:
+        stream: the terminal to draw on, when this observer owns its line: it erases the line
+            when the run ends, and ends it with a newline when the run fails (the error then
+            reads on a line of its own).
+        line: instead, a line someone else owns (a sweep's or a frame batch's, whose step
+            is drawn before the run's part): the run's part is removed at the end and the
+            line is left open.
+        **options: for a line of its own, :class:`~rendergraph.progress.StatusLine`'s
+            options (``clock``, ``width``, ``tick``, ``min_interval``).
+    """
+
+    def __init__(self, stream: Any = None, *, line: StatusLine | None = None, **options: Any) -> None:
+        if line is None:
+            line = StatusLine(stream if stream is not None else sys.stderr, **options)
+            self._owns = True
+        else:
+            self._owns = False
+        self.line = line
         self._i = self._n = 0
-        self._open = False  # a line without its newline is on the terminal
+        self._segment: Segment | None = None
+
+    @property
+    def stream(self) -> Any:
+        return self.line.stream
 
     def on_start(self, plan: Plan) -> None:
         self._i, self._n = 0, len(plan.order)
@@ -213,31 +245,50 @@ class TerminalProgress(RunObserver):
 
     def on_node_start(self, node: PlannedNode) -> None:
         self._i += 1
-        self._write(f"[{self._i}/{self._n}] {node.id} ({node.pass_cls.name}) ...")
+        if self._segment is not None:  # the previous node's line gives way
+            self._segment.done()
+        self._segment = self.line.push(self._label(node))
+
+    def on_node_progress(self, node: PlannedNode, fraction: float) -> None:
+        if self._segment is not None:
+            self._segment.update(fraction=fraction)
 
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
-        self._write(f"[{self._i}/{self._n}] {node.id} ({node.pass_cls.name}) {report.status} "
-                    f"{report.seconds * 1e3:.1f} ms", end=self._i == self._n)
+        if self._segment is None:
+            return
+        took = f" {_duration(report.seconds)}" if report.status == "ran" else ""
+        self._segment.show_elapsed = False
+        self._segment.fraction = None
+        self._segment.update(label=f"{self._label(node)} {report.status}{took}", force=True)
+
+    def on_end(self, result: RunResult) -> None:
+        self._finish(failed=False)
 
     def on_abort(self, error: BaseException) -> None:
-        if self._open:  # the error message goes on a line of its own
-            self.stream.write("\n")
-            self.stream.flush()
-            self._open = False
+        self._finish(failed=True)
 
-    def _write(self, text: str, *, end: bool = False) -> None:
-        self.stream.write(f"\r\x1b[K{text}" + ("\n" if end else ""))
-        self.stream.flush()
-        self._open = not end
+    def _label(self, node: PlannedNode) -> str:
+        return f"[{self._i}/{self._n}] {node.id} ({node.pass_cls.name})"
+
+    def _finish(self, *, failed: bool) -> None:
+        if self._owns:
+            self.line.close(failed=failed)
+        elif self._segment is not None:
+            self._segment.done()
+            self.line.draw(force=True)
+        self._segment = None
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds * 1e3:.1f} ms" if seconds < 1.0 else format_seconds(seconds)
 
 
 def terminal_progress(stream: Any = None) -> TerminalProgress | None:
     """A progress line for interactive terminals (``stderr`` by default), or ``None`` when the
-    stream is not a terminal.  Pass it as ``Executor.run(..., progress=...)``."""
-    stream = stream or sys.stderr
-    if not getattr(stream, "isatty", lambda: False)():
-        return None
-    return TerminalProgress(stream)
+    stream is not a terminal: piped or redirected output gets no progress.  Pass it as
+    ``Executor.run(..., progress=...)``."""
+    stream = stream if stream is not None else sys.stderr
+    return TerminalProgress(stream) if is_terminal(stream) else None
 
 
 def _describe_value(v: Any) -> dict[str, Any]:

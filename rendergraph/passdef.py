@@ -28,7 +28,7 @@ import hashlib
 import inspect
 import types
 import typing
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -253,6 +253,9 @@ class Pass:
         context: the :class:`~rendergraph.executor.RunContext` (graph file, scene override).
         pruned_inputs: the connected inputs whose producers the scene's data pruned
             (:meth:`prune_reason`); ``run`` receives ``None`` for them.
+
+    A long :meth:`run` may say how far it has got with :meth:`report_progress`; a source
+    says which files it read with :meth:`files_read`.
     """
 
     name: ClassVar[str] = ""  # set by register_pass
@@ -277,6 +280,7 @@ class Pass:
         self.demanded = frozenset(self.outputs) if demanded is None else demanded
         self.context = context
         self.pruned_inputs: frozenset[str] = frozenset()
+        self._progress_sink: Callable[[float], None] | None = None  # set by the executor during run()
 
     # -- hooks -------------------------------------------------------------------------------
 
@@ -286,6 +290,31 @@ class Pass:
     def cache_token(self) -> str | None:
         """Extra cache-key material: source passes return a hash of the content they read."""
         return None
+
+    def files_read(self) -> Sequence[str]:
+        """Sources: every file this node read to key and produce its outputs (a scene file,
+        its meshes, textures and MTL libraries; an EXR dump), after :meth:`cache_token`.
+
+        The run report lists them per node, and ``rendergraph run --watch`` re-runs when one
+        changes.  Default: none.
+        """
+        return ()
+
+    def report_progress(self, done: float, total: float) -> None:
+        """Say, from inside :meth:`run`, that ``done`` of ``total`` units of work are done
+        (chunks of rays, rows, samples: any unit, as long as the two agree).
+
+        The executor hands the fraction to its observers as ``on_node_progress`` (the
+        terminal line shows it with the time left); outside a run it does nothing.  Call it
+        as often as is natural -- every chunk -- the display throttles itself.  A pass that
+        never calls it shows the time it has taken only.  ``total <= 0`` means there was
+        nothing to do: the fraction is 1.
+        """
+        sink = getattr(self, "_progress_sink", None)
+        if sink is None:
+            return
+        fraction = 1.0 if total <= 0 else min(1.0, max(0.0, float(done) / float(total)))
+        sink(fraction)
 
     def parts_read(self, port: str) -> frozenset[str] | None:
         """The parts of input ``port`` (a parted resource, such as the scene) this node reads,

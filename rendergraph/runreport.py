@@ -28,6 +28,8 @@ class NodeReport:
     reason: str = ""
     #: The scene parts (of its parted inputs) the node's key covers; ``None`` when it reads no scene.
     scene_parts: list[str] | None = None
+    #: Sources: the files the node read (:meth:`Pass.files_read <rendergraph.passdef.Pass.files_read>`).
+    files: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         d: dict[str, Any] = {"node": self.node, "pass": self.pass_name, "status": self.status,
@@ -37,6 +39,8 @@ class NodeReport:
             d["key"] = self.key
         if self.scene_parts is not None:
             d["scene_parts"] = list(self.scene_parts)
+        if self.files:
+            d["files"] = list(self.files)
         if self.reason:
             d["reason"] = self.reason
         return d
@@ -74,6 +78,11 @@ class RunResult:
 
     def ran(self) -> list[str]:
         return [n.node for n in self.nodes if n.status == "ran"]
+
+    def files_read(self) -> list[str]:
+        """Every file the run's sources read (scene files, meshes, textures, EXR dumps), each
+        once, in schedule order; the graph file is not among them."""
+        return list(dict.fromkeys(f for n in self.nodes for f in n.files))
 
     def report(self) -> dict[str, Any]:
         """The JSON run report (``--report FILE.json``)."""

@@ -111,7 +111,8 @@ def test_terminal_progress_shows_the_node_running_now():
     assert frames[0] == "[1/2] src (toy_source) ..."
     assert frames[1].startswith("[1/2] src (toy_source) ran ") and frames[1].endswith(" ms")
     assert frames[2] == "[2/2] add1 (toy_add) ..."
-    assert frames[3].startswith("[2/2] add1 (toy_add) ran ") and frames[3].endswith(" ms\n")
+    assert frames[3].startswith("[2/2] add1 (toy_add) ran ") and frames[3].endswith(" ms")
+    assert frames[4] == ""  # erased at the end (tests/test_progress.py has the details)
 
 
 def test_terminal_progress_ends_its_line_when_the_run_fails():

@@ -58,6 +58,9 @@ class ExrSourcePass(Pass):
     def cache_token(self) -> str:
         return hashlib.sha256(self._path(self.params, self.context).read_bytes()).hexdigest()
 
+    def files_read(self) -> list[str]:
+        return [str(self._path(self.params, self.context))]
+
     def run(self) -> dict[str, Any]:
         _, values, _ = read_dump(self._path(self.params, self.context), _resources(), node=self.params.node or None)
         return {port: v for port, v in values.items() if port in self.demanded}

@@ -24,7 +24,8 @@ class RaytracedAOPass(Pass):
 
     Same inputs and output as ``ssao``; shares ``samples``, ``radius``, ``bias`` and ``seed``.
     Cost: ``H * W * samples`` rays; about 2-3 Mrays/s with the numba BVH and 6-7 Mrays/s with
-    Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).
+    Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).  Reports its progress after
+    every chunk of about a million rays.
     """
 
     scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry to cast rays against, and the camera")
@@ -50,4 +51,4 @@ class RaytracedAOPass(Pass):
         p = self.params
         return {"ao": raytraced_ao(position, normal, scene.camera.view_matrix(), scene.geometry(),
                                    samples=p.samples, radius=p.radius, bias=p.bias, seed=p.seed, engine=p.engine,
-                                   depth=depth)}
+                                   depth=depth, progress=self.report_progress)}

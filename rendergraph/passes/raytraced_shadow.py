@@ -66,4 +66,4 @@ class RaytracedShadowPass(Pass):
                                  hint="set \"casts_shadows\": true on the light (fed by a scene node, this node "
                                       "is pruned instead)")
         return {"visibility": raytraced_visibility(scene, position, normal, channel, mask=mask, offset=p.offset,
-                                                   engine=p.engine)}
+                                                   engine=p.engine, progress=self.report_progress)}

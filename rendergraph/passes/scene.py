@@ -108,6 +108,10 @@ class ScenePass(Pass):
     def cache_token(self) -> str:
         return self._load().content_key()
 
+    def files_read(self) -> list[str]:
+        # The scene file first, then its meshes, MTL libraries, textures, glTF buffers.
+        return [path for path, _ in self._load().source_files]
+
     def early_output(self, port: str) -> Scene:
         # Loaded to key it: consumers are keyed by the parts they read of it.
         return self._load()

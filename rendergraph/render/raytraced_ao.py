@@ -21,6 +21,7 @@ Rays are cast with :mod:`rendergraph.render.raytrace` (``engine="numba"``, a flo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
@@ -138,8 +139,8 @@ def ao_rays_reference(points, normals, shifts, samples, offset):
 
 def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], view: NDArray[np.float64],
                  geometry: Any, *, samples: int = 64, radius: float = DEFAULT_RADIUS, bias: float = 0.0,
-                 seed: int = 0, engine: str = "numba",
-                 depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+                 seed: int = 0, engine: str = "numba", depth: NDArray[np.float32] | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> NDArray[np.float32]:
     """Ambient occlusion by ray casting from the G-buffer's surface points.
 
     Args:
@@ -155,6 +156,9 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
         engine: ``"numba"`` or ``"embree"`` (:mod:`rendergraph.render.raytrace`).
         depth: optional ``(H, W, 1)`` linear depth marking empty pixels (``+inf``); without
             it, empty pixels are where the normal is zero.
+        progress: called as ``progress(done, total)`` with the covered pixels traced so far,
+            after each chunk of about a million rays (a pass forwards it to
+            :meth:`Pass.report_progress <rendergraph.passdef.Pass.report_progress>`).
 
     Returns:
         ``(H, W, 1) float32`` AO in ``[0, 1]``, a multiple of ``1 / samples``; 1 on empty
@@ -193,5 +197,7 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
         origins, dirs = ao_rays(points[s:e], normals[s:e], shifts[s:e], samples, offset)
         hit = raytrace.cast_any_hit(geometry, origins, dirs, radius, engine=engine)
         visible[s:e] = samples - hit.reshape(e - s, samples).sum(axis=1)
+        if progress is not None:
+            progress(e, len(ii))
     out[ii, jj, 0] = visible / samples
     return out

@@ -15,6 +15,8 @@ needs the optional ``embreex`` package).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..errors import ParameterError
@@ -26,9 +28,14 @@ if TYPE_CHECKING:
     from ..scene.model import Scene
 
 
+#: Shadow rays cast per call of the caster: a chunk is ~0.1 s, the step :func:`raytraced_visibility`
+#: reports its progress by.
+RAYS_PER_CHUNK = 1 << 18
+
+
 def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray, light: int = 0, *,
-                         mask: np.ndarray | None = None, offset: float = 1e-4, engine: str = "numba"
-                         ) -> np.ndarray:
+                         mask: np.ndarray | None = None, offset: float = 1e-4, engine: str = "numba",
+                         progress: Callable[[int, int], None] | None = None) -> np.ndarray:
     """Ray-traced visibility of the ``light``-th shadow-casting light at every G-buffer pixel.
 
     Args:
@@ -40,6 +47,9 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
         offset: ray origins move along the normal by this fraction of the scene's bounding
             radius (half the diagonal of ``scene.bounds()``).
         engine: a :data:`rendergraph.render.raytrace.ENGINES` name, ``"numba"`` or ``"embree"``.
+        progress: called as ``progress(done, total)`` with the shadow rays cast so far, after
+            each chunk of :data:`RAYS_PER_CHUNK` (the rays are independent: chunking changes
+            no result).
 
     Returns:
         ``(H, W, 1) float32`` of 0 and 1; 1 where empty, 0 where ``N.L <= 0``.
@@ -78,6 +88,12 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
     origins = p_w + eps * n_w
     if lt.kind != "directional":
         dist = np.linalg.norm(np.asarray(lt.position, dtype=np.float64) - origins, axis=1)
-    blocked = cast_any_hit(scene.geometry(), origins, to_light, dist, engine=engine)
+    geometry = scene.geometry()
+    blocked = np.zeros(len(idx), dtype=bool)
+    for s in range(0, len(idx), RAYS_PER_CHUNK):
+        e = min(len(idx), s + RAYS_PER_CHUNK)
+        blocked[s:e] = cast_any_hit(geometry, origins[s:e], to_light[s:e], dist[s:e], engine=engine)
+        if progress is not None:
+            progress(e, len(idx))
     vis[idx[blocked]] = 0.0
     return vis.reshape(h, w, 1)
