@@ -64,3 +64,55 @@ def test_compare_cli(tmp_path, capsys):
     assert "rmse=0 " in capsys.readouterr().out
     assert main(["compare", str(tmp_path / "a" / "add.exr"), str(tmp_path / "b" / "add.exr"),
                  "--channel", "nope"]) == 2
+
+
+class CountingExecutor(Executor):
+    def __init__(self):
+        super().__init__()
+        self.runs = 0
+
+    def run(self, *args, **kwargs):
+        self.runs += 1
+        return super().run(*args, **kwargs)
+
+
+def test_sweep_says_each_setting_as_it_finishes(tmp_path):
+    # Progress per setting as it goes: each line is logged before the next setting's first run.
+    g, ref = graphs(tmp_path)
+    ex = CountingExecutor()
+    logged = []
+    sweep(g, ["add.k=0,1"], ref, "add.out", repeat=2, executor=ex, log=lambda m: logged.append((ex.runs, m)))
+    assert [runs for runs, _ in logged] == [1, 4, 7]  # reference; then 1 + 2 timed runs per setting
+    assert logged[0][1].startswith("reference ") and logged[0][1].endswith(" s")
+    assert logged[1][1].startswith("add.k=0: ") and "rmse 6.494" in logged[1][1] and logged[1][1].endswith("(1/2)")
+    assert logged[2][1].startswith("add.k=1: ") and "rmse 0," in logged[2][1] and logged[2][1].endswith("(2/2)")
+
+
+def test_sweep_draws_the_setting_and_the_node_on_a_terminal(tmp_path):
+    from test_progress import Clock, FakeTerminal
+
+    from rendergraph.progress import CLEAR, StatusLine
+
+    g, ref = graphs(tmp_path)
+    term = FakeTerminal()
+    with StatusLine(term, clock=Clock(), tick=None, min_interval=0.0, width=200) as line:
+        sweep(g, ["add.k=0,1"], ref, "add.out", repeat=1, status=line)
+    frames = term.frames()
+    assert "sweep: reference | [1/2] src (toy_source) ..." in frames
+    assert "sweep 1/2 add.k=0 | [2/2] add (toy_add) ..." in frames
+    assert "sweep 2/2 add.k=1 | [2/2] add (toy_add) ..." in frames
+    assert any(f.startswith("add.k=0: ") and f.endswith("(1/2)\n") for f in frames)  # kept above the line
+    assert term.getvalue().endswith(CLEAR)
+
+
+def test_sweep_cli_prints_settings_to_stderr_and_nothing_with_q(tmp_path, capsys):
+    graphs(tmp_path)
+    argv = ["sweep", str(tmp_path / "g.json"), "--vary", "add.k=0,1", "--reference", str(tmp_path / "ref.json"),
+            "--compare", "add.out", "--repeat", "1", "-o", str(tmp_path / "out")]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "\x1b[K" not in err  # not a terminal: no status line
+    assert [line.split(":")[0] for line in err.splitlines()][:3] == ["reference " + str(tmp_path / "ref.json"),
+                                                                     "add.k=0", "add.k=1"]
+    assert main([*argv, "-q"]) == 0
+    assert "add.k" not in capsys.readouterr().err

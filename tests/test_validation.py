@@ -204,6 +204,23 @@ def test_cli_prints_message_without_traceback_and_exits_2(name, capsys):
     assert err.startswith(f"rendergraph: error: {path}") and "Traceback" not in err
     assert main(["--debug", "validate", path]) == 2
     assert "Traceback" in capsys.readouterr().err
+    assert main(["validate", path, "--debug"]) == 2  # after the subcommand too
+    err = capsys.readouterr().err
+    assert "Traceback" in err and err.rstrip().splitlines()[-1].startswith(f"rendergraph: error: {path}")
+
+
+def test_debug_works_before_and_after_every_subcommand():
+    from rendergraph.cli.main import _build_parser
+
+    parser = _build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, subparser in sub.choices.items():
+        assert any("--debug" in a.option_strings for a in subparser._actions), name
+    for argv in (["run", "g.json"], ["validate", "g.json"], ["passes"], ["compare", "a.exr", "b.exr"]):
+        assert parser.parse_args(argv).debug is False
+        assert parser.parse_args(["--debug", *argv]).debug is True
+        assert parser.parse_args([*argv, "--debug"]).debug is True
+        assert parser.parse_args(["--debug", *argv, "--debug"]).debug is True
 
 
 @pytest.mark.parametrize("name", ["malformed_json", "unknown_pass"])

@@ -8,13 +8,18 @@ traceback).  An unexpected exception exits with status 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
-import traceback
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import RenderGraphError
+from .errors import USER_ERRORS, report_error
+
+if TYPE_CHECKING:
+    from ..executor import Executor
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -36,6 +41,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", metavar="DIR", help="on-disk cache that survives across runs")
     p.add_argument("--report", metavar="FILE.json", help="write the JSON run report (with per-node peak memory)")
     p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for -o PNG of a linear colour")
+    p.add_argument("--watch", action="store_true",
+                   help="run again whenever the graph, the scene or any file they read changes (Ctrl-C stops)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary")
 
 
@@ -78,6 +85,7 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="fixed override for both graphs")
     p.add_argument("--repeat", type=int, default=3, help="timed runs per setting (median)")
     p.add_argument("-o", "--out", default="sweep", metavar="DIR", help="where sweep.csv/.md/.png go")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, per-setting lines or warnings")
     p = sub.add_parser("bake-normals", help="bake a normal-map PNG of a scene or mesh from its depth (seed method)")
     p.add_argument("scene", help="scene .json, mesh file, .gltf/.glb or builtin:NAME")
     p.add_argument("-o", "--out", required=True, metavar="OUT.png")
@@ -87,7 +95,18 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schema", help="print or write the JSON Schema of graph files")
     p.add_argument("-o", "--out", metavar="FILE")
     p.add_argument("--builtin", action="store_true", help="only the built-in passes (as in docs/graph.schema.json)")
+    _debug_after_the_command(parser)
     return parser
+
+
+def _debug_after_the_command(parser: argparse.ArgumentParser) -> None:
+    """``--debug`` after the subcommand too (``rendergraph run g.json --debug``): every
+    subcommand gets the flag, defaulting to "not given" so it never undoes one given before."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in {id(p): p for p in action.choices.values()}.values():
+                sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                                 help="show tracebacks")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -95,16 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return _dispatch(args)
-    except RenderGraphError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: error: {exc}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as exc:
+        return report_error(exc, debug=args.debug)
     except KeyboardInterrupt:
         print("rendergraph: interrupted", file=sys.stderr)
         return 130
@@ -116,11 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception as exc:  # noqa: BLE001 - last-resort report for bugs
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback; "
-              "please report it)", file=sys.stderr)
-        return 1
+        return report_error(exc, debug=args.debug)
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -150,19 +157,36 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ..executor import Executor, terminal_progress, write_report
+    from ..executor import Executor
+
+    ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
+    if not args.watch:
+        _run_graph(args, ex, set())
+        return 0
+    from .watch import watch
+
+    return watch(lambda files: _run_graph(args, ex, files),
+                 always=[args.graph] + ([args.scene] if args.scene and not args.scene.startswith("builtin:") else []),
+                 on_error=lambda exc: report_error(exc, debug=args.debug), say=None if args.quiet else _to_stderr)
+
+
+def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
+    """One ``run``: load the graph, run it on ``ex``, write ``-o``, the report and the summary;
+    every file read goes into ``files`` as it is known (for ``--watch``)."""
+    from ..executor import terminal_progress, write_report
     from ..graph import Graph
     from .output import exr_companions, save_output
+    from .watch import FilesObserver
 
+    files.add(args.graph)
     graph = Graph.load(args.graph)
-    ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
     requested = args.output or [str(r) for r in graph.outputs]
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
     result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
                     overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
                     dump_file=args.dump_file, dump_precision=args.dump_precision,
-                    progress=None if args.quiet else terminal_progress())
+                    progress=None if args.quiet else terminal_progress(), observers=[FilesObserver(files)])
     if args.out:
         ref = result.plan.requested[0]
         node = result.plan.node(ref.node)
@@ -187,7 +211,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if result.dumped:
             print(f"dumped to {args.dump_file}" if args.dump_file else
                   f"dumped {len(result.dumped)} file(s) to {args.dump}", file=sys.stderr)
-    return 0
 
 
 def _cmd_passes(args: argparse.Namespace) -> int:
@@ -318,12 +341,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from ..graph import Graph
     from .sweep import sweep, write_outputs
 
-    result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
-                   reference_port=args.reference_port, mask=args.mask, overrides=args.overrides, repeat=args.repeat)
+    from ..progress import status_line
+
+    line = None if args.quiet else status_line()
+    with line if line is not None else contextlib.nullcontext():
+        result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
+                       reference_port=args.reference_port, mask=args.mask, overrides=args.overrides,
+                       repeat=args.repeat, status=line, log=None if args.quiet else _to_stderr)
     sys.stdout.write(result.to_markdown())
     for path in write_outputs(result, args.out):
         print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:

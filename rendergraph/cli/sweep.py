@@ -5,6 +5,10 @@ the reference graph once, then the graph once per combination of the varied valu
 that do not depend on a varied parameter come from the cache; the nodes that do are timed
 (``repeat`` runs each, median, forced past the cache). Each setting's output is compared with
 the reference's with :func:`rendergraph.render.metrics.compare_buffers`.
+
+Progress: each finished setting is one line (``ao.samples=16: 31.2 ms, rmse 0.0183 (2/3)``)
+as it finishes; on a terminal a status line below them shows the setting and the node
+running now, with the time the sweep has left.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import io
 import itertools
 import json
 import statistics
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +30,8 @@ from ..compile import parse_override
 from ..errors import RenderGraphError
 from ..executor import Executor
 from ..graph import Graph, PortRef
+from ..observers import TerminalProgress
+from ..progress import StatusLine, Steps, format_seconds
 from ..render.metrics import compare_buffers
 
 _KIND = {"ao": "ao", "visibility": "visibility", "depth": "depth", "color": "color"}
@@ -91,7 +97,8 @@ def _fmt(v: Any) -> str:
 
 def sweep(graph: Graph, vary: Sequence[str], reference: Graph, compare: str, *,
           reference_port: str | None = None, mask: str | None = None, overrides: Sequence[str] = (),
-          repeat: int = 3, executor: Executor | None = None) -> SweepResult:
+          repeat: int = 3, executor: Executor | None = None, status: StatusLine | None = None,
+          log: Callable[[str], None] | None = None) -> SweepResult:
     """Run every combination of ``vary`` and compare ``compare`` with the reference's output.
 
     Args:
@@ -104,19 +111,37 @@ def sweep(graph: Graph, vary: Sequence[str], reference: Graph, compare: str, *,
             ``gb.mask`` to leave the background out).
         overrides: fixed ``node.param=value`` overrides applied to both graphs.
         repeat: timed runs per setting (median).
+        status: a terminal status line to draw the sweep's progress on
+            (:func:`rendergraph.progress.status_line`), or ``None``.
+        log: called with one line per finished step (the reference, then each setting) --
+            e.g. a function printing to stderr; on a terminal ``status`` prints them instead.
     """
     ex = executor or Executor()
-    ref_port = reference_port or compare
-    ref_run = ex.run(reference, outputs=[ref_port], overrides=list(overrides))
-    ref_value = ref_run[ref_port]
     parsed = [parse_vary(v) for v in vary]
     names = [f"{n}.{p}" for n, p, _ in parsed]
+    combos = list(itertools.product(*[vals for _, _, vals in parsed]))
+    steps = Steps(status, total=len(combos), name="sweep", log=log)
+
+    def observer() -> TerminalProgress | None:
+        return TerminalProgress(line=status) if status is not None else None
+
+    ref_port = reference_port or compare
+    ref_segment = status.push("sweep: reference", show_elapsed=False) if status is not None else None
+    ref_run = ex.run(reference, outputs=[ref_port], overrides=list(overrides), progress=observer())
+    if ref_segment is not None:
+        ref_segment.done()
+    _say(status, log, f"reference {reference.source or reference.name}: {format_seconds(ref_run.seconds)}")
+    ref_value = ref_run[ref_port]
     result = SweepResult(varied=names)
     requested = [compare] + ([mask] if mask else [])
     compare_ref = PortRef.parse(compare)
-    for combo in itertools.product(*[vals for _, _, vals in parsed]):
+    runs = 1 + max(1, repeat)
+    for combo in combos:
+        label = " ".join(f"{name}={json.dumps(v)}" for name, v in zip(names, combo))
+        steps.start(label)
         sets = list(overrides) + [f"{name}={json.dumps(v)}" for name, v in zip(names, combo)]
-        first = ex.run(graph, outputs=requested, overrides=sets)
+        first = ex.run(graph, outputs=requested, overrides=sets, progress=observer())
+        steps.advance(1 / runs)
         # The nodes whose output depends on a varied parameter: those are timed, the rest is
         # served from the cache.
         import networkx as nx
@@ -128,8 +153,9 @@ def sweep(graph: Graph, vary: Sequence[str], reference: Graph, compare: str, *,
         dependent &= {n.id for n in first.plan.order}
         times = []
         per_node: dict[str, list[float]] = {}
-        for _ in range(max(1, repeat)):
-            r = ex.run(graph, outputs=requested, overrides=sets, force=dependent)
+        for k in range(max(1, repeat)):
+            r = ex.run(graph, outputs=requested, overrides=sets, force=dependent, progress=observer())
+            steps.advance((2 + k) / runs)
             times.append(sum(n.seconds for n in r.nodes if n.status == "ran"))
             for n in r.nodes:
                 if n.status == "ran":
@@ -147,7 +173,17 @@ def sweep(graph: Graph, vary: Sequence[str], reference: Graph, compare: str, *,
         row.update({k: v for k, v in metrics.items() if k != "kind"})
         row["timed_nodes"] = "+".join(sorted(per_node))
         result.rows.append(row)
+        steps.end(f"{label}: {row['ms']:.4g} ms, rmse {_fmt(row['rmse'])}, max {_fmt(row['max_error'])} "
+                  f"({steps.done + 1}/{steps.total})")
+    steps.close()
     return result
+
+
+def _say(status: StatusLine | None, log: Callable[[str], None] | None, message: str) -> None:
+    if status is not None:
+        status.log(message)
+    elif log is not None:
+        log(message)
 
 
 def write_outputs(result: SweepResult, out_dir: str | Path, *, error_key: str = "rmse") -> list[Path]:
