@@ -64,12 +64,16 @@ def format_seconds(seconds: float) -> str:
 class Eta:
     """The time left of a job from its elapsed time and the fraction done.
 
-    Each :meth:`update` makes a raw estimate ``elapsed * (1 - f) / f`` (the average rate so
-    far, carried forward) and blends it into the running estimate, which counts down with
-    the clock between updates: ``est = pred + alpha * (raw - pred)`` where ``pred`` is the
-    previous estimate less the time since it was made.  A steady job's raw estimates equal
-    the predictions, so smoothing costs it nothing; a chunk that is slower or faster than the
-    rest moves the estimate by ``alpha`` of its surprise only.
+    Each :meth:`update` makes a raw estimate: the rate since the *first* update carried
+    forward, ``(t - t1) * (1 - f) / (f - f1)`` -- the time before the first report (building
+    a BVH, compiling a kernel) is not work that the rest of the job repeats -- or, until a
+    second report moves the fraction, the average since the start, ``elapsed * (1 - f) / f``
+    (which the first rate then replaces).  Later raw estimates are blended into the running
+    one, which counts down with the clock
+    between updates: ``est = pred + alpha * (raw - pred)``, where ``pred`` is the previous
+    estimate less the time since it was made.  A steady job's raw estimates equal the
+    predictions, so smoothing costs it nothing; a chunk that is slower or faster than the
+    rest moves the estimate by ``alpha`` of its surprise only.  A finished job has 0 left.
 
     Args:
         start: the job's start on ``clock``'s scale.
@@ -85,6 +89,8 @@ class Eta:
         self.min_elapsed = min_elapsed
         self._est: float | None = None
         self._at = start
+        self._first: tuple[float, float] | None = None  # (time, fraction) of the first report
+        self._windowed = False  # the estimate comes from a rate since the first report
 
     def update(self, fraction: float, now: float) -> None:
         """``fraction`` (0 to 1) of the job is done at time ``now``."""
@@ -92,9 +98,19 @@ class Eta:
         if not (fraction > 0.0) or elapsed <= 0.0:
             return  # nothing done yet (or NaN): no rate to extrapolate
         f = min(1.0, float(fraction))
-        raw = elapsed * (1.0 - f) / f
-        if self._est is None:
-            self._est = raw
+        if self._first is None:
+            self._first = (now, f)
+        t1, f1 = self._first
+        windowed = f > f1 and now > t1
+        if f >= 1.0:
+            raw = 0.0
+        elif windowed:
+            raw = (now - t1) * (1.0 - f) / (f - f1)
+        else:
+            raw = elapsed * (1.0 - f) / f
+        if self._est is None or f >= 1.0 or (windowed and not self._windowed):
+            self._est = raw  # the first rate that leaves the setup out replaces the average
+            self._windowed = self._windowed or windowed
         else:
             predicted = max(0.0, self._est - (now - self._at))
             self._est = predicted + self.alpha * (raw - predicted)
@@ -199,7 +215,7 @@ class StatusLine:
         body = " | ".join(s.text(now) for s in self.segments)
         for seg in self.segments:  # the outermost estimate covers the most
             if seg.fraction is not None:
-                left = seg.eta.remaining(now)
+                left = seg.eta.remaining(now) if seg.fraction < 1.0 else None
                 if left is not None:
                     body += f" | about {format_seconds(left)} left"
                 break
@@ -300,9 +316,11 @@ class _MessageStream:
 
 def _columns(stream: Any) -> int:
     try:
-        return os.get_terminal_size(stream.fileno()).columns
+        columns = os.get_terminal_size(stream.fileno()).columns
     except (AttributeError, ValueError, OSError):  # no descriptor (a test's fake terminal)
-        return shutil.get_terminal_size((80, 24)).columns
+        columns = 0
+    # 0: a terminal that does not know its size (a pty nobody sized): $COLUMNS, else 80.
+    return columns or shutil.get_terminal_size((80, 24)).columns
 
 
 def status_line(stream: TextIO | None = None, **kwargs: Any) -> StatusLine | None:

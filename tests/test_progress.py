@@ -379,3 +379,16 @@ def test_the_ray_traced_passes_report_through_the_executor(pass_name, monkeypatc
     fractions = [e[2] for e in rec.events if e[0] == "progress"]
     assert len(fractions) >= 2 and fractions == sorted(fractions) and fractions[-1] == 1.0
     assert all(e[1] == "rt" for e in rec.events if e[0] == "progress")
+
+
+def test_eta_leaves_out_the_time_before_the_first_report():
+    # Rule: a job that spends 4 s setting up (a BVH), then does 10% a second.  One report
+    # cannot tell setup from work (the average since the start: 45 s left at 10%); from the
+    # second on, the rate since the first report leaves the setup out (8 s left at 20%).
+    eta = Eta(0.0, alpha=1.0, min_elapsed=0.0)
+    eta.update(0.1, 5.0)
+    assert eta.remaining(5.0) == pytest.approx(45.0)  # one report: the average since the start
+    eta.update(0.2, 6.0)
+    assert eta.remaining(6.0) == pytest.approx(8.0)
+    eta.update(1.0, 14.0)
+    assert eta.remaining(14.0) == 0.0  # done: nothing left, whatever the smoothing
