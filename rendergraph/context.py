@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -13,17 +14,20 @@ class RunContext:
     Attributes:
         graph_file: the graph's file, or ``None`` for graphs built in Python.
         graph_scene: the graph's own ``scene`` entry, or ``None``.
-        scene_override: ``--scene`` (or ``Executor.run(scene=...)``), or ``None``.
+        scene_override: ``--scene`` (or ``Executor.run(scene=...)``): a path or
+            ``builtin:NAME``, or a scene already loaded (a :data:`~rendergraph.buffers.SCENE`
+            value, ``rendergraph.scene.Scene``); or ``None``.
     """
 
     graph_file: str | None = None
     graph_scene: str | None = None
-    scene_override: str | None = None
+    scene_override: str | Any | None = None
 
-    def scene_for(self, node_path: str = "") -> str | None:
+    def scene_for(self, node_path: str = "") -> str | Any | None:
         """The scene a ``scene`` node loads: the override, else its own ``path``, else the
         graph's ``scene``.  Paths from the graph are resolved against its folder; the
-        override is taken as given (relative to the working directory)."""
+        override is taken as given (relative to the working directory), and a loaded scene
+        is returned as it is."""
         if self.scene_override:
             return self.scene_override
         chosen = node_path or self.graph_scene

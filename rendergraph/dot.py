@@ -1,4 +1,4 @@
-"""Graphviz pictures of graphs (``rendergraph show``)."""
+"""Graphviz pictures of graphs (``rendergraph show``); the drawing itself is :mod:`rendergraph.drawing`."""
 
 from __future__ import annotations
 
@@ -8,40 +8,13 @@ from pathlib import Path
 
 from .atomic import atomic_path, atomic_write
 from .compile import Plan
-
-
-def _q(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+from .drawing import drawing_to_dot, plan_drawing
 
 
 def plan_to_dot(plan: Plan) -> str:
-    """DOT text: one box per node (pruned ones grey and dashed), edges labelled with buffer types."""
-    lines = [f"digraph {_q(plan.graph.name or 'rendergraph')} {{", "  rankdir=LR;",
-             '  node [shape=box, style="rounded,filled", fillcolor="#eef3fb", fontname="Helvetica"];',
-             '  edge [fontname="Helvetica", fontsize=10];']
-    requested = {r.node for r in plan.requested}
-    for nid, data in plan.dag.nodes(data=True):
-        spec = data["spec"]
-        label = f"{nid}\\n({spec.pass_name})"
-        attrs = [f"label={_q(label)}".replace("\\\\n", "\\n")]
-        if data.get("pruned"):
-            attrs += ['fillcolor="#eeeeee"', 'fontcolor="#999999"', 'color="#bbbbbb"', 'style="rounded,filled,dashed"',
-                      f"tooltip={_q(plan.pruned.get(nid, 'pruned'))}"]
-        elif nid in requested:
-            attrs.append("penwidth=2")
-        lines.append(f"  {_q(nid)} [{', '.join(attrs)}];")
-    specs = {}
-    for n in plan.order:
-        for port, s in n.output_specs.items():
-            specs[(n.id, port)] = s.describe()
-    for u, v, data in plan.dag.edges(data=True):
-        for out_port, in_port in data["ports"]:
-            typ = specs.get((u, out_port), "")
-            label = f"{out_port} -> {in_port}" + (f"\\n{typ}" if typ else "")
-            style = ', color="#bbbbbb", fontcolor="#999999", style=dashed' if plan.dag.nodes[v].get("pruned") else ""
-            lines.append(f"  {_q(u)} -> {_q(v)} [label={_q(label)}{style}];".replace("\\\\n", "\\n"))
-    lines.append("}")
-    return "\n".join(lines) + "\n"
+    """DOT text: one box per node (pruned ones grey and dashed), edges labelled with buffer types
+    (:func:`rendergraph.drawing.drawing_to_dot` of the plan's drawing)."""
+    return drawing_to_dot(plan_drawing(plan))
 
 
 def write_picture(dot_text: str, path: str | Path) -> list[Path]:

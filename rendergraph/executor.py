@@ -44,6 +44,7 @@ textures, BVHs) share one :class:`~rendergraph.budget.MemoryBudget` of
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -53,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from .budget import MemoryBudget
+from .buffers import SCENE
 from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
@@ -70,6 +72,10 @@ from .observers import (
     terminal_progress,
 )
 from .runreport import NodeReport, RunResult, write_report
+
+
+class SceneArgumentError(RenderGraphError, TypeError):
+    """``Executor.run(scene=...)`` got something that is neither a path nor a loaded scene."""
 
 
 @dataclass
@@ -125,7 +131,7 @@ class Executor:
         *,
         outputs: Sequence[PortRef | str] | None = None,
         overrides: Iterable[str | tuple[str, str, Any]] = (),
-        scene: str | None = None,
+        scene: str | os.PathLike[str] | Any | None = None,
         dump_dir: str | Path | None = None,
         dump_nodes: Iterable[str] | None = None,
         dump_file: str | Path | None = None,
@@ -139,7 +145,8 @@ class Executor:
         Args:
             outputs: outputs to compute (default: the graph's ``outputs``).
             overrides: parameter overrides, ``"node.param=value"`` or tuples.
-            scene: scene override (``--scene``).
+            scene: scene override (``--scene``): a path or ``builtin:NAME``, or a loaded
+                ``rendergraph.scene.Scene`` (keyed by its ``content_key()``, like a file).
             dump_dir: write each executed node's outputs to ``dump_dir/<node>.exr``.
             dump_nodes: restrict dumping to these node ids.
             dump_file: write every dumped node into this one multi-layer EXR instead.
@@ -193,9 +200,10 @@ class Executor:
     # -- phases ------------------------------------------------------------------------------
 
     def _prepare(self, graph: Graph, outputs: Sequence[PortRef | str] | None,
-                 overrides: Iterable[str | tuple[str, str, Any]], scene: str | None
+                 overrides: Iterable[str | tuple[str, str, Any]], scene: str | os.PathLike[str] | Any | None
                  ) -> tuple[Plan, dict[str, Any]]:
         """Compile (applying overrides) and instantiate each scheduled node's pass."""
+        scene = _scene_override(scene)
         if overrides:
             graph = apply_overrides(graph, overrides)
         context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene)
@@ -304,7 +312,8 @@ class Executor:
                 values.pop(ref)
 
     def keys(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
-             overrides: Iterable[str | tuple[str, str, Any]] = (), scene: str | None = None) -> dict[str, str]:
+             overrides: Iterable[str | tuple[str, str, Any]] = (), scene: str | os.PathLike[str] | Any | None = None
+             ) -> dict[str, str]:
         """The content key of every node :meth:`run` would schedule, computed without running
         any pass (sources do read their files, to key them)."""
         plan, instances = self._prepare(graph, outputs, overrides, scene)
@@ -394,6 +403,18 @@ class Executor:
             _freeze(value)
             checked[port] = value
         return checked, seconds
+
+
+def _scene_override(scene: Any) -> str | Any | None:
+    """``scene=`` as the run context holds it: a path as ``str``, a loaded scene as it is."""
+    if scene is None or isinstance(scene, str):
+        return scene
+    if isinstance(scene, os.PathLike):
+        return os.fspath(scene)
+    if not isinstance(scene, SCENE.type):
+        raise SceneArgumentError(f"scene= takes a path, 'builtin:NAME' or a loaded scene, got {type(scene).__name__}",
+                               hint="load one with rendergraph.scene.load_scene(path)")
+    return scene
 
 
 def _hooks(observers: list[RunObserver], event: str) -> list[Callable[..., None]]:

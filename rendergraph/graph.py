@@ -44,6 +44,7 @@ from typing import Any
 
 import networkx as nx
 
+from .drawing import graph_drawing, render_svg
 from .errors import GraphError, GraphSyntaxError
 from .jsonfile import parse_json
 
@@ -288,6 +289,12 @@ class Graph:
 
     def __repr__(self) -> str:
         return f"Graph({self.name!r}, nodes={list(self.nodes)}, outputs={[str(o) for o in self.outputs]})"
+
+    def _repr_svg_(self) -> str:
+        """The picture a notebook shows: the graph as written (boxes with their wired ports,
+        nodes the outputs do not need greyed), by Graphviz when ``dot`` is installed, else
+        by the built-in layered layout (:mod:`rendergraph.drawing`)."""
+        return render_svg(graph_drawing(self))
 
 
 class GraphFileNotFound(GraphError, FileNotFoundError):

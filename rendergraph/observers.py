@@ -34,10 +34,12 @@ from typing import Any
 
 import numpy as np
 
+from .buffers import BufferSpec
 from .compile import Plan, PlannedNode
 from .dump import Dump
 from .graph import PortRef
 from .memo import MEMO, ProcessMemo
+from .preview import thumbnail
 from .runreport import NodeReport, RunResult
 
 __all__ = ["DumpObserver", "MemoryObserver", "ProgressFn", "ProgressObserver", "ReportObserver", "RunObserver",
@@ -73,8 +75,9 @@ class RunObserver:
 
 
 class ReportObserver(RunObserver):
-    """Assembles the run report: each node's report with its outputs described, in schedule
-    order, then the pruned nodes; and the process memo's hits and misses during the run."""
+    """Assembles the run report: each node's report with its outputs described (and a
+    thumbnail of each image buffer, for the notebook table), in schedule order, then the
+    pruned nodes; and the process memo's hits and misses during the run."""
 
     def __init__(self, memo: ProcessMemo = MEMO) -> None:
         self.memo = memo
@@ -89,6 +92,9 @@ class ReportObserver(RunObserver):
 
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
         report.outputs = {port: _describe_value(v) for port, v in values.items()}
+        report.previews = {port: thumbnail(v, spec) for port, v in values.items()
+                           if isinstance(v, np.ndarray) and v.size
+                           and isinstance(spec := node.output_specs.get(port), BufferSpec)}
         self.nodes.append(report)
 
     def node_reports(self) -> list[NodeReport]:

@@ -7,16 +7,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .atomic import atomic_write
+from .buffers import BufferSpec
 from .compile import Plan
 from .graph import PortRef
+from .notebook import BufferView, run_html, run_repr
 
 __all__ = ["NodeReport", "RunResult", "write_report"]
 
 
 @dataclass
 class NodeReport:
-    """One node's entry in the run report."""
+    """One node's entry in the run report.
+
+    ``previews`` holds a small picture (``(h, w[, 3|4])`` uint8, longer side at most 128; see
+    :func:`rendergraph.preview.thumbnail`) of each output the run had in hand, for the
+    notebook table; it is not part of the JSON report.
+    """
 
     node: str
     pass_name: str
@@ -26,6 +35,7 @@ class NodeReport:
     outputs: dict[str, dict[str, Any]] = field(default_factory=dict)
     key: str = ""
     reason: str = ""
+    previews: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     def to_json(self) -> dict[str, Any]:
         d: dict[str, Any] = {"node": self.node, "pass": self.pass_name, "status": self.status,
@@ -64,6 +74,30 @@ class RunResult:
 
     def __getitem__(self, ref: str | PortRef) -> Any:
         return self.outputs[str(ref)]
+
+    def view(self, ref: str | PortRef) -> BufferView:
+        """A requested output as a :class:`~rendergraph.notebook.BufferView`: it shows as a
+        picture in a notebook, and ``np.asarray(view)`` is ``result[ref]`` itself."""
+        name = str(ref)
+        if name not in self.outputs:
+            raise KeyError(f"{name!r} is not an output of this run; it has: {', '.join(self.outputs)}")
+        r = PortRef.parse(name)
+        spec = self.plan.node(r.node).output_specs.get(r.port)
+        value = self.outputs[name]
+        if not isinstance(spec, BufferSpec) or not isinstance(value, np.ndarray):
+            raise TypeError(f"output {name!r} is a {spec.describe() if spec is not None else type(value).__name__}, "
+                            "not an image buffer")
+        return BufferView(value, spec, name)
+
+    def views(self) -> dict[str, BufferView]:
+        """``{"node.port": BufferView}`` of every requested output that is an image buffer."""
+        return {name: self.view(name) for name, value in self.outputs.items() if isinstance(value, np.ndarray)}
+
+    def __repr__(self) -> str:
+        return run_repr(self)
+
+    def _repr_html_(self) -> str:
+        return run_html(self)
 
     def status(self, node: str) -> str:
         return next(n.status for n in self.nodes if n.node == node)

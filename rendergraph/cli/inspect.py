@@ -10,66 +10,20 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..cryptomatte import decode_matte, find_layers
 from ..errors import RenderGraphError
 from ..exr import ExrImage
+from ..stats import ChannelStats, stats_of
 
 __all__ = ["ChannelStats", "channel_stats", "format_file", "format_stats", "layers", "matte_of"]
 
 
-@dataclass(frozen=True)
-class ChannelStats:
-    """Summary of one ``(H, W)`` channel.
-
-    Attributes:
-        name: the channel name, e.g. ``normal.X``.
-        dtype: its numpy dtype (float32, float16, uint32 or int32 for EXR data).
-        shape: ``(H, W)``.
-        min, max, mean: over the finite values only, as Python floats (exact for 32-bit
-            integers); ``None`` when the channel has no finite value.
-        finite: number of finite values.
-        nan, posinf, neginf: numbers of NaN, +inf and -inf values.
-    """
-
-    name: str
-    dtype: np.dtype
-    shape: tuple[int, int]
-    min: float | None
-    max: float | None
-    mean: float | None
-    finite: int
-    nan: int
-    posinf: int
-    neginf: int
-
-
 def channel_stats(image: ExrImage) -> list[ChannelStats]:
     """One :class:`ChannelStats` per channel of ``image``, in the image's channel order."""
-    return [_stats(name, array) for name, array in image.channels.items()]
-
-
-def _stats(name: str, array: np.ndarray) -> ChannelStats:
-    a = np.asarray(array)
-    wide = a.astype(np.float64)  # exact for every EXR pixel type; a sum cannot overflow
-    finite_mask = np.isfinite(wide)
-    values = wide[finite_mask]
-    has = values.size > 0
-    return ChannelStats(
-        name=name,
-        dtype=a.dtype,
-        shape=(int(a.shape[0]), int(a.shape[1])) if a.ndim == 2 else tuple(int(n) for n in a.shape),
-        min=float(values.min()) if has else None,
-        max=float(values.max()) if has else None,
-        mean=float(values.mean()) if has else None,
-        finite=int(values.size),
-        nan=int(np.count_nonzero(np.isnan(wide))),
-        posinf=int(np.count_nonzero(np.isposinf(wide))),
-        neginf=int(np.count_nonzero(np.isneginf(wide))),
-    )
+    return [stats_of(name, array) for name, array in image.channels.items()]
 
 
 def format_stats(stats: Sequence[ChannelStats], path: str | os.PathLike[str],

@@ -34,7 +34,10 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dump-precision", default="auto", choices=("auto", "half", "float"),
                    help="auto: half for colour, albedo, normals, AO and masks, float for the rest (default)")
     p.add_argument("--cache", metavar="DIR", help="on-disk cache that survives across runs")
-    p.add_argument("--report", metavar="FILE.json", help="write the JSON run report (with per-node peak memory)")
+    p.add_argument("--report", metavar="FILE.json|FILE.html",
+                   help="write the run report (with per-node peak memory): .json for the JSON report, .html for a "
+                        "self-contained page with the graph, every output's thumbnail and statistics, the warnings "
+                        "and the scene")
     p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for -o PNG of a linear colour")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary")
 
@@ -154,6 +157,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ..graph import Graph
     from .output import exr_companions, save_output
 
+    html_report = _report_observer(args.report)
     graph = Graph.load(args.graph)
     ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
@@ -162,7 +166,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
                     overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
                     dump_file=args.dump_file, dump_precision=args.dump_precision,
-                    progress=None if args.quiet else terminal_progress())
+                    progress=None if args.quiet else terminal_progress(),
+                    observers=[html_report] if html_report is not None else ())
     if args.out:
         ref = result.plan.requested[0]
         node = result.plan.node(ref.node)
@@ -172,7 +177,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             linear = (result.outputs[str(extra[0])], src.output_specs[extra[0].port], str(extra[0]))
         save_output(result.outputs[str(ref)], node.output_specs[ref.port], args.out, exposure=args.exposure,
                     where=f"output '{ref}'", linear=linear)
-    if args.report:
+    if html_report is not None:
+        html_report.write(args.report)
+    elif args.report:
         write_report(result, args.report)
     if not args.quiet:
         counts = {}
@@ -188,6 +195,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"dumped to {args.dump_file}" if args.dump_file else
                   f"dumped {len(result.dumped)} file(s) to {args.dump}", file=sys.stderr)
     return 0
+
+
+def _report_observer(path: str | None):  # noqa: ANN202 - HtmlReport | None, imported lazily
+    """The observer an HTML report needs, chosen by the suffix of ``--report`` (checked before
+    the run, not after it): ``.html``/``.htm`` an :class:`~rendergraph.htmlreport.HtmlReport`,
+    ``.json`` none (the JSON report comes from the result)."""
+    if not path:
+        return None
+    suffix = Path(path).suffix.lower()
+    if suffix in (".html", ".htm"):
+        from ..htmlreport import HtmlReport
+
+        return HtmlReport()
+    if suffix != ".json":
+        raise RenderGraphError(f"--report {path}: cannot tell the format from {suffix or 'a name without a suffix'}",
+                               hint="name the report FILE.json (JSON) or FILE.html (a page to open in a browser)")
+    return None
 
 
 def _cmd_passes(args: argparse.Namespace) -> int:

@@ -14,7 +14,8 @@ from ..dump import encode_port
 from ..errors import RenderGraphError
 from ..exr import write_exr
 from ..graph import Graph, PortRef
-from ..imageio import encode_srgb8, preview_channel, write_png
+from ..imageio import write_png
+from ..preview import display_image
 from ..registry import get_pass
 
 #: Meanings written as top-level ``R, G, B(, A)`` in an EXR that holds one image, so a
@@ -62,9 +63,10 @@ def save_output(value: Any, spec: TypeSpec, path: str | Path, *, exposure: float
       call refuses, never writing 8-bit colour to an EXR.  The ``rendergraph/ports`` header
       records the port (named after its meaning: ``color``, ``depth`` ...) with its type, so
       the ``exr`` pass reads it back exactly.
-    * ``.png``: ``uint8`` sRGB buffers as they are; linear ``color`` / ``albedo`` buffers are
-      encoded to sRGB with ``exposure`` stops; other float buffers (depth, AO, normals...)
-      are written as a normalized preview of their finite values.
+    * ``.png``: the buffer's picture (:func:`rendergraph.preview.display_image`): ``uint8``
+      sRGB buffers as they are; linear colour encoded to sRGB with ``exposure`` stops;
+      normals as RGB, AO and masks over ``[0, 1]``, ids as distinct colours, other buffers
+      (depth, positions...) normalised to their finite values.
     """
     p = Path(path)
     if not isinstance(spec, BufferSpec):
@@ -85,17 +87,7 @@ def save_output(value: Any, spec: TypeSpec, path: str | Path, *, exposure: float
     if p.suffix.lower() != ".png":
         raise RenderGraphError(f"cannot write {p.suffix or 'a file without extension'}", file=str(p),
                                hint="use .png or .exr")
-    if value.dtype == np.uint8:
-        img = value
-    elif spec.semantic in COLOUR_SEMANTICS and value.shape[2] in (3, 4):
-        img = encode_srgb8(value, exposure)
-    elif value.shape[2] == 3 and spec.semantic in ("normal",):
-        img = np.round(np.clip(value * 0.5 + 0.5, 0.0, 1.0) * 255.0).astype(np.uint8)
-    else:
-        img = np.stack([preview_channel(value[..., c].astype(np.float64)) for c in range(min(value.shape[2], 3))],
-                       axis=-1)
-        if img.shape[2] == 2:
-            img = np.concatenate([img, np.zeros_like(img[..., :1])], axis=-1)
+    img = display_image(value, spec, exposure=exposure)
     write_png(p, img)
 
 

@@ -60,9 +60,11 @@ def _loaded(source: str, load: Any) -> Scene:
 class ScenePass(Pass):
     """Load a scene file (or ``builtin:NAME``) and feed it into the graph.
 
-    With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it). Its
-    cache key is the hash of the scene description and of every file it read, so editing a
-    mesh re-renders and nothing else does.
+    With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it, and so
+    does ``Executor.run(scene=...)``, with a path or a loaded :class:`Scene`). Its cache key is
+    the scene's :meth:`~rendergraph.scene.model.Scene.content_key`: the hash of the scene
+    description and of every file it read, so editing a mesh re-renders and nothing else
+    does, and a loaded scene equal to one read from its file hits the same cache entries.
     """
 
     scene = Output(SCENE, doc="the loaded scene")
@@ -82,11 +84,14 @@ class ScenePass(Pass):
         if cached is not None:
             return cached
         ctx = self.context
-        path = ctx.scene_for(self.params.path) if ctx is not None else self.params.path
-        if not path:
+        source = ctx.scene_for(self.params.path) if ctx is not None else self.params.path
+        if isinstance(source, Scene):  # Executor.run(scene=<Scene>): already loaded
+            scene = source
+        elif not source:
             raise SceneError("no scene to load", param="path",
                              hint='set "scene" in the graph, the node\'s "path" parameter, or pass --scene FILE')
-        scene = _loaded(path, load_scene)
+        else:
+            scene = _loaded(source, load_scene)
         p = self.params
         if p.width or p.height or p.supersample != 1:
             w, h = p.width or scene.camera.width, p.height or scene.camera.height
