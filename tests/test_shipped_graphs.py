@@ -53,6 +53,7 @@ TOLERANCES = {
     "cryptomatte": IMAGE_8BIT,
     "deferred": IMAGE_8BIT,
     "gbuffer_debug": FLOAT,
+    "gtao": FLOAT,
     "halftone": IMAGE_8BIT,
     "halftone_ao_shadows": IMAGE_8BIT,
     "line_art": IMAGE_8BIT,
