@@ -44,7 +44,7 @@ from .buffers import SCENE, BufferSpec
 from .compile import Plan, PlannedNode
 from .drawing import layered_svg, plan_drawing
 from .graph import PortRef
-from .notebook import format_bytes, format_seconds, status_chip
+from .display import format_bytes, format_seconds, status_chip
 from .observers import RunObserver
 from .preview import fit, png_data_uri, thumbnail
 from .runreport import NodeReport, RunResult

@@ -13,7 +13,7 @@ from .atomic import atomic_write
 from .buffers import BufferSpec
 from .compile import Plan
 from .graph import PortRef
-from .notebook import BufferView, run_html, run_repr
+from .display import BufferView, run_html, run_repr
 
 __all__ = ["NodeReport", "RunResult", "write_report"]
 

@@ -402,3 +402,57 @@ def test_run_accepts_a_path_like_scene():
     g.set_param("scene", "height", 4)
     r = Executor().run(g, scene=Path(__file__).parent.parent / "scenes" / "teapot.json")
     assert r["gb.mask"].shape == (4, 6, 1) and r["gb.mask"].max() == 1.0
+
+
+# -- tweak: sliders that re-run ---------------------------------------------------------------
+
+
+def test_tweak_sliders_rerun_only_what_changed(capsys):
+    ipw = pytest.importorskip("ipywidgets")
+    from rendergraph.notebook import tweak
+
+    g = chain_graph(2, width=4, height=3)
+    ex = Executor()
+    t = tweak(g, "add2.k", "src.value", output="add2.out", executor=ex, ranges={"src.value": (-5.0, 5.0)})
+    assert t.result is not None and t.result.ran() == ["src", "add1", "add2"]
+    k = t.widgets["add2.k"]
+    assert isinstance(k, ipw.FloatSlider) and (k.min, k.max, k.value) == (-100.0, 100.0, 1.0)
+    assert not k.continuous_update  # one run per release, not per drag step
+    k.value = 2.0
+    assert t.result.ran() == ["add2"]  # src and add1 came from the cache
+    assert g.nodes["add2"].params["k"] == 2.0 and "ran add2 in" in t.status.value
+    # add1 = src + src; add2 = add1 + k * src = 4 * src
+    np.testing.assert_array_equal(t.result["add2.out"], 4 * np.arange(12, dtype=np.float32).reshape(3, 4, 1))
+    t.widgets["src.value"].value = 1.0
+    assert t.result.ran() == ["src", "add1", "add2"]
+    assert "application/vnd.jupyter.widget-view+json" in t._repr_mimebundle_()
+
+
+def test_tweak_widgets_follow_the_parameter_types():
+    ipw = pytest.importorskip("ipywidgets")
+    from rendergraph.notebook import tweak
+
+    g = Graph("s", scene="builtin:teapot")
+    g.add("scene", "scene")
+    g.add("gb", "gbuffer", {"scene": "scene.scene"})
+    g.request("gb.mask")
+    t = tweak(g, "gb.cull", "gb.two_sided", "scene.width", run=False)
+    assert t.result is None
+    assert isinstance(t.widgets["gb.cull"], ipw.Dropdown) and t.widgets["gb.cull"].options == ("none", "back", "front")
+    assert isinstance(t.widgets["gb.two_sided"], ipw.Checkbox)
+    w = t.widgets["scene.width"]
+    assert isinstance(w, ipw.IntSlider) and (w.min, w.max) == (0, 16384)
+    with pytest.raises(KeyError, match="no parameter 'nope'"):
+        tweak(g, "gb.nope", run=False)
+    with pytest.raises(KeyError, match="no node 'x'"):
+        tweak(g, "x.y", run=False)
+
+
+def test_tweak_shows_a_bad_value_instead_of_raising():
+    pytest.importorskip("ipywidgets")
+    from rendergraph.notebook import tweak
+
+    g = chain_graph(1, width=2, height=2)
+    t = tweak(g, "src.width", ranges={"src.width": (0, 8)})
+    t.widgets["src.width"].value = 0  # below the declared range (1, 4096)
+    assert t.error is not None and "width" in t.error and "#b00020" in t.status.value

@@ -67,5 +67,6 @@ def test_notebook_runs_and_displays(tmp_path):
     assert "image/svg+xml" in shown[6]  # the run drawn by status
     assert "text/html" in shown[7]  # the re-run (its assert on what ran passed)
     assert "image/png" in shown[8] and "image/png" in shown[9]
+    assert "application/vnd.jupyter.widget-view+json" in shown[10]  # the sliders (their assert passed)
     errors = [o for c in cells for o in c.outputs if o.get("output_type") == "error"]
     assert errors == []
