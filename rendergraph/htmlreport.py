@@ -190,8 +190,13 @@ def write_html_report(result: RunResult, path: str | os.PathLike[str], report: H
     if report is None:
         report = HtmlReport()
         report.result = result
-        report.outputs = {n.node: [OutputSummary(n.node, port, "", None, "", image=img)
-                                   for port, img in n.previews.items()] for n in result.nodes}
+        specs = {n.id: n.output_specs for n in result.plan.order}
+        report.outputs = {
+            n.node: [OutputSummary(n.node, port, specs[n.node][port].describe(),
+                                   tuple(n.outputs.get(port, {}).get("shape") or ()) or None,
+                                   str(n.outputs.get(port, {}).get("dtype", "")), image=img)
+                     for port, img in n.previews.items()]
+            for n in result.nodes}
     elif report.result is not result:
         raise ValueError("this HtmlReport watched another run")
     return report.write(path)

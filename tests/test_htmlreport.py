@@ -169,6 +169,7 @@ def test_report_needs_a_finished_run(tmp_path):
     # Without the observer: the result's own small previews, no statistics.
     page = write_html_report(r, tmp_path / "plain.html").read_text()
     assert page.count('class="thumb"') == 2 and "<th class=num>min" not in page
+    assert "float32x1 scalar/none, 2x2x1 float32" in page
     other = HtmlReport()
     Executor().run(g, observers=[other])
     with pytest.raises(ValueError, match="another run"):
