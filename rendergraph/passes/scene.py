@@ -61,10 +61,9 @@ class ScenePass(Pass):
     """Load a scene file (or ``builtin:NAME``) and feed it into the graph.
 
     With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it, and so
-    does ``Executor.run(scene=...)``, with a path or a loaded :class:`Scene`). Its cache key is
-    the scene's :meth:`~rendergraph.scene.model.Scene.content_key`: the hash of the scene
-    description and of every file it read, so editing a mesh re-renders and nothing else
-    does, and a loaded scene equal to one read from its file hits the same cache entries.
+    does ``Executor.run(scene=...)``, with a path or a scene loaded in Python). Its cache key
+    is the hash of the scene description and of every file it read, so editing a mesh
+    re-renders and nothing else does.
     """
 
     scene = Output(SCENE, doc="the loaded scene")
