@@ -268,3 +268,28 @@ def test_run_watch_reruns_what_an_edit_changed_and_keeps_the_report_current(tmp_
     assert [Path(f).name for f in scene_node["files"]] == ["scene.json", "pyramid.obj"]
     assert "scene.json" in errors[0]
     assert (tmp_path / "x.png").exists()
+
+
+def test_run_watch_rewrites_an_html_report_each_run(tmp_path, monkeypatch):
+    graph = tmp_path / "phong.json"
+    shutil.copy(ROOT / "graphs" / "phong.json", graph)
+    report = tmp_path / "run.html"
+    monkeypatch.setattr(watch_module, "INTERVAL", 0.02)
+    seen: list[int] = []
+    deadline = time.monotonic() + 120
+
+    def step(seconds):
+        time.sleep(seconds)
+        mtime = report.stat().st_mtime_ns if report.exists() else None
+        if time.monotonic() > deadline or len(seen) == 2:
+            raise KeyboardInterrupt
+        if mtime is not None and mtime not in seen:
+            seen.append(mtime)
+            if len(seen) == 1:
+                later = time.time_ns() + 10_000_000
+                os.utime(graph, ns=(later, later))
+
+    monkeypatch.setattr(watch_module, "_sleep", step)
+    assert main(["run", str(graph), "--set", "scene.width=32", "--set", "scene.height=32", "--watch", "-q",
+                 "--report", str(report)]) == 0
+    assert len(seen) == 2 and report.read_text().lstrip().lower().startswith("<!doctype html")

@@ -61,9 +61,10 @@ def _loaded(source: str, load: Any) -> Scene:
 class ScenePass(Pass):
     """Load a scene file (or ``builtin:NAME``) and feed it into the graph.
 
-    With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it). Its
-    cache key is the hash of the scene description and of every file it read, so editing a
-    mesh re-renders and nothing else does.  Its consumers are keyed only by the scene *parts*
+    With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it, and so
+    does ``Executor.run(scene=...)``, with a path or a scene loaded in Python). Its cache key
+    is the hash of the scene description and of every file it read, so editing a mesh
+    re-renders and nothing else does.  Its consumers are keyed only by the scene *parts*
     they read (geometry, materials, lights, camera: ``docs/cache-and-dumps.md``), so moving
     the camera (``orbit_deg``, ``elevation_deg``: a turntable) re-runs only what reads it.
     """
@@ -91,11 +92,14 @@ class ScenePass(Pass):
         if cached is not None:
             return cached
         ctx = self.context
-        path = ctx.scene_for(self.params.path) if ctx is not None else self.params.path
-        if not path:
+        source = ctx.scene_for(self.params.path) if ctx is not None else self.params.path
+        if isinstance(source, Scene):  # Executor.run(scene=<Scene>): already loaded
+            scene = source
+        elif not source:
             raise SceneError("no scene to load", param="path",
                              hint='set "scene" in the graph, the node\'s "path" parameter, or pass --scene FILE')
-        scene = _loaded(path, load_scene)
+        else:
+            scene = _loaded(source, load_scene)
         p = self.params
         if p.orbit_deg or p.elevation_deg:
             scene = scene.with_camera(orbit_camera(scene.camera, p.orbit_deg, p.elevation_deg))
