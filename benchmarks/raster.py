@@ -5,6 +5,7 @@ Each case runs in its own process so its peak RSS is its own. Prints a JSON list
     python benchmarks/raster.py                   # all cases
     python benchmarks/raster.py --case teapot:512 # one case (what the driver runs)
     python benchmarks/raster.py --cli             # `rendergraph run` end to end, start-up included
+    python benchmarks/raster.py --first-run       # the same with an empty numba cache (a fresh install)
 """
 
 from __future__ import annotations
@@ -75,12 +76,41 @@ def run_cli(repeat: int) -> dict:
             "interpreter_and_imports_ms": round(import_ms, 1)}
 
 
+def run_first(repeat: int) -> dict:
+    """The README's first command on a fresh install: every numba kernel compiles.  Each run
+    gets an empty ``NUMBA_CACHE_DIR`` (numba then caches only there, ignoring the
+    ``__pycache__`` beside the package); the warm time reuses the last run's."""
+    import os
+    import statistics
+    import tempfile
+
+    out = "/tmp/rendergraph-bench.png"
+    cmd = [sys.executable, "-m", "rendergraph", "run", str(ROOT / "graphs" / "phong.json"), "-o", out, "-q"]
+    load = os.getloadavg()[0]
+    cold = []
+    for _ in range(repeat):
+        cache = tempfile.mkdtemp(prefix="numba-cache-")
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, env=env)
+        cold.append(time.perf_counter() - t)
+    warm_ms, _ = median_ms(lambda: subprocess.run(cmd, check=True, env=env), 3)
+    return {"case": "cli teapot:512, empty numba cache (first run after installing)",
+            "cold_s": {"median": round(statistics.median(cold), 1), "min": round(min(cold), 1),
+                       "max": round(max(cold), 1), "runs": repeat},
+            "warm_ms": round(warm_ms, 1), "load_average_at_start": round(load, 2), "machine": machine()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", help="scene:resolution, e.g. teapot:512")
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--cli", action="store_true")
+    ap.add_argument("--first-run", action="store_true", help="--cli with an empty numba cache, --repeat times")
     args = ap.parse_args()
+    if args.first_run:
+        print(json.dumps(run_first(min(args.repeat, 3)), indent=2))
+        return
     if args.case:
         print(json.dumps(run_case(args.case, args.repeat)))
         return

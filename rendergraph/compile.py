@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -69,6 +70,7 @@ class Plan:
         requested: the requested outputs.
         last_use: ``{PortRef: node_id}`` the last consumer of each buffer in ``order``.
         dag: the full ``networkx.DiGraph`` (pruned nodes included, attribute ``pruned``).
+        warnings: what the passes found doubtful about the plan (:class:`PlanWarning`).
     """
 
     graph: Graph
@@ -77,12 +79,22 @@ class Plan:
     requested: list[PortRef]
     last_use: dict[PortRef, str] = field(default_factory=dict)
     dag: nx.DiGraph = field(default_factory=nx.DiGraph)
+    warnings: list[str] = field(default_factory=list)
 
     def node(self, node_id: str) -> PlannedNode:
         for n in self.order:
             if n.id == node_id:
                 return n
         raise KeyError(node_id)
+
+    def consumers(self) -> dict[str, list[str]]:
+        """``{node_id: [ids of the scheduled nodes that read one of its outputs]}``."""
+        out: dict[str, list[str]] = {n.id: [] for n in self.order}
+        for n in self.order:
+            for ref in n.inputs.values():
+                if n.id not in out.setdefault(ref.node, []):
+                    out[ref.node].append(n.id)
+        return out
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
@@ -192,7 +204,25 @@ def compile_graph(graph: Graph, *, outputs: Sequence[PortRef | str] | None = Non
     raise_problems(problems, file=file)
     planned = {nid: n.planned for nid, n in nodes.items() if n.planned is not None}
     needed, pruned = _prune(graph, dag, requested)
-    return _schedule(graph, dag, planned, needed, pruned, requested)
+    plan = _schedule(graph, dag, planned, needed, pruned, requested)
+    _warn_about_plan(plan)
+    return plan
+
+
+class PlanWarning(UserWarning):
+    """The graph is valid and will run, but probably not as meant (a pass's
+    :meth:`~rendergraph.passdef.Pass.plan_warnings`: supersampled buffers nothing resolves)."""
+
+
+def _warn_about_plan(plan: Plan) -> None:
+    """Phase 7: ask each scheduled node's pass what looks wrong about how the plan uses it;
+    keep the messages in ``plan.warnings`` and issue each as a :class:`PlanWarning`."""
+    for n in plan.order:
+        for message in n.pass_cls.plan_warnings(n, plan):
+            text = " ".join(filter(None, [f"{plan.graph.source}:" if plan.graph.source else "",
+                                          f"node '{n.id}' ({n.pass_cls.name}): {message}"]))
+            plan.warnings.append(text)
+            warnings.warn(text, PlanWarning, stacklevel=3)
 
 
 @dataclass(slots=True)

@@ -28,7 +28,7 @@ import hashlib
 import inspect
 import types
 import typing
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -349,6 +349,16 @@ class Pass:
         of the node's key, which the guarded view enforces.
         """
         return None
+
+    @classmethod
+    def plan_warnings(cls, node: Any, plan: Any) -> Iterable[str]:
+        """What looks wrong about how ``plan`` uses ``node`` (this pass's
+        :class:`~rendergraph.compile.PlannedNode`, with its parameters) although the graph is
+        valid: each message becomes a :class:`~rendergraph.compile.PlanWarning` when the graph
+        compiles, prefixed with the file and node.  Example: the scene node's ``supersample``
+        with nothing resolving the samples before a requested output.  Default: none.
+        """
+        return ()
 
     @classmethod
     def resolve_outputs(cls, params: Any, context: Any) -> dict[str, Output]:

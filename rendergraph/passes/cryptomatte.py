@@ -6,7 +6,7 @@ attributes in :mod:`rendergraph.cryptomatte`; this module only declares the pass
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, ClassVar, Any
 
 from ..buffers import CRYPTOMATTE, OBJECT_ID, SCENE
 from ..errors import ParameterError
@@ -37,6 +37,9 @@ class CryptomattePass(Pass):
     material_id = Input(OBJECT_ID, optional=True, doc="index into the scene's materials; -1 where empty")
     object = Output(CRYPTOMATTE, doc="CryptoObject: object names, ranked (id, coverage) pairs")
     material = Output(CRYPTOMATTE, doc="CryptoMaterial: material names (needs material_id)")
+    #: Brings the scene node's supersampled buffers back to the camera's size, by the factor
+    #: in this parameter (the scene node checks that one stands before every requested image).
+    resolves_supersample: ClassVar[str] = "factor"
 
     @dataclass(frozen=True)
     class Params:

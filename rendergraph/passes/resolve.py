@@ -11,7 +11,7 @@ from ..buffers import COLOR
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.resolve import resolve
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 if TYPE_CHECKING:
     import numpy as np
@@ -29,6 +29,9 @@ class ResolvePass(Pass):
 
     color = Input(COLOR)
     out = Output(COLOR, doc="resolved linear colour")
+    #: Brings the scene node's supersampled buffers back to the camera's size, by the factor
+    #: in this parameter (the scene node checks that one stands before every requested image).
+    resolves_supersample: ClassVar[str] = "factor"
 
     @dataclass(frozen=True)
     class Params:

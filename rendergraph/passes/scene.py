@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from ..buffers import SCENE
+from ..buffers import SCENE, BufferSpec
 from ..errors import SceneError
 from ..memo import MEMO, estimate_nbytes
 from ..passdef import Output, Pass, param
@@ -86,6 +86,51 @@ class ScenePass(Pass):
         elevation_deg: float = param(0.0, range=(-179.0, 179.0),
                                      doc="raise the camera this many degrees on the sphere about its target; "
                                          "its elevation must stay within (-90, 90) (0 = keep)")
+
+    @classmethod
+    def plan_warnings(cls, node: Any, plan: Any) -> list[str]:
+        """With ``supersample`` above 1 and nothing resolving the samples -- no node
+        downstream whose pass sets ``resolves_supersample`` (the name of its factor
+        parameter: ``resolve``, ``cryptomatte``) -- the requested images, which would come out
+        ``supersample`` times the camera's size.  (With a resolve in the plan, asking for
+        other outputs at the sample resolution too, a G-buffer's mask, is taken as meant.)
+        And resolving nodes whose factor differs from ``supersample``."""
+        factor = node.params.supersample
+        if factor == 1:
+            return []
+        consumers = plan.consumers()
+        reached: set[str] = set()
+        mismatched: dict[str, int] = {}
+        resolved = False
+        stack = [node.id]
+        while stack:
+            for nid in consumers.get(stack.pop(), ()):
+                if nid in reached or nid in mismatched:
+                    continue
+                consumer = plan.node(nid)
+                param_name = getattr(consumer.pass_cls, "resolves_supersample", None)
+                if param_name:  # past it, buffers are at the camera's size again
+                    resolved = True
+                    by = getattr(consumer.params, param_name)
+                    if by != factor:
+                        mismatched[nid] = by
+                    continue
+                reached.add(nid)
+                stack.append(nid)
+        out = [f"supersample={factor}, but node '{nid}' ({plan.node(nid).pass_cls.name}) resolves by a factor of {by}, "
+               f"so its output is not at the camera's resolution; set its factor to {factor} too"
+               for nid, by in mismatched.items()]
+        unresolved = [] if resolved else [
+            str(ref) for ref in plan.requested
+            if ref.node in reached and isinstance(plan.node(ref.node).output_specs.get(ref.port), BufferSpec)]
+        if unresolved:
+            names = ", ".join(f"'{r}'" for r in unresolved)
+            out.append(f"supersample={factor} renders {factor}x{factor} samples per pixel, and no resolve node turns "
+                       f"them back into pixels before requested output{'s' if len(unresolved) > 1 else ''} {names}: "
+                       f"{'they' if len(unresolved) > 1 else 'it'} will be {factor} times as wide and as tall as the "
+                       f"camera's resolution; add a resolve node with factor {factor} between the shading and the "
+                       "tonemap (graphs/cryptomatte.json has one, 'aa'), or leave supersample at 1")
+        return out
 
     def _load(self) -> Scene:
         cached = getattr(self, "_scene", None)
