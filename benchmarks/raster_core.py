@@ -18,6 +18,10 @@ Run from the repository root::
   against a long-double ray-plane ground truth, on a ground plane running from behind
   the camera past the far plane, for near/far ratios 1e-2 .. 1e-6 (the figures quoted in
   ``docs/rasterizer.md``).
+* **gbuffer**: relative error of the G-buffer's linear depth and view-space position
+  against a float64 ray/plane intersection, on a ground quad growing from 80 to 1e6 units
+  under a fixed camera (the visible depths stay 2.5 .. 662), beside what interpolating the
+  vertices' view positions with the float32 barycentrics gives (the method used before).
 """
 
 from __future__ import annotations
@@ -222,6 +226,43 @@ def precision(size: int = 512) -> list[dict]:
     return rows
 
 
+def gbuffer_precision(size: int = 256) -> list[dict]:
+    """G-buffer depth and position against float64 ray/plane, for ground quads of growing size."""
+    from rendergraph.render.gbuffer import render_gbuffer
+    from rendergraph.render.raster import rasterize
+    from rendergraph.render.raster.gather import interpolate_fast
+    from rendergraph.render.transforms import transform_points
+    from rendergraph.scene import Camera, Light, Material, MeshObject, Scene
+
+    rows = []
+    for half in (80.0, 1e3, 1e4, 1e5, 1e6):
+        q = np.array([[0.0, 0.0, -half], [half, 0.0, 0.0], [0.0, 0.0, half], [-half, 0.0, 0.0]])
+        obj = MeshObject.from_arrays("ground", q, np.array([[0, 2, 1], [0, 3, 2]]), np.tile([0.0, 1.0, 0.0], (4, 1)))
+        cam = Camera(position=(0.0, 1.5, 0.0), target=(0.0, 1.5 - np.tan(np.radians(8.0)), -1.0), fov_y_deg=50.0,
+                     near=0.5, far=662.0, width=size, height=size)
+        scene = Scene(cam, (Light("ambient"),), (obj,), (Material("m"),), name="ground")
+        g = render_gbuffer(scene, outputs=("position", "depth"))
+        proj, view = cam.projection_matrix(), cam.view_matrix()
+        jj, ii = np.meshgrid(np.arange(size) + 0.5, np.arange(size) + 0.5)
+        d = np.stack([(2 * jj / size - 1) / proj[0, 0], (1 - 2 * ii / size) / proj[1, 1], -np.ones(jj.shape)], -1)
+        n = view[:3, :3] @ [0.0, 1.0, 0.0]
+        with np.errstate(divide="ignore"):
+            t = (n @ view[:3, 3]) / (d @ n)
+        ok = np.isfinite(g["depth"][..., 0]) & (t > 0)
+        ref_p = (t[..., None] * d)[ok]
+        rel_d = np.abs(g["depth"][..., 0][ok] - t[ok]) / t[ok]
+        rel_p = np.linalg.norm(g["position"][ok] - ref_p, axis=1) / np.linalg.norm(ref_p, axis=1)
+        # The method used before: the vertices' view positions interpolated with float32 barycentrics.
+        pos_view = transform_points(view, obj.positions)[:, :3]
+        frags = rasterize(transform_points(proj, pos_view), obj.faces, size, size, cull="none")
+        old = interpolate_fast(pos_view, obj.faces, frags.face_id, frags.bary)
+        rel_old = np.abs(-old[..., 2][ok] - t[ok]) / t[ok]
+        rows.append({"ground half-size": half, "depths": f"{t[ok].min():.3g}..{t[ok].max():.4g}",
+                     "max_rel_depth": float(rel_d.max()), "median_rel_depth": float(np.median(rel_d)),
+                     "max_rel_position": float(rel_p.max()), "interpolated_max_rel_depth": float(rel_old.max())})
+    return rows
+
+
 def _table(rows: list[dict]) -> str:
     keys = list(rows[0])
     cells = [[str(k) for k in keys]]
@@ -233,7 +274,7 @@ def _table(rows: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
-    ap.add_argument("--only", choices=["timing", "jit", "precision"], help="run one section")
+    ap.add_argument("--only", choices=["timing", "jit", "precision", "gbuffer"], help="run one section")
     ap.add_argument("--repeat", type=int, default=15, help="timed calls per case and thread count (default 15)")
     args = ap.parse_args(argv)
     import numba
@@ -245,11 +286,13 @@ def main(argv: list[str] | None = None) -> None:
         report["timing"] = timing(args.repeat)
     if args.only in (None, "precision"):
         report["precision"] = precision()
+    if args.only in (None, "gbuffer"):
+        report["gbuffer"] = gbuffer_precision()
     if args.json:
         print(json.dumps(report, indent=2))
         return
     print(f"numba {report['numba']}, numpy {report['numpy']}, {report['threads']} threads")
-    for section in ("jit", "timing", "precision"):
+    for section in ("jit", "timing", "precision", "gbuffer"):
         if section in report:
             print(f"\n## {section}")
             data = report[section]

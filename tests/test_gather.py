@@ -6,10 +6,15 @@ import numpy as np
 import pytest
 
 from rendergraph.render.raster.gather import (
+    GRAZING_SINE,
     gather_per_face,
     interpolate_fast,
     shading_normals,
+    view_positions,
 )
+from rendergraph.render.transforms import perspective
+
+PROJ = perspective(60.0, 1.0, 0.1, 100.0)
 
 
 @pytest.fixture
@@ -60,17 +65,60 @@ def test_shading_normals_renormalize_fallback_and_two_sided():
     face_id[0, 2] = -1
     bary = np.array([[[1 / 3, 1 / 3, 1 / 3], [0.5, 0.5, 0.0], [0, 0, 0]]], np.float32)
     tilted = np.array([[0.0, 0.6, 0.8], [0.6, 0.0, 0.8], [0.0, 0.0, 1.0]])
-    n, p = shading_normals(face_id, bary, faces, tilted, pos)
+    # A 1 x 3 image: pixel (0, 1) is the middle one, whose eye ray is the view axis.
+    PROJ3 = perspective(90.0, 3.0, 0.1, 10.0)
+    n, p = shading_normals(face_id, bary, faces, tilted, pos, PROJ3)
     np.testing.assert_allclose(np.linalg.norm(n[0, :2], axis=1), 1.0, rtol=1e-6)
-    np.testing.assert_allclose(p[0, 1], [0.5, 0.0, -1.0], rtol=1e-6)
+    np.testing.assert_allclose(p[0, 1], [0.0, 0.0, -1.0], atol=1e-7)  # on the plane, along its ray
     assert (n[0, 2] == 0).all() and (p[0, 2] == 0).all()
     # Opposite normals cancel: the geometric normal (+z, toward the eye) is used.
     cancel = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
-    n, _ = shading_normals(face_id, bary, faces, cancel, pos)
+    n, _ = shading_normals(face_id, bary, faces, cancel, pos, PROJ3)
     np.testing.assert_allclose(n[0, 1], [0.0, 0.0, 1.0])
     # Seen from behind (clockwise), a two-sided surface's normal is flipped toward the eye.
     back = np.array([[0, 2, 1]])
-    n, _ = shading_normals(face_id, bary, back, np.tile([0.0, 0.0, -1.0], (3, 1)), pos)
+    n, _ = shading_normals(face_id, bary, back, np.tile([0.0, 0.0, -1.0], (3, 1)), pos, PROJ3)
     np.testing.assert_allclose(n[0, 0], [0.0, 0.0, 1.0])
-    n, _ = shading_normals(face_id, bary, back, np.tile([0.0, 0.0, -1.0], (3, 1)), pos, two_sided=False)
+    n, _ = shading_normals(face_id, bary, back, np.tile([0.0, 0.0, -1.0], (3, 1)), pos, PROJ3,
+                           two_sided=False)
     np.testing.assert_allclose(n[0, 0], [0.0, 0.0, -1.0])
+
+
+def _ref_positions(face_id, bary, faces, pos, proj):
+    """The same arithmetic as the kernel, one pixel at a time (numpy scalars)."""
+    h, w = face_id.shape
+    out = np.zeros((h, w, 3), np.float64)
+    for i in range(h):
+        for j in range(w):
+            f = face_id[i, j]
+            if f < 0:
+                continue
+            a, b, d = pos[faces[f]]
+            e1, e2 = b - a, d - a
+            g = np.array([e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]])
+            x, y = (2.0 * j + 1.0) / w - 1.0, 1.0 - (2.0 * i + 1.0) / h
+            r0, r1 = proj[0] - x * proj[3], proj[1] - y * proj[3]
+            c0, c1 = x * proj[3, 3] - proj[0, 3], y * proj[3, 3] - proj[1, 3]
+            c2 = g[0] * a[0] + g[1] * a[1] + g[2] * a[2]
+            dv = np.array([r0[1] * r1[2] - r0[2] * r1[1], r0[2] * r1[0] - r0[0] * r1[2], r0[0] * r1[1] - r0[1] * r1[0]])
+            det = g[0] * dv[0] + g[1] * dv[1] + g[2] * dv[2]
+            if not abs(det) > GRAZING_SINE * np.sqrt(dv @ dv) * np.sqrt(g @ g):
+                out[i, j] = sum(np.float64(bary[i, j, k]) * pos[faces[f, k]] for k in range(3))
+                continue
+            u = np.array([r1[1] * g[2] - r1[2] * g[1], r1[2] * g[0] - r1[0] * g[2], r1[0] * g[1] - r1[1] * g[0]])
+            v = np.array([g[1] * r0[2] - g[2] * r0[1], g[2] * r0[0] - g[0] * r0[2], g[0] * r0[1] - g[1] * r0[0]])
+            out[i, j] = (c0 * u + c1 * v + c2 * dv) / det
+    return out.astype(np.float32)
+
+
+def test_view_positions_match_reference(frags):
+    # Rule: the kernel is the reference's arithmetic, bit for bit (random faces, some grazing
+    # or degenerate, which take the interpolated point).
+    face_id, bary, faces, v = frags
+    pos = np.random.default_rng(1).normal(size=(v, 3)) - [0.0, 0.0, 4.0]
+    pos[faces[0]] = [[0.0, 0.0, -1.0], [1.0, 0.0, -2.0], [2.0, 0.0, -3.0]]  # collinear: no plane
+    for proj in (PROJ, np.array([[0.5, 0, 0.1, 0.2], [0, 0.7, -0.1, 0.1], [0, 0, -1, -0.2], [0, 0, 0, 1.0]])):
+        np.testing.assert_array_equal(view_positions(face_id, bary, faces, pos, proj),
+                                      _ref_positions(face_id, bary, faces, pos, proj))
+    n, p = shading_normals(face_id, bary, faces, np.tile([0.0, 0.0, 1.0], (v, 1)), pos, PROJ)
+    np.testing.assert_array_equal(p, _ref_positions(face_id, bary, faces, pos, PROJ))

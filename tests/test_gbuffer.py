@@ -96,3 +96,67 @@ def test_ambient_shares_the_albedo_buffer_when_no_material_sets_one():
     g = render_gbuffer(wall_scene(4, 4))  # ambient 0.5 differs from diffuse: its own buffer
     assert g["ambient"] is not g["albedo"]
     np.testing.assert_allclose(g["ambient"], 0.5)
+
+
+# -- exact depth on any triangle ----------------------------------------------------------------
+
+def ground_quad_scene(half: float, size: int = 96):
+    """A ground quad (a square turned 45 degrees, corners ``half`` from its centre) at y = 0, seen
+    from 1.5 units up, looking 8 degrees down: the visible depths (2.5 to the far plane) do not
+    depend on ``half``, only the triangles' size does.  Its diagonal runs along the view axis."""
+    from rendergraph.scene import Camera, Light, Material, MeshObject, Scene
+
+    q = np.array([[0.0, 0.0, -half], [half, 0.0, 0.0], [0.0, 0.0, half], [-half, 0.0, 0.0]])
+    obj = MeshObject.from_arrays("ground", q, np.array([[0, 2, 1], [0, 3, 2]]), np.tile([0.0, 1.0, 0.0], (4, 1)))
+    cam = Camera(position=(0.0, 1.5, 0.0), target=(0.0, 1.5 - np.tan(np.radians(8.0)), -1.0), fov_y_deg=50.0,
+                 near=0.5, far=662.0, width=size, height=size)
+    return Scene(cam, (Light("ambient"),), (obj,), (Material("m"),), name="ground")
+
+
+def ground_reference(scene) -> tuple[np.ndarray, np.ndarray]:
+    """float64 view-space points where each pixel centre's eye ray meets the plane y = 0 (inf where it misses)."""
+    cam = scene.camera
+    proj, view = cam.projection_matrix(), cam.view_matrix()
+    jj, ii = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+    d = np.stack([(2 * jj / cam.width - 1) / proj[0, 0], (1 - 2 * ii / cam.height) / proj[1, 1],
+                  -np.ones(jj.shape)], axis=-1)
+    n = view[:3, :3] @ [0.0, 1.0, 0.0]  # the plane in view space: n . p = n . (view @ origin)
+    with np.errstate(divide="ignore"):
+        t = (n @ view[:3, 3]) / (d @ n)
+    return t[..., None] * d, t  # depth = -z = t, since d_z = -1
+
+
+@pytest.mark.parametrize("half", [80.0, 1e4, 1e6])
+def test_depth_and_position_are_exact_on_a_huge_ground_quad(half, errstate):
+    # Rule: depth and position are the float64 ray/plane point rounded once to float32, so the
+    # relative error stays within 2**-24 (half a float32 ulp) plus float64 rounding whatever the
+    # triangle's size.  Interpolating with float32 barycentrics was off by 1.6e-2 at 1e6 units.
+    s = ground_quad_scene(half)
+    g = render_gbuffer(s, outputs=("position", "depth", "mask"))
+    ref_p, ref_d = ground_reference(s)
+    covered = g["mask"][..., 0] > 0
+    both = covered & (ref_d > 0)
+    assert both.mean() > 0.3 and ref_d[both].min() < 3.0 and ref_d[both].max() > 50.0
+    rel = np.abs(g["depth"][..., 0][both] - ref_d[both]) / ref_d[both]
+    assert rel.max() <= 2.0 ** -24 + 1e-9
+    err = np.abs(g["position"][both].astype(np.float64) - ref_p[both])
+    bound = 2.0 ** -24 * np.abs(ref_p[both]) + 1e-9 * np.linalg.norm(ref_p[both], axis=1, keepdims=True)
+    assert (err <= bound).all()
+
+
+def test_wireframe_hidden_lines_do_not_depend_on_the_quad_size(errstate):
+    # Rule: the quad's diagonal lies on the surface, so what the hidden-line test keeps of it
+    # cannot depend on how far the quad extends beyond the far plane (with interpolated depth,
+    # 29 of the 40 pixels kept at 1e3 units survived at 1e6).  The rows it drops at both sizes,
+    # near the horizon, are the line sampler's half-pixel offset on a grazing surface, which
+    # its 1% tolerance does not cover (docs/stylized.md).
+    from rendergraph.render.wireframe import render_wireframe
+
+    kept = []
+    for half in (1e3, 1e6):
+        s = ground_quad_scene(half, size=128)
+        depth = render_gbuffer(s, outputs=("depth",))["depth"]
+        assert render_wireframe(s).sum() > 60
+        kept.append(render_wireframe(s, depth=depth))
+    assert kept[0].sum() >= 40
+    np.testing.assert_array_equal(kept[0], kept[1])

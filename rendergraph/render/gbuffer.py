@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import SceneError, SceneFileNotFoundError
 from .raster import rasterize
-from .raster.gather import gather_per_face, interpolate_fast, shading_normals
+from .raster.gather import gather_per_face, interpolate_fast, shading_normals, view_positions
 from .transforms import transform_points
 
 if TYPE_CHECKING:
@@ -152,8 +152,9 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     geo = scene.geometry()
     h, w = cam.height, cam.width
     view = cam.view_matrix()
+    proj = cam.projection_matrix()
     pos_view = transform_points(view, geo.positions)[:, :3]
-    clip = transform_points(cam.projection_matrix(), pos_view)
+    clip = transform_points(proj, pos_view)
     frags = rasterize(clip, geo.faces, w, h, cull=cull)
     fid, bary, faces = frags.face_id, frags.bary, geo.faces
     out: dict[str, np.ndarray] = {}
@@ -172,7 +173,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     if "normal" in want or "tangent" in want:
         # The view matrix is rigid, so normals transform by its rotation (its own inverse
         # transpose).
-        normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view,
+        normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view, proj,
                                            two_sided=two_sided)
         if nmap_on or "tangent" in want:
             from .texture import tangent_frames
@@ -193,7 +194,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         if "normal" in want:
             out["normal"] = normal
     elif want & {"position", "depth"}:
-        position = interpolate_fast(pos_view, faces, fid, bary)
+        position = view_positions(fid, bary, faces, pos_view, proj)
     if "position" in want:
         out["position"] = position
     if "depth" in want:

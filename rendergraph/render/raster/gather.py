@@ -5,6 +5,15 @@ vertices and blend their attributes with the pixel's barycentrics.  numpy's fanc
 does this in several passes over temporaries (about 25 ms per attribute at 512x512);
 these kernels do it in one pass, rows split across threads.  Each has an exact numpy
 reference test (``tests/test_gather.py``).
+
+**Positions are not interpolated.**  The barycentrics are float32: their rounding error,
+about ``2**-24``, multiplies the vertices' coordinates, so on a triangle whose corners lie
+``L`` away from the eye the interpolated position is off by about ``2**-24 L`` -- on a
+1e6-unit ground quad seen from 1.5 units up, 1.6% of the depth.  :func:`view_positions`
+(and the position output of :func:`shading_normals`) instead intersect the eye ray through
+the pixel centre with the face's plane, in float64: the error is then about ``2**-53`` times
+the vertices' coordinates, rounded once to float32 (``docs/rasterizer.md``, "View-space
+positions").
 """
 
 from __future__ import annotations
@@ -81,8 +90,121 @@ def gather_per_face(face_id: NDArray, face_index: ArrayLike, table: ArrayLike, *
     return out
 
 
+#: A ray meeting its face's plane at less than this sine of an angle (a face seen exactly
+#: edge-on, which only snapping lets cover a pixel) takes the interpolated position instead.
+GRAZING_SINE = 1e-9
+
+
+@njit(cache=True, inline="always")
+def _plane_point(proj, x, y, ax, ay, az, gx, gy, gz):  # pragma: no cover - compiled
+    """The view-space point where the eye ray through NDC ``(x, y)`` meets the plane through
+    ``a`` with normal ``g`` (any length), in float64; ``ok`` false when the ray grazes it.
+
+    The ray is the set of points whose projection lands on ``(x, y)``: two linear equations
+    ``(P_0 - x P_3) . (X, 1) = 0`` and ``(P_1 - y P_3) . (X, 1) = 0``; with the plane
+    ``g . X = g . a`` they are a 3x3 system, solved by Cramer's rule.  Any projection works
+    (perspective, orthographic, off-axis); nothing depends on near or far.
+    """
+    r0x = proj[0, 0] - x * proj[3, 0]
+    r0y = proj[0, 1] - x * proj[3, 1]
+    r0z = proj[0, 2] - x * proj[3, 2]
+    c0 = x * proj[3, 3] - proj[0, 3]
+    r1x = proj[1, 0] - y * proj[3, 0]
+    r1y = proj[1, 1] - y * proj[3, 1]
+    r1z = proj[1, 2] - y * proj[3, 2]
+    c1 = y * proj[3, 3] - proj[1, 3]
+    c2 = gx * ax + gy * ay + gz * az
+    # d = r0 x r1 is the ray's direction; u = r1 x g and v = g x r0 carry the other two rows.
+    dx = r0y * r1z - r0z * r1y
+    dy = r0z * r1x - r0x * r1z
+    dz = r0x * r1y - r0y * r1x
+    det = gx * dx + gy * dy + gz * dz
+    dl = np.sqrt(dx * dx + dy * dy + dz * dz)
+    gl = np.sqrt(gx * gx + gy * gy + gz * gz)
+    if not abs(det) > GRAZING_SINE * dl * gl:
+        return 0.0, 0.0, 0.0, False
+    ux = r1y * gz - r1z * gy
+    uy = r1z * gx - r1x * gz
+    uz = r1x * gy - r1y * gx
+    vx = gy * r0z - gz * r0y
+    vy = gz * r0x - gx * r0z
+    vz = gx * r0y - gy * r0x
+    px = (c0 * ux + c1 * vx + c2 * dx) / det
+    py = (c0 * uy + c1 * vy + c2 * dy) / det
+    pz = (c0 * uz + c1 * vz + c2 * dz) / det
+    return px, py, pz, True
+
+
+@njit(cache=True, inline="always")
+def _surface_point(f, i, j, bary, faces, positions, proj, width, height, gx, gy, gz):  # pragma: no cover
+    """Pixel ``(i, j)``'s point on face ``f`` (view space): on the face's plane along the pixel's
+    eye ray, or interpolated with the barycentrics where the ray grazes the plane."""
+    a, b, d = faces[f, 0], faces[f, 1], faces[f, 2]
+    x = (2.0 * j + 1.0) / width - 1.0
+    y = 1.0 - (2.0 * i + 1.0) / height
+    px, py, pz, ok = _plane_point(proj, x, y, positions[a, 0], positions[a, 1], positions[a, 2], gx, gy, gz)
+    if ok:
+        return px, py, pz
+    b0, b1, b2 = np.float64(bary[i, j, 0]), np.float64(bary[i, j, 1]), np.float64(bary[i, j, 2])
+    return (b0 * positions[a, 0] + b1 * positions[b, 0] + b2 * positions[d, 0],
+            b0 * positions[a, 1] + b1 * positions[b, 1] + b2 * positions[d, 1],
+            b0 * positions[a, 2] + b1 * positions[b, 2] + b2 * positions[d, 2])
+
+
+@njit(cache=True, inline="always")
+def _face_normal(f, faces, positions):  # pragma: no cover - compiled
+    """Unnormalized geometric normal ``(b - a) x (c - a)`` of face ``f`` (counter-clockwise = front)."""
+    a, b, d = faces[f, 0], faces[f, 1], faces[f, 2]
+    e1x = positions[b, 0] - positions[a, 0]
+    e1y = positions[b, 1] - positions[a, 1]
+    e1z = positions[b, 2] - positions[a, 2]
+    e2x = positions[d, 0] - positions[a, 0]
+    e2y = positions[d, 1] - positions[a, 1]
+    e2z = positions[d, 2] - positions[a, 2]
+    return e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+
+
 @njit(cache=True, parallel=True)
-def _normals(face_id, bary, faces, normals, positions, two_sided, out_n, out_p):  # pragma: no cover - compiled
+def _positions(face_id, bary, faces, positions, proj, out):  # pragma: no cover - compiled
+    h, w = face_id.shape
+    for i in prange(h):
+        for j in range(w):
+            f = face_id[i, j]
+            if f < 0:
+                for k in range(3):
+                    out[i, j, k] = 0.0
+                continue
+            gx, gy, gz = _face_normal(f, faces, positions)
+            px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, w, h, gx, gy, gz)
+            out[i, j, 0] = px
+            out[i, j, 1] = py
+            out[i, j, 2] = pz
+
+
+def view_positions(face_id: NDArray, bary: NDArray, faces: NDArray, positions: ArrayLike,
+                   projection: ArrayLike) -> NDArray[np.float32]:
+    """Each covered pixel's view-space surface point: its eye ray met with its face's plane.
+
+    Args:
+        face_id, bary: the rasterizer's result, ``(H, W)`` and ``(H, W, 3)``.
+        faces: ``(F, 3)`` vertex indices.
+        positions: ``(V, 3)`` view-space vertex positions (float64 is kept).
+        projection: ``(4, 4)`` the view-to-clip matrix the faces were rasterized with.
+
+    Returns:
+        ``(H, W, 3) float32``, 0 where empty.  Computed in float64 and rounded once, so each
+        component is within about half a float32 ulp of the exact point of the face's plane
+        on the ray through the pixel centre, whatever the triangle's size (module docstring).
+    """
+    h, w = face_id.shape
+    out = np.empty((h, w, 3), dtype=np.float32)
+    _positions(face_id, np.ascontiguousarray(bary, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.int64),
+               np.ascontiguousarray(positions, np.float64), np.ascontiguousarray(projection, np.float64), out)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _normals(face_id, bary, faces, normals, positions, proj, two_sided, out_n, out_p):  # pragma: no cover - compiled
     h, w = face_id.shape
     for i in prange(h):
         for j in range(w):
@@ -97,19 +219,8 @@ def _normals(face_id, bary, faces, normals, positions, two_sided, out_n, out_p):
             nx = b0 * normals[a, 0] + b1 * normals[b, 0] + b2 * normals[d, 0]
             ny = b0 * normals[a, 1] + b1 * normals[b, 1] + b2 * normals[d, 1]
             nz = b0 * normals[a, 2] + b1 * normals[b, 2] + b2 * normals[d, 2]
-            px = b0 * positions[a, 0] + b1 * positions[b, 0] + b2 * positions[d, 0]
-            py = b0 * positions[a, 1] + b1 * positions[b, 1] + b2 * positions[d, 1]
-            pz = b0 * positions[a, 2] + b1 * positions[b, 2] + b2 * positions[d, 2]
-            # Geometric (face) normal: counter-clockwise winding faces its front.
-            e1x = positions[b, 0] - positions[a, 0]
-            e1y = positions[b, 1] - positions[a, 1]
-            e1z = positions[b, 2] - positions[a, 2]
-            e2x = positions[d, 0] - positions[a, 0]
-            e2y = positions[d, 1] - positions[a, 1]
-            e2z = positions[d, 2] - positions[a, 2]
-            gx = e1y * e2z - e1z * e2y
-            gy = e1z * e2x - e1x * e2z
-            gz = e1x * e2y - e1y * e2x
+            gx, gy, gz = _face_normal(f, faces, positions)
+            px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, w, h, gx, gy, gz)
             gl = np.sqrt(gx * gx + gy * gy + gz * gz)
             if gl > 0.0:
                 gx /= gl
@@ -133,26 +244,29 @@ def _normals(face_id, bary, faces, normals, positions, two_sided, out_n, out_p):
             out_p[i, j, 2] = pz
 
 
-def shading_normals(face_id: NDArray, bary: NDArray, faces: NDArray, normals: ArrayLike, positions: ArrayLike, *,
-                    two_sided: bool = True) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Interpolated, renormalized normals and interpolated positions, in one pass.
+def shading_normals(face_id: NDArray, bary: NDArray, faces: NDArray, normals: ArrayLike, positions: ArrayLike,
+                    projection: ArrayLike, *, two_sided: bool = True) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Interpolated, renormalized normals and exact view-space positions, in one pass.
 
     Args:
         face_id, bary: the rasterizer's result, ``(H, W)`` and ``(H, W, 3)``.
         faces: ``(F, 3)`` vertex indices.
-        normals: ``(V, 3)`` vertex normals, in the space the output should be in.
-        positions: ``(V, 3)`` vertex positions in the same space, with the eye at the origin.
+        normals: ``(V, 3)`` vertex normals, in view space.
+        positions: ``(V, 3)`` view-space vertex positions (the eye at the origin).
+        projection: ``(4, 4)`` the view-to-clip matrix the faces were rasterized with.
         two_sided: flip the normal of a visible back face toward the eye.
 
     Returns:
         ``(normal, position)``, each ``(H, W, 3) float32``, 0 where empty.  Normals are unit
         length; where the interpolated normals cancel, the face's geometric normal is used.
+        Positions are those of :func:`view_positions`.
     """
     h, w = face_id.shape
     out_n = np.empty((h, w, 3), dtype=np.float32)
     out_p = np.empty((h, w, 3), dtype=np.float32)
-    _normals(face_id, bary, np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(normals, np.float64),
-             np.ascontiguousarray(positions, np.float64), bool(two_sided), out_n, out_p)
+    _normals(face_id, np.ascontiguousarray(bary, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.int64),
+             np.ascontiguousarray(normals, np.float64), np.ascontiguousarray(positions, np.float64),
+             np.ascontiguousarray(projection, np.float64), bool(two_sided), out_n, out_p)
     return out_n, out_p
 
 
