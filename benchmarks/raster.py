@@ -5,12 +5,16 @@ Each case runs in its own process so its peak RSS is its own. Prints a JSON list
     python benchmarks/raster.py                   # all cases
     python benchmarks/raster.py --case teapot:512 # one case (what the driver runs)
     python benchmarks/raster.py --cli             # `rendergraph run` end to end, start-up included
+
+``gbuffer_ms`` is the pass's default (nothing culled, so open meshes have no holes);
+``gbuffer_cull_back_ms`` the same outputs with back faces culled, timed alternately with it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import time
@@ -35,7 +39,11 @@ def run_case(case: str, repeat: int) -> dict:
     geo = scene.geometry()
     base_rss = peak_rss_mb()
     render_gbuffer(scene, outputs=PHONG_INPUTS)  # JIT / cache load, not timed
-    gb_ms, _ = median_ms(lambda: render_gbuffer(scene, outputs=PHONG_INPUTS), repeat)
+    gb, gb_back = [], []
+    for _ in range(repeat):  # alternate, so both see the same machine load
+        gb.append(median_ms(lambda: render_gbuffer(scene, outputs=PHONG_INPUTS), 1)[0])
+        gb_back.append(median_ms(lambda: render_gbuffer(scene, outputs=PHONG_INPUTS, cull="back"), 1)[0])
+    gb_ms = statistics.median(gb)
 
     graph = Graph.load(ROOT / "graphs" / "phong.json")
     overrides = [f"scene.width={size}", f"scene.height={size}"]
@@ -50,12 +58,12 @@ def run_case(case: str, repeat: int) -> dict:
         return r
 
     total_ms, _ = median_ms(graph_run, repeat)
-    import statistics
 
     return {
         "case": case, "triangles": geo.n_faces, "vertices": geo.n_vertices, "pixels": size * size,
         "scene_load_ms": round(load_ms, 1),
         "gbuffer_ms": round(gb_ms, 2),
+        "gbuffer_cull_back_ms": round(statistics.median(gb_back), 2),
         "phong_graph_ms": round(total_ms, 2),
         "graph_nodes_ms": {k: round(statistics.median(v), 2) for k, v in per_node.items()},
         "peak_rss_mb": round(peak_rss_mb(), 1), "rss_before_render_mb": round(base_rss, 1),

@@ -160,3 +160,35 @@ def test_wireframe_hidden_lines_do_not_depend_on_the_quad_size(errstate):
         kept.append(render_wireframe(s, depth=depth))
     assert kept[0].sum() >= 40
     np.testing.assert_array_equal(kept[0], kept[1])
+
+
+# -- open meshes ---------------------------------------------------------------------------------
+
+def test_default_covers_the_teapot_lid_gap(errstate):
+    # Rule (docs/conventions.md): visible back faces are shaded as their front side, so an open
+    # mesh has no holes.  The built-in teapot's lid does not close its body: with back faces
+    # culled, 51 pixels inside its silhouette at 512 x 512 showed what lies behind.  Reference:
+    # a float64 ray through every pixel centre against the triangles (two-sided).
+    from rendergraph.render.raytrace import first_hit_distance
+
+    s = builtin_scene("teapot")
+    g = render_gbuffer(s, outputs=("depth", "mask", "normal", "position"))
+    cam = s.camera
+    proj, view = cam.projection_matrix(), cam.view_matrix()
+    jj, ii = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+    d_view = np.stack([(2 * jj / cam.width - 1) / proj[0, 0], (1 - 2 * ii / cam.height) / proj[1, 1],
+                       -np.ones(jj.shape)], axis=-1).reshape(-1, 3)
+    t = first_hit_distance(s.geometry(), np.broadcast_to(cam.position, d_view.shape), d_view @ view[:3, :3],
+                           cam.far * 2.0)
+    depth_ray = (t / np.linalg.norm(d_view, axis=1)).reshape(cam.height, cam.width)  # d_view has z = -1
+    hit = depth_ray <= cam.far
+    covered = g["mask"][..., 0] > 0
+    assert hit.sum() > 50000
+    assert int((hit & ~covered).sum()) == 0 and int((covered & ~hit).sum()) == 0
+    # And what covers them is the nearest surface: depth agrees with the ray's.
+    np.testing.assert_allclose(g["depth"][..., 0][hit], depth_ray[hit], rtol=1e-5)
+    culled = render_gbuffer(s, outputs=("mask",), cull="back")["mask"][..., 0] > 0
+    assert int((hit & ~culled).sum()) >= 40  # the hole the old default left
+    # The inside seen through the gap faces the camera, like every visible surface.
+    facing = np.einsum("ij,ij->i", g["normal"][covered].astype(np.float64), -g["position"][covered])
+    assert (facing > -1e-3 * np.linalg.norm(g["position"][covered], axis=1)).mean() > 0.999

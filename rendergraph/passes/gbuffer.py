@@ -56,7 +56,10 @@ class GBufferPass(Pass):
 
     @dataclass(frozen=True)
     class Params:
-        cull: str = param("back", choices=("none", "back", "front"), doc="which faces to discard")
+        # Nothing culled: an open mesh (the teapot's lid gap, a single-sided card) shows its
+        # inside, shaded as its front side (two_sided), instead of a hole onto what lies behind.
+        cull: str = param("none", choices=("none", "back", "front"),
+                          doc="which faces to discard (none: open meshes show their inside, not a hole)")
         two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
 
     def run(self, scene: Scene) -> dict[str, np.ndarray]:

@@ -113,16 +113,18 @@ def _sample_per_pixel(textures: tuple[Any, ...], face_texture: np.ndarray, fid: 
     return out
 
 
-def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull: str = "back",
+def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull: str = "none",
                    two_sided: bool = True) -> dict[str, np.ndarray]:
     """Rasterize ``scene`` from its camera into the requested G-buffer channels.
 
     Args:
         scene: the scene; its camera sets the view, projection and resolution.
         outputs: which of :data:`GBUFFER_PORTS` to compute.
-        cull: ``"none"``, ``"back"`` or ``"front"`` (see :func:`rendergraph.render.raster.rasterize`).
-        two_sided: where a back face is visible (open meshes, ``cull="none"``), flip its
-            normal to face the camera so it is lit like the front side.
+        cull: ``"none"`` (default: every face is drawn, so an open mesh shows its inside
+            rather than a hole), ``"back"`` or ``"front"`` (see
+            :func:`rendergraph.render.raster.rasterize`).
+        two_sided: where a back face is visible (open meshes), flip its normal to face the
+            camera so it is lit like the front side.
 
     Returns:
         A dict with the requested entries, each ``(H, W, C)``:
