@@ -3,6 +3,13 @@ against ray-traced AO on the teapot.  Prints one JSON document.
 
     PYTHONPATH=. python benchmarks/ao.py            # everything (~2 minutes on 2 cores)
     PYTHONPATH=. python benchmarks/ao.py --quick    # smaller sizes, for a smoke run
+    PYTHONPATH=. python benchmarks/ao.py --only ground   # one section (ssao, blur, rays, accuracy, ground)
+
+``ground``: the built-in teapot and camera on ground planes 20, 2000 and 2e5 units wide; the
+ray-traced AO (256 rays, 128 x 128) and sun visibility of the teapot's pixels and of the ground
+inside the small plane, against the 20-unit run, for each ray-origin rule (``face_id``:
+recomputed on the triangles; ``position``: the float32 G-buffer position).  It runs on older
+commits too (``position`` only), which is where the "before" figures in docs/ao.md come from.
 
 Timings are the best of ``--repeat`` runs after one warm-up run (numba compiles on first use).
 """
@@ -104,10 +111,47 @@ def accuracy(size, ref_samples, ssao_samples):
             "reference_noise_rmse": round(float(noise), 4), "pixels": int(mask.sum()), "rows": rows}
 
 
+def growing_ground(size=128, samples=256):
+    import dataclasses
+    import inspect
+
+    from rendergraph.render.raytraced_shadow import raytraced_visibility
+    from rendergraph.scene import MeshObject
+    from rendergraph.scene.primitives import plane
+
+    rules = ["position"] + (["face_id"] if "face_id" in inspect.signature(raytraced_ao).parameters else [])
+    out = {"image": f"{size}x{size}", "rays_per_pixel": samples, "rows": []}
+    for rule in rules:
+        runs = {}
+        for ground in (20.0, 2000.0, 2e5):
+            s = builtin_scene("teapot").with_resolution(size, size)
+            s = dataclasses.replace(s, objects=(s.objects[0], MeshObject("ground", *plane(ground), material_index=1)))
+            g = render_gbuffer(s, outputs=("position", "normal", "depth", "mask", "object_id")
+                               + (("face_id",) if rule == "face_id" else ()))
+            kw = {"face_id": g["face_id"]} if rule == "face_id" else {}
+            ao = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), samples=samples,
+                              depth=g["depth"], **kw)
+            vis = raytraced_visibility(s, g["position"], g["normal"], 0, mask=g["mask"], **kw)
+            runs[ground] = ao[..., 0], vis[..., 0], g["object_id"][..., 0]
+        a0, v0, o0 = runs[20.0]
+        for ground in (2000.0, 2e5):
+            a, v, o = runs[ground]
+            row = {"origins": rule, "ground": ground}
+            for name, obj in (("teapot", 0), ("ground", 1)):
+                m = (o0 == obj) & (o == obj)
+                d = a[m] - a0[m]
+                row[f"{name}_ao_rmse"] = round(float(np.sqrt(np.mean(d ** 2))), 4)
+                row[f"{name}_ao_max"] = round(float(np.abs(d).max()), 4)
+                row[f"{name}_visibility_changed"] = int((v[m] != v0[m]).sum())
+            out["rows"].append(row)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes only")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--only", choices=("ssao", "blur", "rays", "accuracy", "ground"), help="run one section")
     a = ap.parse_args()
     sizes = (128, 256) if a.quick else (512, 1024)
     report = {
@@ -115,11 +159,18 @@ def main() -> None:
                     "engines": list(raytrace.available_engines()),
                     # Other work on the machine inflates the timings; the load says how much.
                     "load_average_before": [round(x, 2) for x in os.getloadavg()]},
-        "ssao_ms": bench_ssao(sizes, (4, 8, 16, 32, 64), a.repeat),
-        "blur_ms": bench_blur(sizes, a.repeat),
-        "raytraced_ao": bench_rays(128 if a.quick else 512, 16, a.repeat),
-        "accuracy_vs_raytraced": accuracy(64 if a.quick else 256, 256, (16,) if a.quick else (8, 16, 32, 64)),
     }
+    sections = {
+        "ssao_ms": ("ssao", lambda: bench_ssao(sizes, (4, 8, 16, 32, 64), a.repeat)),
+        "blur_ms": ("blur", lambda: bench_blur(sizes, a.repeat)),
+        "raytraced_ao": ("rays", lambda: bench_rays(128 if a.quick else 512, 16, a.repeat)),
+        "accuracy_vs_raytraced": ("accuracy", lambda: accuracy(64 if a.quick else 256, 256,
+                                                               (16,) if a.quick else (8, 16, 32, 64))),
+        "growing_ground": ("ground", lambda: growing_ground(64 if a.quick else 128)),
+    }
+    for key, (name, run) in sections.items():
+        if a.only in (None, name):
+            report[key] = run()
     report["machine"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print(json.dumps(report, indent=2))
 

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 from test_ssao import SQRT_HALF, crease_buffers, gbuf, groove_scene, plane_scene
 
+import dataclasses
+
 from rendergraph import Executor, Graph
-from rendergraph.errors import ParameterError
+from rendergraph.errors import ConnectionError_, ParameterError
 from rendergraph.render import raytrace
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.render.raytraced_ao import (
@@ -17,8 +19,9 @@ from rendergraph.render.raytraced_ao import (
     hammersley,
     raytraced_ao,
 )
-from rendergraph.scene import builtin_scene
+from rendergraph.scene import MeshObject, builtin_scene
 from rendergraph.scene.geometry import flatten
+from rendergraph.scene.primitives import plane
 
 
 def random_soup(n_tri=300, seed=0):
@@ -40,10 +43,11 @@ def random_rays(n, seed=1, spread=3.0):
     return rng.uniform(-spread, spread, (n, 3)), rng.normal(size=(n, 3))
 
 
-def run_rt(scene, g=None, **kw):
+def run_rt(scene, g=None, *, face_ids=False, **kw):
     g = g if g is not None else gbuf(scene)
+    fid = render_gbuffer(scene, outputs=("face_id",))["face_id"] if face_ids else None
     return raytraced_ao(g["position"], g["normal"], scene.camera.view_matrix(), scene.geometry(), depth=g["depth"],
-                        **kw)
+                        face_id=fid, **kw)
 
 
 # -- the ray caster --------------------------------------------------------------------------
@@ -165,11 +169,13 @@ def test_rays_are_cosine_weighted_and_match_reference(errstate):
 # -- closed forms ----------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("face_ids", [False, True])
 @pytest.mark.parametrize("angle", [0, 45, 85])
-def test_open_plane_is_unoccluded(angle, errstate):
-    # Rule: no ray from an open plane meets anything: AO is exactly 1.
+def test_open_plane_is_unoccluded(angle, face_ids, errstate):
+    # Rule: no ray from an open plane meets anything: AO is exactly 1, with origins off the
+    # float32 position (no face ids) or recomputed on the triangles.
     s = plane_scene(angle, 32)
-    ao = run_rt(s, samples=32, radius=2.0)
+    ao = run_rt(s, samples=32, radius=2.0, face_ids=face_ids)
     assert (ao == 1.0).all()
 
 
@@ -178,7 +184,11 @@ def test_groove_crease_is_sin45(errstate):
     # cosine-weighted visible fraction of the hemisphere is sin(45 deg) = 0.7071 for a long
     # groove and a radius much larger than the ray offset.  Tolerance: 4 standard errors of
     # K pixels x N rays, 4 sqrt(p (1 - p) / (N K)) = 0.009 at N = 1024, K = 41 (the
-    # stratified estimate is far tighter), plus the offset's bias (measured +0.002).
+    # stratified estimate is far tighter), plus 0.003 (the scene-scaled offset used to add
+    # +0.002; the ulp-sized one adds nothing measurable).  These points lie exactly on the
+    # crease, so they take the shading-normal origin (no face ids): moved along one face's
+    # geometric normal, a point on a 90-degree concave edge lands on the other face's plane
+    # (docs/ao.md, "Ray origins"); the faces' own pixels are checked with face ids below.
     s = groove_scene(65)
     g, c = crease_buffers(s)
     cols = slice(12, 53)
@@ -188,6 +198,149 @@ def test_groove_crease_is_sin45(errstate):
     assert abs(ao.mean() - p) < 4 * np.sqrt(p * (1 - p) / (1024 * ao.size)) + 0.003
     # Each pixel alone: 4 standard errors of N rays.
     assert np.abs(ao - p).max() < 4 * np.sqrt(p * (1 - p) / 1024)
+
+
+@pytest.mark.parametrize("face_ids", [False, True])
+def test_floor_beside_a_wall_is_half_occluded(face_ids, errstate):
+    # Rule: from a point of a floor at distance r from an infinite perpendicular wall, with rays
+    # of length R, the wall hides every cosine-weighted direction heading toward it except the
+    # strip 0 < x < r / R of the projected unit disk: AO = 1/2 + (e sqrt(1 - e^2) + asin e) / pi,
+    # e = r / R.  Here each face of a wide 90-degree groove is the other's wall (walls 56 high
+    # and 120 long, R = 40, central columns), judged on the rows next to the crease.
+    n, radius, samples = 65, 40.0, 512
+    s = groove_scene(n, depth=60.0, extent=40.0, length=60.0)
+    g = gbuf(s)
+    fid = render_gbuffer(s, outputs=("face_id",))["face_id"] if face_ids else None
+    ao = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), samples=samples,
+                      radius=radius, depth=g["depth"], face_id=fid)[..., 0]
+    c = n // 2
+    rows, cols = np.r_[c - 2:c, c + 1:c + 3], slice(n // 2 - 10, n // 2 + 11)
+    pos = g["position"][rows, cols].astype(np.float64)
+    r = np.hypot(pos[..., 1], pos[..., 2] + 60.0)  # distance from the crease line (y, z) = (0, -60)
+    e = r / radius
+    expected = 0.5 + (e * np.sqrt(1 - e ** 2) + np.arcsin(e)) / np.pi
+    got = ao[rows, cols]
+    assert 0.5 < expected.min() and expected.max() < 0.6
+    sigma = np.sqrt(expected * (1 - expected) / samples)
+    assert np.abs(got - expected).max() < 4 * sigma.max()
+    assert abs((got - expected).mean()) < 4 * sigma.max() / np.sqrt(got.size)
+
+
+# -- ray origins that do not depend on the scene's extent ---------------------------------------
+
+
+class Mesh:
+    def __init__(self, positions, faces):
+        self.positions, self.faces = positions, faces
+
+
+def _points_on(tris, rng, n):
+    """``n`` random points on random faces of ``(F, 3, 3)`` triangles, rounded to float32."""
+    f = rng.integers(0, len(tris), n)
+    u = rng.random((n, 2))
+    u = np.where(u.sum(axis=1, keepdims=True) > 1, 1 - u, u)
+    t = tris[f]
+    p = t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
+    return f, p.astype(np.float32).astype(np.float64)
+
+
+def _hemisphere_rays(normals, rng, m):
+    """``m`` unit directions per normal, in its open hemisphere, down to 1e-8 from grazing."""
+    d = rng.normal(size=(len(normals), m, 3))
+    d -= np.sum(d * normals[:, None], axis=-1, keepdims=True) * normals[:, None]
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    lift = 10.0 ** rng.uniform(-8, 0, (len(normals), m, 1))
+    return d * np.sqrt(1 - lift ** 2) + lift * normals[:, None]
+
+
+@pytest.mark.parametrize("shape", ["flat fan", "sphere"])
+def test_offset_origins_never_hit_their_own_surface(shape, errstate):
+    # Rule: a point recomputed on its triangle and moved OFFSET_ULPS float64 ulps of its scale
+    # along the geometric normal sees nothing of a flat fan of triangles around it, or of the
+    # convex sphere it lies on, from any direction of that side's hemisphere -- from 1e-5 to
+    # 1e5 units and far from the origin.  Control: without the offset, about half the rays
+    # hit the surface they leave.
+    import trimesh
+
+    rng = np.random.default_rng(7)
+    hits = misses_without = 0
+    for trial in range(8):
+        size = 10.0 ** rng.uniform(-5, 5)
+        if shape == "sphere":
+            ico = trimesh.creation.icosphere(subdivisions=3)
+            positions, faces = ico.vertices * size, np.asarray(ico.faces)
+        else:
+            ang = np.sort(rng.uniform(0, 2 * np.pi, 6))
+            rim = np.stack([np.cos(ang), np.sin(ang), np.zeros(6)], axis=1)
+            positions = np.concatenate([np.zeros((1, 3)), rim]) * size
+            faces = np.array([[0, 1 + k, 1 + (k + 1) % 6] for k in range(6)])
+        rot, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        positions = positions @ rot.T + size * 10.0 ** rng.uniform(0, 4) * rng.normal(size=3)
+        mesh = Mesh(positions, faces)
+        fid, p = _points_on(positions[faces], rng, 300)
+        sp = raytrace.surface_points(mesh, fid, p)
+        side = 1.0 if shape == "sphere" else rng.choice([-1.0, 1.0])  # the sphere only from outside
+        n = sp.normals * side
+        d = _hemisphere_rays(n, rng, 8).reshape(-1, 3)
+        for offset, count in ((raytrace.self_hit_offset(sp.scale), True), (0.0, False)):
+            o = np.repeat(sp.points + np.reshape(offset, (-1, 1)) * n, 8, axis=0)
+            hit = raytrace.cast_any_hit(mesh, o, d, 10.0 * size)
+            if count:
+                hits += int(hit.sum())
+            else:
+                misses_without += int(hit.sum())
+    assert hits == 0
+    assert misses_without > 0.3 * 8 * 300 * 8
+
+
+def teapot_on_ground(half_size: float, size: int = 64):
+    """The built-in teapot and camera on a ground plane ``half_size * 2`` wide instead of 16."""
+    s = builtin_scene("teapot", resolution=6).with_resolution(size, size)
+    return dataclasses.replace(s, objects=(s.objects[0], MeshObject("ground", *plane(2.0 * half_size),
+                                                                    material_index=1)))
+
+
+@pytest.mark.parametrize("face_ids", [False, True])
+def test_object_ao_does_not_change_when_the_ground_grows(face_ids, errstate):
+    # Rule: ray origins move off their own point by an amount derived from that point and its
+    # triangle, not from the scene's extent, so the teapot and the ground around it keep their
+    # AO -- contact occlusion included -- when the ground grows from 20 to 2e5 units (same
+    # camera, same seed).  The scene-scaled offset (1e-4 of the diagonal) gave RMSE 0.09-0.12
+    # and lost the contact shadow at 2e5.  Allowed: a ray grazing an edge may flip, so within
+    # noise: RMSE <= 0.01 and every pixel within 4 standard errors.
+    samples = 32
+    runs = {}
+    for half in (10.0, 1e5):
+        s = teapot_on_ground(half)
+        g = render_gbuffer(s, outputs=("position", "normal", "depth", "object_id", "face_id"))
+        ao = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), samples=samples,
+                          depth=g["depth"], face_id=g["face_id"] if face_ids else None)
+        runs[half] = ao[..., 0], g["object_id"][..., 0]
+    (a, oid_a), (b, oid_b) = runs[10.0], runs[1e5]
+    for obj in (0, 1):  # the teapot, then the ground inside the small plane
+        m = (oid_a == obj) & (oid_b == obj)
+        assert m.sum() > 200
+        d = b[m] - a[m]
+        assert np.sqrt(np.mean(d ** 2)) <= 0.01
+        assert np.abs(d).max() <= 4 * np.sqrt(0.25 / samples)
+    contact = (oid_b == 1) & (b < 0.5)
+    assert contact.sum() >= 5  # the contact occlusion under the pot is there at 2e5 units
+
+
+def test_face_id_must_match_the_buffers(errstate):
+    s = builtin_scene("teapot", resolution=4).with_resolution(12, 10)
+    g = render_gbuffer(s, outputs=("position", "normal", "depth", "face_id"))
+    good = run_rt(s, g, samples=4)
+    assert good.shape == (10, 12, 1)
+    with pytest.raises(ConnectionError_, match="face_id must be"):
+        raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), face_id=g["face_id"][:5])
+    bad = g["face_id"].copy()
+    bad[np.isfinite(g["depth"])] = -1
+    with pytest.raises(ConnectionError_, match="not a face of the scene"):
+        raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), depth=g["depth"], face_id=bad)
+    with pytest.raises(ConnectionError_, match="not a face of the scene"):
+        raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), depth=g["depth"],
+                     face_id=g["face_id"] + s.geometry().n_faces)
 
 
 # -- degenerate inputs --------------------------------------------------------------------------
@@ -214,12 +367,13 @@ def test_parameter_errors(errstate):
             run_rt(s, **kw)
 
 
+@pytest.mark.parametrize("face_ids", [False, True])
 @pytest.mark.parametrize("scale", [1e-4, 1e4])
-def test_scale_invariance(scale, errstate):
+def test_scale_invariance(scale, face_ids, errstate):
     # Rule: scaling the scene and radius alike gives the same AO (rays are the same rays,
     # scaled; float32 positions may flip a ray grazing an edge).
-    a = run_rt(groove_scene(17), samples=64, radius=1.5)
-    b = run_rt(groove_scene(17, scale=scale), samples=64, radius=1.5 * scale)
+    a = run_rt(groove_scene(17), samples=64, radius=1.5, face_ids=face_ids)
+    b = run_rt(groove_scene(17, scale=scale), samples=64, radius=1.5 * scale, face_ids=face_ids)
     assert np.isfinite(b).all() and np.abs(a - b).max() <= 2 / 64 and (a != b).mean() < 0.05
     assert a.min() < 0.8  # the groove is occluded somewhere
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from test_shadow import (
@@ -32,16 +34,20 @@ def traced(scene: Scene, g: dict, **kw) -> np.ndarray:
 
 # -- against brute force --------------------------------------------------------------------------
 
-def brute_force(scene: Scene, g: dict, offset: float = 1e-4) -> np.ndarray:
-    """The rule written out directly: a ray per facing pixel, every triangle tested (numpy)."""
+def brute_force(scene: Scene, g: dict) -> np.ndarray:
+    """The rule written out directly (no face ids): a ray per facing pixel from the point moved
+    along its normal by 8 float32 ulps of its largest view coordinate (plus 256 float64 ulps of
+    its largest world one), every triangle tested (numpy)."""
     view = scene.camera.view_matrix()
     n = g["normal"].reshape(-1, 3).astype(np.float64) @ view[:3, :3]
+    n /= np.linalg.norm(n, axis=1, keepdims=True).clip(1e-300)
     p = world_positions(scene, g["position"])
+    eps = 8 * 2.0 ** -24 * np.abs(g["position"].reshape(-1, 3).astype(np.float64)).max(axis=1)
+    eps += 256 * 2.0 ** -52 * np.abs(p).max(axis=1)
     covered = g["mask"].reshape(-1) > 0
     to_light = np.broadcast_to(-shadow_light(scene, 0).direction, p.shape)
     facing = covered & (np.sum(n * to_light, axis=1) > 0)
-    radius = 0.5 * np.linalg.norm(np.subtract(*scene.bounds()[::-1]))
-    t = ray_triangle_reference(scene.geometry().triangles(), p[facing] + offset * radius * n[facing],
+    t = ray_triangle_reference(scene.geometry().triangles(), p[facing] + eps[facing, None] * n[facing],
                                to_light[facing])
     vis = np.where(covered, 0.0, 1.0)
     vis[facing] = np.isinf(t)
@@ -50,10 +56,13 @@ def brute_force(scene: Scene, g: dict, offset: float = 1e-4) -> np.ndarray:
 
 def test_matches_brute_force(errstate):
     s = builtin_scene("teapot", resolution=3).with_resolution(40, 32)
-    g = render_gbuffer(s, outputs=("position", "normal", "mask"))
+    g = render_gbuffer(s, outputs=("position", "normal", "mask", "face_id"))
     vis = traced(s, g)
     np.testing.assert_array_equal(vis, brute_force(s, g))
     assert (vis == 0).any() and (vis == 1).any()
+    # With face ids the origins sit a few float64 ulps off the triangles instead: the same
+    # shadows but for rays grazing an edge.
+    assert (traced(s, g, face_id=g["face_id"]) != vis).mean() < 0.01
 
 
 def test_embree_engine_agrees(errstate):
@@ -120,14 +129,37 @@ def test_empty_pixels_one_by_one_and_no_mask(errstate):
     assert (raytraced_visibility(s, zeros, zeros, 0) == 1).all()
 
 
+@pytest.mark.parametrize("face_ids", [False, True])
 @pytest.mark.parametrize("scale", [1e-4, 1e4])
-def test_extreme_scene_scales(scale, errstate):
-    # Rule: the ray offset is relative to the scene's size, so scaling changes nothing but rounding.
-    ref_scene = box_on_plane(48)
-    ref = traced(ref_scene, gbuffer(ref_scene))
-    s = box_on_plane(48, scale=scale)
-    vis = traced(s, gbuffer(s))
+def test_extreme_scene_scales(scale, face_ids, errstate):
+    # Rule: the ray offset is derived from each point's own magnitude, so scaling the scene
+    # changes nothing but rounding.
+    def run(sc):
+        g = render_gbuffer(sc, outputs=("position", "normal", "mask", "face_id"))
+        return traced(sc, g, face_id=g["face_id"] if face_ids else None)
+
+    ref = run(box_on_plane(48))
+    vis = run(box_on_plane(48, scale=scale))
     assert np.isfinite(vis).all() and (vis != ref).mean() < 0.01
+
+
+@pytest.mark.parametrize("face_ids", [False, True])
+def test_box_shadow_does_not_change_when_the_ground_grows(face_ids, errstate):
+    # Rule: the ray offset does not grow with the scene, so a box's shadow on the ground and
+    # its own lit and shadowed faces are the same on a ground 10 or 1e4 units wide (same
+    # camera).  With 1e-4 of the bounding radius, the 1e4-unit ground started its rays 0.7
+    # units up: 366 pixels changed and the shadow on the ground shrank from 497 to 131 pixels.
+    runs = []
+    for ground in (10.0, 1e4):
+        s = dataclasses.replace(box_on_plane(96), objects=(MeshObject("ground", *plane(ground), material_index=0),
+                                                           box_on_plane(96).objects[1]))
+        s = s.with_camera(position=(3.0, 5.0, 4.0), target=(0.5, 0.0, 0.0), up=(0.0, 1.0, 0.0))
+        g = render_gbuffer(s, outputs=("position", "normal", "mask", "object_id", "face_id"))
+        runs.append((traced(s, g, face_id=g["face_id"] if face_ids else None)[..., 0], g["object_id"][..., 0]))
+    (a, oid_a), (b, oid_b) = runs
+    both = (oid_a >= 0) & (oid_a == oid_b)
+    assert ((oid_a == 1) & both).sum() > 300 and ((a == 0) & (oid_a == 0) & both).sum() > 300
+    assert (a[both] != b[both]).sum() <= 2  # a ray grazing an edge may flip
 
 
 @pytest.mark.parametrize("direction", [(0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)])

@@ -52,6 +52,7 @@ class GBufferPass(Pass):
     mask = Output(MASK, doc="1 where a surface covers the pixel centre, else 0")
     uv = Output(UV, doc="texture coordinates; 0 where empty")
     tangent = Output(TANGENT_VIEW, doc="unit tangent xyz and handedness w (MikkTSpace); computed only when wired")
+    face_id = Output(OBJECT_ID, doc="index into the scene geometry's faces; -1 where empty; computed only when wired")
 
 
     @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
-from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW, SCENE
+from ..buffers import AO, DEPTH, NORMAL_VIEW, OBJECT_ID, POSITION_VIEW, SCENE
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render import raytrace
@@ -23,6 +23,9 @@ class RaytracedAOPass(Pass):
     """Ground-truth ambient occlusion: cosine-weighted rays of length ``radius`` per pixel.
 
     Same inputs and output as ``ssao``; shares ``samples``, ``radius``, ``bias`` and ``seed``.
+    Wire the G-buffer's ``face_id`` too for exact ray origins: each point recomputed in float64
+    on its triangle and moved off it along the triangle's geometric normal by a few float64
+    ulps of its own magnitude (docs/ao.md); the hemisphere is the shading normal's.
     Cost: ``H * W * samples`` rays; about 2-3 Mrays/s with the numba BVH and 6-7 Mrays/s with
     Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).
     """
@@ -31,6 +34,8 @@ class RaytracedAOPass(Pass):
     position = Input(POSITION_VIEW, doc="view-space positions")
     normal = Input(NORMAL_VIEW, doc="view-space unit normals")
     depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")
+    face_id = Input(OBJECT_ID, optional=True, default="origins offset along the shading normal",
+                    doc="the G-buffer's face ids: origins recomputed on the triangles, offset along their normals")
     ao = Output(AO, doc="fraction of unoccluded rays, 1 = unoccluded; 1 on empty pixels")
 
 
@@ -40,14 +45,14 @@ class RaytracedAOPass(Pass):
         radius: float = param(DEFAULT_RADIUS, range=(0.0, None), open_range=True,
                               doc="ray length in scene units (= view units)")
         bias: float = param(0.0, range=(0.0, None),
-                            doc="extra ray start offset along the normal, scene units (a scene-scaled epsilon "
-                                "is always added)")
+                            doc="extra ray start offset off the surface, scene units (a few ulps of the point's "
+                                "own magnitude are always added)")
         seed: int = param(0, range=(0, None), doc="seed of the per-pixel sample rotation")
         engine: str = param("numba", choices=raytrace.ENGINES,
                             doc="numba BVH (float64, always there) or embree (pip install rendergraph[embree])")
 
-    def run(self, scene: Scene, position, normal, depth) -> dict[str, Any]:
+    def run(self, scene: Scene, position, normal, depth, face_id) -> dict[str, Any]:
         p = self.params
         return {"ao": raytraced_ao(position, normal, scene.camera.view_matrix(), scene.geometry(),
                                    samples=p.samples, radius=p.radius, bias=p.bias, seed=p.seed, engine=p.engine,
-                                   depth=depth)}
+                                   depth=depth, face_id=face_id)}

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
-from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, SCENE, VISIBILITY
+from ..buffers import MASK, NORMAL_VIEW, OBJECT_ID, POSITION_VIEW, SCENE, VISIBILITY
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.raytrace import ENGINES
@@ -31,18 +31,23 @@ class RaytracedShadowPass(Pass):
     position = Input(POSITION_VIEW)
     normal = Input(NORMAL_VIEW)
     mask = Input(MASK, optional=True, default="pixels with a zero normal are empty", doc="1 where covered")
+    face_id = Input(OBJECT_ID, optional=True, default="origins offset along the shading normal",
+                    doc="the G-buffer's face ids: origins recomputed on the triangles, offset along their normals")
     visibility = Output(VISIBILITY, doc="1 = lit, 0 = shadowed; 1 where empty")
 
 
     @dataclass(frozen=True)
     class Params:
         light: int = param(0, range=(0, 255), doc="index among the scene's shadow-casting lights (phong's channel)")
-        offset: float = param(1e-4, range=(0.0, 0.1),
-                              doc="ray origin offset along the normal, as a fraction of the scene's bounding radius")
+        # Not "bias": shadow's bias is in texels, and a graph swapping one pass for the other
+        # must not carry it over.  (This replaced "offset", a fraction of the scene's size.)
+        extra_offset: float = param(0.0, range=(0.0, None),
+                                    doc="extra ray origin offset off the surface, scene units (a few ulps of the "
+                                        "point's own magnitude are always added)")
         engine: str = param("numba", choices=ENGINES,
                             doc="ray caster: numba (float64 BVH) or embree (float32, needs embreex)")
 
-    def run(self, scene: Scene, position, normal, mask) -> dict[str, Any]:
+    def run(self, scene: Scene, position, normal, mask, face_id) -> dict[str, Any]:
         p = self.params
-        return {"visibility": raytraced_visibility(scene, position, normal, p.light, mask=mask, offset=p.offset,
-                                                   engine=p.engine)}
+        return {"visibility": raytraced_visibility(scene, position, normal, p.light, mask=mask, face_id=face_id,
+                                                   extra_offset=p.extra_offset, engine=p.engine)}

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 GBUFFER_PORTS = ("position", "normal", "depth", "albedo", "ambient", "specular", "shininess", "object_id",
                  "material_id", "mask", "uv")
 #: Outputs computed only when asked for by name (not part of the default set).
-OPTIONAL_PORTS = ("tangent",)
+OPTIONAL_PORTS = ("tangent", "face_id")
 
 
 def material_table(scene: Scene) -> dict[str, np.ndarray]:
@@ -141,6 +141,9 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         * ``tangent`` (only when asked for) float32x4, view space: unit tangent of the
           interpolated (unperturbed) frame, perpendicular to the shading normal, and the
           handedness w = +-1 (MikkTSpace, :mod:`rendergraph.scene.tangents`); 0 where empty.
+        * ``face_id`` (only when asked for) int32x1: the index into ``scene.geometry().faces``
+          of the face seen at the pixel centre; -1 where empty.  The ray-traced passes use it
+          to recompute each surface point in float64 on its triangle.
 
         Where a material has a base-colour texture (and the object has uv), ``albedo`` and
         ``ambient`` are multiplied by its trilinear sample; where it has a normal map,
@@ -230,6 +233,8 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
                                            dtype=np.int32)
     if "mask" in want:
         out["mask"] = (fid >= 0)[..., None].astype(np.float32)
+    if "face_id" in want:
+        out["face_id"] = np.ascontiguousarray(fid[..., None], dtype=np.int32)
     if "uv" in want:
         out["uv"] = interpolate_fast(geo.uv, faces, fid, bary)
     return out

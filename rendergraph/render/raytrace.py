@@ -35,8 +35,9 @@ from numba import njit, prange
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ENGINES", "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
-           "ray_triangle_reference"]
+__all__ = ["EMBREE_EPSILON", "ENGINES", "FLOAT32_POSITION_ULPS", "OFFSET_ULPS", "RayStarts", "SurfacePoints",
+           "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
+           "float32_position_offset", "ray_starts", "ray_triangle_reference", "self_hit_offset", "surface_points"]
 
 ENGINES = ("numba", "embree")
 LEAF_SIZE = 4
@@ -551,3 +552,172 @@ def ray_triangle_reference(triangles: ArrayLike, origins: ArrayLike, directions:
         ok = (det != 0) & (u >= 0) & (v >= 0) & (u + v <= det) & (t > 0) & (t <= tmax[:, None] * det)
         dist = np.where(ok, t / np.where(ok, det, 1.0), np.inf)
     return dist.min(axis=1)
+
+
+# -- ray origins on a surface ----------------------------------------------------------------------
+#
+# A secondary ray leaving a surface point must not meet the surface it leaves.  Moving the
+# origin by a fixed fraction of the scene's size does that, but also skips every occluder
+# nearer than that length, which grows with the scene (a ground plane 2e5 units wide then hides
+# a teapot's contact shadow).  Following Waechter and Binder ("A Fast and Robust Method for
+# Avoiding Self-Intersection", Ray Tracing Gems, ch. 6), the offset here is instead derived
+# from the rounding error that can actually put the origin on the wrong side: a number of
+# float64 ulps of the magnitudes that enter the arithmetic near that point (the point's and
+# its triangle's coordinates, and the triangle's size over the sine of its corner angle, which
+# bounds the rounding of the Moller-Trumbore determinants), applied along the triangle's
+# geometric normal.  The point itself is first recomputed in float64 on the triangle's plane,
+# so the float32 rounding of a G-buffer position does not enter at all.
+
+#: Ray origins move off the recomputed surface point by this many float64 ulps
+#: (``2**-52``) of :attr:`SurfacePoints.scale`.  ``tests/test_raytraced_ao.py`` finds no
+#: self-hit on random flat fans and convex spheres from 1e-5 to 1e5 units (float32-rounded
+#: inputs, rays down to 1e-8 rad from grazing) already at 1 ulp; 256 leaves room for rounding
+#: paths the tests do not take, and is still a relative offset of 6e-14.
+OFFSET_ULPS = 256.0
+#: When only a float32 position is known (no face id), its rounding is up to half an ulp per
+#: component, ``sqrt(3) * 2**-24`` of its largest coordinate in all: the origin moves this many
+#: ``2**-24`` of that coordinate along the normal, enough for a normal up to 77 degrees from
+#: the face's.
+FLOAT32_POSITION_ULPS = 8.0
+_SLIVER_CAP = 1e4  # 1 / sin of the sharpest corner that is still honoured (0.006 degrees)
+#: The ``embree`` engine is float32 in a box scaled to the scene's extent, so its rounding is a
+#: fraction of the whole scene, not of the point: its rays start this fraction of the scene's
+#: bounding-box diagonal farther out (not scale-free; the numba engine needs none of it).
+EMBREE_EPSILON = 1e-4
+
+
+@dataclass(frozen=True)
+class SurfacePoints:
+    """Surface points recomputed in float64 on their triangles (see :func:`surface_points`).
+
+    Attributes:
+        points: ``(N, 3) float64`` the given points moved onto their face's plane.
+        normals: ``(N, 3) float64`` unit geometric normals, ``(b - a) x (c - a)`` (the face's
+            front side); 0 for a degenerate face.
+        scale: ``(N,) float64`` length whose float64 ulps bound the rounding near the point:
+            the largest absolute coordinate of the point and of the face's corners, plus the
+            face's longest edge over the sine of its corner at ``a`` (capped at 1e4).
+        valid: ``(N,) bool``, false for a degenerate face (no plane: point and scale as given).
+    """
+
+    points: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    scale: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+
+
+def surface_points(geometry: Any, face_id: ArrayLike, points: ArrayLike) -> SurfacePoints:
+    """Project each point onto the plane of its face, in float64, with the face's normal.
+
+    Args:
+        geometry: a ``SceneGeometry`` (or a ``Scene``) whose ``faces`` the ids index; world space.
+        face_id: ``(N,)`` integer face indices (the G-buffer's ``face_id``), all valid.
+        points: ``(N, 3)`` points near those faces, same space (e.g. G-buffer positions, whose
+            float32 rounding this removes).
+
+    Returns:
+        :class:`SurfacePoints`.
+
+    Raises:
+        ValueError: a face id is out of range (the buffer belongs to other geometry).
+    """
+    positions, faces = _triangles_of(geometry)
+    fid = np.asarray(face_id, dtype=np.int64).reshape(-1)
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if fid.size and (fid.min() < 0 or fid.max() >= len(faces)):
+        raise ValueError(f"face ids run from {int(fid.min())} to {int(fid.max())} but the geometry has "
+                         f"{len(faces)} faces: pass the face_id buffer of a G-buffer of this scene")
+    tri = positions[faces[fid]]  # (N, 3, 3)
+    a = tri[:, 0]
+    e1, e2 = tri[:, 1] - a, tri[:, 2] - a
+    g = np.cross(e1, e2)
+    gl = np.linalg.norm(g, axis=1)
+    l1, l2 = np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)
+    valid = gl > 0.0
+    n = np.divide(g, gl[:, None], out=np.zeros_like(g), where=valid[:, None])
+    on_plane = p - np.sum((p - a) * n, axis=1, keepdims=True) * n
+    longest = np.maximum(np.maximum(l1, l2), np.linalg.norm(tri[:, 2] - tri[:, 1], axis=1))
+    inv_sin = np.divide(l1 * l2, gl, out=np.full_like(gl, _SLIVER_CAP), where=valid)
+    scale = (np.maximum(np.abs(on_plane).max(axis=1), np.abs(tri).max(axis=(1, 2)))
+             + longest * np.minimum(inv_sin, _SLIVER_CAP))
+    return SurfacePoints(points=np.where(valid[:, None], on_plane, p), normals=n, scale=scale, valid=valid)
+
+
+def self_hit_offset(scale: ArrayLike) -> NDArray[np.float64]:
+    """The origin offset for :attr:`SurfacePoints.scale`: ``OFFSET_ULPS * 2**-52 * scale``."""
+    return OFFSET_ULPS * 2.0 ** -52 * np.asarray(scale, dtype=np.float64)
+
+
+def float32_position_offset(view_points: ArrayLike) -> NDArray[np.float64]:
+    """Offset covering the float32 rounding of ``(N, 3)`` view-space points (no face known):
+    ``FLOAT32_POSITION_ULPS * 2**-24 * max |coordinate|`` per point."""
+    return FLOAT32_POSITION_ULPS * 2.0 ** -24 * np.abs(np.asarray(view_points, dtype=np.float64)).max(axis=1)
+
+
+@dataclass(frozen=True)
+class RayStarts:
+    """Where the secondary rays of ``N`` G-buffer pixels start (see :func:`ray_starts`).
+
+    Attributes:
+        origins: ``(N, 3) float64`` world-space ray origins, already offset off the surface.
+        shading_normals: ``(N, 3) float64`` the pixels' (G-buffer) normals in world space, unit:
+            what N.L tests and AO hemispheres use.
+        offset_normals: ``(N, 3) float64`` unit direction each origin was moved along: the
+            face's geometric normal on the camera's side where a face id is known, else the
+            shading normal.
+        offsets: ``(N,) float64`` how far it was moved, scene units.
+    """
+
+    origins: NDArray[np.float64]
+    shading_normals: NDArray[np.float64]
+    offset_normals: NDArray[np.float64]
+    offsets: NDArray[np.float64]
+
+
+def ray_starts(geometry: Any, view: ArrayLike, position: ArrayLike, normal: ArrayLike,
+               face_id: ArrayLike | None = None, *, bias: float = 0.0, engine: str = "numba") -> RayStarts:
+    """Ray origins for secondary rays from G-buffer pixels, off their surface by a scale-free amount.
+
+    Args:
+        geometry: the scene's ``SceneGeometry`` (world space), which ``face_id`` indexes.
+        view: ``(4, 4)`` rigid world-to-view matrix of the camera that made the buffers.
+        position: ``(N, 3)`` view-space positions of the pixels (float32 G-buffer values).
+        normal: ``(N, 3)`` their view-space shading normals (non-zero).
+        face_id: ``(N,)`` their faces (the G-buffer's ``face_id``), or ``None``.
+        bias: extra offset along the offset normal, scene units, ``>= 0``.
+        engine: the engine the rays go to (``"embree"`` adds :data:`EMBREE_EPSILON`).
+
+    With ``face_id``, each point is recomputed in float64 on its face's plane
+    (:func:`surface_points`) and moved :func:`self_hit_offset` (``OFFSET_ULPS`` float64 ulps
+    of its scale) along the face's geometric normal, turned to the camera's side (the side the
+    pixel sees).  Without it, the point is moved along the shading normal by
+    :func:`float32_position_offset` (the float32 rounding of a view-space position) plus the
+    same float64 term.  Neither depends on the scene's extent.
+    """
+    v = np.asarray(view, dtype=np.float64)
+    rot, shift = v[:3, :3], v[:3, 3]
+    p_view = np.asarray(position, dtype=np.float64).reshape(-1, 3)
+    n_view = np.asarray(normal, dtype=np.float64).reshape(-1, 3)
+    n_view = n_view / np.linalg.norm(n_view, axis=1, keepdims=True)
+    # The view matrix is rigid: its inverse is the transpose of the rotation.
+    points = (p_view - shift) @ rot
+    shading = n_view @ rot
+    shading /= np.linalg.norm(shading, axis=1, keepdims=True)
+    offsets = float32_position_offset(p_view) + self_hit_offset(np.abs(points).max(axis=1, initial=0.0))
+    along = shading
+    if face_id is not None:
+        sp = surface_points(geometry, face_id, points)
+        eye = -(shift @ rot)
+        side = np.sign(np.sum(sp.normals * (eye - sp.points), axis=1))
+        side = np.where(side == 0.0, np.sign(np.sum(sp.normals * shading, axis=1)), side)  # seen edge-on
+        side = np.where(side == 0.0, 1.0, side)
+        along = np.where(sp.valid[:, None], sp.normals * side[:, None], shading)
+        points = sp.points
+        offsets = np.where(sp.valid, self_hit_offset(sp.scale), offsets)
+    if engine == "embree":
+        pos = _triangles_of(geometry)[0]
+        diagonal = float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0))) if len(pos) else 0.0
+        offsets = offsets + EMBREE_EPSILON * diagonal
+    offsets = offsets + float(bias)
+    return RayStarts(origins=points + offsets[:, None] * along, shading_normals=shading, offset_normals=along,
+                     offsets=offsets)

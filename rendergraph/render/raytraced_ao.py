@@ -1,7 +1,7 @@
 """``raytraced_ao``: ground-truth ambient occlusion by casting rays against the scene's triangles.
 
-Same inputs and output as ``ssao`` (so a graph swaps one for the other by the pass name):
-from every covered pixel's surface point, ``samples`` cosine-weighted rays of length
+Same inputs and output as ``ssao`` (so a graph swaps one for the other by the pass name),
+plus an optional ``face_id`` for exact ray origins: from every covered pixel's surface point, ``samples`` cosine-weighted rays of length
 ``radius`` are cast over the hemisphere of its normal, and ``ao`` is the fraction that meet
 no triangle.  For a point whose whole hemisphere is open this is exactly 1; in general it
 estimates the cosine-weighted visible fraction of the hemisphere within ``radius`` (the
@@ -11,12 +11,25 @@ quantity ambient occlusion approximates), with standard error at most
 Sampling: a Hammersley point set ``((k + 0.5) / N, radical_inverse_2(k))``, Cranley-Patterson
 rotated by a per-pixel random offset (from ``seed``), mapped to the cosine-weighted hemisphere
 by Malley's method (uniform on the disk, lifted).  Each pixel's estimate is unbiased, and the
-stratification makes it less noisy than independent rays.  Rays start at the surface point
-offset along the normal by ``bias`` plus :data:`RAY_EPSILON` times the scene's size (so they
-do not hit the surface they start on, at any scene scale).
+stratification makes it less noisy than independent rays.
+
+**Which normal.**  The hemisphere is the *shading* normal's (the G-buffer's ``normal``): the
+one the lighting passes use and the one ``ssao`` samples around, so both estimate the same
+quantity, and a normal map changes it for all of them alike.  The ray *origins* are another
+matter: with the G-buffer's ``face_id``, each surface point is recomputed in float64 on its
+triangle's plane and moved off it along the triangle's *geometric* normal, on the camera's
+side, by a few float64 ulps of the point's and the triangle's own magnitudes
+(:func:`rendergraph.render.raytrace.ray_starts`, after Waechter and Binder): an amount that
+does not grow with the scene, so contact occlusion survives on a ground plane of any size.
+A direction of the shading hemisphere that dips below the triangle's plane then meets the
+triangle itself: that is the occlusion the tessellated surface really has (the "terminator"
+of a coarse mesh), and it is kept.  Without ``face_id`` the origin moves along the shading
+normal by enough to cover the float32 rounding of the G-buffer position (8 float32 ulps of
+its largest view coordinate), still scale-free.  ``bias`` adds a length of the user's choice.
 
 Rays are cast with :mod:`rendergraph.render.raytrace` (``engine="numba"``, a float64 BVH, or
-``"embree"`` through the optional ``embreex`` package).
+``"embree"`` through the optional ``embreex`` package; the latter is float32 over the scene's
+extent and adds :data:`~rendergraph.render.raytrace.EMBREE_EPSILON` of the scene's diagonal).
 """
 
 from __future__ import annotations
@@ -26,16 +39,13 @@ from typing import Any, TYPE_CHECKING
 import numpy as np
 from numba import njit, prange
 
+from ..errors import ConnectionError_
 from . import raytrace
 from .ssao import DEFAULT_RADIUS, covered_pixels
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-#: Ray start offset along the normal, as a fraction of the scene's bounding-box diagonal.
-RAY_EPSILON = 1e-4
-#: Extra offset per unit of view distance: ~16 float32 ulps of the G-buffer position.
-POSITION_ULPS = 1e-6
 MAX_SAMPLES = 4096
 _RAYS_PER_CHUNK = 1 << 20  # bounds the memory of one batch of rays (~50 MB)
 
@@ -57,15 +67,9 @@ def pixel_shifts(height: int, width: int, seed: int) -> NDArray[np.float64]:
     return np.random.default_rng([int(seed), 2]).random((height, width, 2))
 
 
-def ray_offset(geometry: Any, position_scale: float) -> float:
-    """Scene-scaled ray start offset: ``RAY_EPSILON * diagonal + POSITION_ULPS * position_scale``."""
-    b = geometry.bounds()
-    return RAY_EPSILON * float(np.linalg.norm(b[1] - b[0])) + POSITION_ULPS * position_scale
-
-
 @njit(cache=True, parallel=True)
-def _make_rays(points, normals, shifts, pattern, offset, origins, dirs):  # pragma: no cover - compiled
-    n_pix = points.shape[0]
+def _make_rays(starts, normals, shifts, pattern, origins, dirs):  # pragma: no cover - compiled
+    n_pix = starts.shape[0]
     n = pattern.shape[0]
     for p in prange(n_pix):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
@@ -75,9 +79,7 @@ def _make_rays(points, normals, shifts, pattern, offset, origins, dirs):  # prag
         b = nx * ny * a
         tx, ty, tz = 1.0 + sign * nx * nx * a, sign * b, -sign * nx
         bx, by, bz = b, sign + ny * ny * a, -ny
-        ox = points[p, 0] + nx * offset
-        oy = points[p, 1] + ny * offset
-        oz = points[p, 2] + nz * offset
+        ox, oy, oz = starts[p, 0], starts[p, 1], starts[p, 2]
         for k in range(n):
             u = pattern[k, 0] + shifts[p, 0]
             v = pattern[k, 1] + shifts[p, 1]
@@ -94,32 +96,39 @@ def _make_rays(points, normals, shifts, pattern, offset, origins, dirs):  # prag
 
 
 def ao_rays(points: NDArray[np.float64], normals: NDArray[np.float64], shifts: NDArray[np.float64], samples: int,
-            offset: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+            offset: float | NDArray[np.float64] = 0.0, offset_normals: NDArray[np.float64] | None = None
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The AO rays of ``P`` surface points (numba).
 
     Args:
         points: ``(P, 3) float64`` world-space surface points.
-        normals: ``(P, 3) float64`` unit world-space normals.
+        normals: ``(P, 3) float64`` unit world-space normals: the hemisphere of each point.
         shifts: ``(P, 2) float64`` Cranley-Patterson offsets in ``[0, 1)``.
         samples: rays per point, ``N``.
-        offset: start offset along the normal, world units.
+        offset: start offset, world units, scalar or ``(P,)``.
+        offset_normals: ``(P, 3)`` unit directions of that offset; default ``normals``.
 
     Returns:
         ``origins, directions``, each ``(P * N, 3) float64``; ray ``p * N + k`` is point
-        ``p``'s ``k``-th; directions are unit and in the closed hemisphere of the normal.
+        ``p``'s ``k``-th, from ``points[p] + offset[p] * offset_normals[p]``; directions are
+        unit and in the closed hemisphere of ``normals[p]``.
     """
-    n_pix = points.shape[0]
+    pts = np.asarray(points, dtype=np.float64)
+    nrm = np.ascontiguousarray(normals, dtype=np.float64)
+    along = nrm if offset_normals is None else np.asarray(offset_normals, dtype=np.float64)
+    starts = np.ascontiguousarray(pts + np.asarray(offset, dtype=np.float64).reshape(-1, 1) * along)
+    n_pix = pts.shape[0]
     origins = np.empty((n_pix * samples, 3))
     dirs = np.empty((n_pix * samples, 3))
-    _make_rays(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(normals, dtype=np.float64),
-               np.ascontiguousarray(shifts, dtype=np.float64), hammersley(samples), float(offset), origins, dirs)
+    _make_rays(starts, nrm, np.ascontiguousarray(shifts, dtype=np.float64), hammersley(samples), origins, dirs)
     return origins, dirs
 
 
-def ao_rays_reference(points, normals, shifts, samples, offset):
+def ao_rays_reference(points, normals, shifts, samples, offset=0.0, offset_normals=None):
     """numpy twin of :func:`ao_rays` (agrees to a few ulps: numpy and LLVM round sin/cos differently)."""
     pat = hammersley(samples)
     n = np.asarray(normals, dtype=np.float64)
+    along = n if offset_normals is None else np.asarray(offset_normals, dtype=np.float64)
     nx, ny, nz = n[:, 0:1], n[:, 1:2], n[:, 2:3]
     sign = np.where(nz >= 0, 1.0, -1.0)
     a = -1.0 / (sign + nz)
@@ -132,14 +141,15 @@ def ao_rays_reference(points, normals, shifts, samples, offset):
     r, phi = np.sqrt(u), 2.0 * np.pi * v
     lx, ly, lz = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u))
     d = t[:, None, :] * lx[..., None] + bb[:, None, :] * ly[..., None] + n[:, None, :] * lz[..., None]
-    o = np.broadcast_to((np.asarray(points, dtype=np.float64) + n * offset)[:, None, :], d.shape)
+    start = np.asarray(points, dtype=np.float64) + np.asarray(offset, dtype=np.float64).reshape(-1, 1) * along
+    o = np.broadcast_to(start[:, None, :], d.shape)
     return o.reshape(-1, 3), d.reshape(-1, 3)
 
 
 def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], view: NDArray[np.float64],
                  geometry: Any, *, samples: int = 64, radius: float = DEFAULT_RADIUS, bias: float = 0.0,
-                 seed: int = 0, engine: str = "numba",
-                 depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+                 seed: int = 0, engine: str = "numba", depth: NDArray[np.float32] | None = None,
+                 face_id: NDArray[np.int32] | None = None) -> NDArray[np.float32]:
     """Ambient occlusion by ray casting from the G-buffer's surface points.
 
     Args:
@@ -149,12 +159,15 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
         geometry: the scene's :class:`~rendergraph.scene.geometry.SceneGeometry` (world space).
         samples: rays per pixel, in ``[1, 4096]``.
         radius: ray length in scene units, ``> 0``: occluders farther away do not count.
-        bias: extra ray start offset along the normal, scene units, ``>= 0`` (occluders
-            closer to the surface than this are ignored, as with ``ssao``'s ``bias``).
+        bias: extra ray start offset, scene units, ``>= 0`` (occluders closer to the surface
+            than this are ignored, as with ``ssao``'s ``bias``).
         seed: seed of the per-pixel sample rotation.
         engine: ``"numba"`` or ``"embree"`` (:mod:`rendergraph.render.raytrace`).
         depth: optional ``(H, W, 1)`` linear depth marking empty pixels (``+inf``); without
             it, empty pixels are where the normal is zero.
+        face_id: optional ``(H, W, 1) int32`` the G-buffer's face ids (indices into
+            ``geometry.faces``): ray origins are then recomputed on the faces in float64 and
+            offset along their geometric normals (module docstring).
 
     Returns:
         ``(H, W, 1) float32`` AO in ``[0, 1]``, a multiple of ``1 / samples``; 1 on empty
@@ -175,23 +188,37 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
     ii, jj = np.nonzero(cov)
     if len(ii) == 0:
         return out
-    v = np.asarray(view, dtype=np.float64)
-    rot, shift = v[:3, :3], v[:3, 3]
-    p_view = position[ii, jj].astype(np.float64)
-    n_view = normal[ii, jj].astype(np.float64)
-    n_view /= np.linalg.norm(n_view, axis=1, keepdims=True)
-    # The view matrix is rigid: its inverse is the transpose of the rotation.
-    points = (p_view - shift) @ rot
-    normals = n_view @ rot
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    offset = ray_offset(geometry, float(np.abs(p_view).max())) + bias
+    fid = None if face_id is None else covered_face_ids(face_id, ii, jj, position.shape[:2], len(geometry.faces),
+                                                        "raytraced_ao")
+    starts = raytrace.ray_starts(geometry, view, position[ii, jj], normal[ii, jj], fid, bias=bias, engine=engine)
     shifts = pixel_shifts(h, w, seed)[ii, jj]
     visible = np.empty(len(ii))
     chunk = max(1, _RAYS_PER_CHUNK // samples)
     for s in range(0, len(ii), chunk):
         e = min(len(ii), s + chunk)
-        origins, dirs = ao_rays(points[s:e], normals[s:e], shifts[s:e], samples, offset)
+        origins, dirs = ao_rays(starts.origins[s:e], starts.shading_normals[s:e], shifts[s:e], samples)
         hit = raytrace.cast_any_hit(geometry, origins, dirs, radius, engine=engine)
         visible[s:e] = samples - hit.reshape(e - s, samples).sum(axis=1)
     out[ii, jj, 0] = visible / samples
     return out
+
+
+def covered_face_ids(face_id: NDArray, ii: NDArray, jj: NDArray, shape: tuple[int, int], n_faces: int,
+                     who: str) -> NDArray[np.int64]:
+    """The face ids of the covered pixels ``(ii, jj)``, checked against the image and the geometry.
+
+    Raises:
+        ConnectionError_: the buffer has the wrong shape, is -1 on a covered pixel, or names a
+            face the geometry does not have (it belongs to another G-buffer or scene).
+    """
+    f = np.asarray(face_id)
+    hint = "wire the face_id output of the G-buffer that made position and normal"
+    if f.ndim != 3 or f.shape[:2] != tuple(shape) or f.shape[2] != 1:
+        raise ConnectionError_(f"{who}: face_id must be ({shape[0]}, {shape[1]}, 1), got {f.shape}", port="face_id",
+                               hint=hint)
+    fid = f[ii, jj, 0].astype(np.int64)
+    bad = (fid < 0) | (fid >= n_faces)
+    if bad.any():
+        raise ConnectionError_(f"{who}: face_id is -1 or not a face of the scene ({n_faces} faces) on "
+                               f"{int(bad.sum())} covered pixel(s)", port="face_id", hint=hint)
+    return fid

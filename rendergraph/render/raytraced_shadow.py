@@ -1,15 +1,24 @@
 """``raytraced_shadow``: ground-truth visibility of one light, one shadow ray per G-buffer pixel.
 
 Same inputs as ``shadow`` minus the map, same output (``float32x1 visibility``), same rules:
-1 where empty, 0 where the shading normal faces away from the light (``N.L <= 0``), else 0 or
-1 as the ray from the receiver toward the light is blocked or not.  The ray starts at the
-receiver moved along its normal by ``offset`` times the scene's bounding radius (so the
-default holds at any scene scale); a directional light's ray is unbounded along
-``-direction``, a point light's stops at the light.
+1 where empty, 0 where the shading normal faces away from the light (``N.L <= 0``, the test
+phong's diffuse term makes), else 0 or 1 as the ray from the receiver toward the light is
+blocked or not.  A directional light's ray is unbounded along ``-direction``, a point light's
+stops at the light.
+
+The ray starts off the receiver by an amount that does not grow with the scene
+(:func:`rendergraph.render.raytrace.ray_starts`): with the G-buffer's ``face_id``, the
+receiver is recomputed in float64 on its triangle and moved a few float64 ulps of its own
+magnitude along the triangle's *geometric* normal, on the camera's side; without it, along
+the shading normal by 8 float32 ulps of its view position (the G-buffer's rounding).  Where
+``N.L > 0`` by the shading normal but the light lies below the triangle's own plane, the ray
+meets that triangle: the tessellated surface does shadow itself there (the terminator of a
+coarse mesh), and the reference says so.  ``extra_offset`` adds a length of the user's choice.
 
 Rays are cast by :func:`rendergraph.render.raytrace.cast_any_hit`, the caster ray-traced AO shares:
 ``engine="numba"`` (default: a float64 BVH, numpy and numba only) or ``"embree"`` (float32,
-needs the optional ``embreex`` package).
+needs the optional ``embreex`` package, and adds
+:data:`~rendergraph.render.raytrace.EMBREE_EPSILON` of the scene's diagonal to the offset).
 """
 
 from __future__ import annotations
@@ -17,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from .raytrace import ENGINES, cast_any_hit
+from .raytrace import ENGINES, cast_any_hit, ray_starts
+from .raytraced_ao import covered_face_ids
 from .shadow_map import shadow_light
 from typing import TYPE_CHECKING
 
@@ -26,8 +36,8 @@ if TYPE_CHECKING:
 
 
 def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray, light: int = 0, *,
-                         mask: np.ndarray | None = None, offset: float = 1e-4, engine: str = "numba"
-                         ) -> np.ndarray:
+                         mask: np.ndarray | None = None, face_id: np.ndarray | None = None, extra_offset: float = 0.0,
+                         engine: str = "numba") -> np.ndarray:
     """Ray-traced visibility of the ``light``-th shadow-casting light at every G-buffer pixel.
 
     Args:
@@ -36,8 +46,9 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
         normal: ``(H, W, 3) float32`` view-space normals, unit where covered, 0 where empty.
         light: index among the scene's shadow-casting lights.
         mask: ``(H, W, 1)`` coverage; 0 marks empty pixels.  Default: zero normals are empty.
-        offset: ray origins move along the normal by this fraction of the scene's bounding
-            radius (half the diagonal of ``scene.bounds()``).
+        face_id: optional ``(H, W, 1) int32`` the G-buffer's face ids: exact ray origins off
+            the faces' geometric normals (module docstring).
+        extra_offset: extra ray origin offset off the surface, scene units, ``>= 0``.
         engine: a :data:`rendergraph.render.raytrace.ENGINES` name, ``"numba"`` or ``"embree"``.
 
     Returns:
@@ -45,38 +56,33 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
     """
     if engine not in ENGINES:
         raise ParameterError(f"engine must be one of {ENGINES}, got {engine!r}", param="engine")
+    if not (np.isfinite(extra_offset) and extra_offset >= 0):
+        raise ParameterError(f"extra_offset must be a finite number >= 0, got {extra_offset}", param="extra_offset")
     lt = shadow_light(scene, light)
-    view = scene.camera.view_matrix()
-    rot_t = view[:3, :3].T  # view -> world rotation (the view matrix is rigid)
     h, w = normal.shape[:2]
-    n = normal.reshape(-1, 3).astype(np.float64)
-    nl = np.linalg.norm(n, axis=1)
-    covered = nl > 0.0
+    covered = np.any(normal != 0, axis=-1)
     if mask is not None:
-        covered &= mask.reshape(-1) > 0.0
-    vis = np.ones(h * w, dtype=np.float32)
-    idx = np.flatnonzero(covered)
-    n_w = (n[idx] / nl[idx, None]) @ rot_t.T
-    p_w = (position.reshape(-1, 3)[idx].astype(np.float64) - view[:3, 3]) @ rot_t.T
+        covered &= mask[..., 0] > 0.0
+    vis = np.ones((h, w), dtype=np.float32)
+    ii, jj = np.nonzero(covered)
+    if len(ii) == 0:
+        return vis[..., None]
+    geo = scene.geometry()
+    fid = None if face_id is None else covered_face_ids(face_id, ii, jj, (h, w), geo.n_faces, "raytraced_shadow")
+    starts = ray_starts(geo, scene.camera.view_matrix(), position[ii, jj], normal[ii, jj], fid, bias=extra_offset,
+                        engine=engine)
+    o, n_w = starts.origins, starts.shading_normals
     if lt.kind == "directional":
-        to_light = np.broadcast_to(-np.asarray(lt.direction, dtype=np.float64), p_w.shape)
-        dist = np.full(len(idx), np.inf)
+        to_light = np.broadcast_to(-np.asarray(lt.direction, dtype=np.float64), o.shape)
+        dist = np.full(len(o), np.inf)
+        lit_anyway = np.zeros(len(o), dtype=bool)
     else:
-        to_light = np.asarray(lt.position, dtype=np.float64) - p_w
+        to_light = np.asarray(lt.position, dtype=np.float64) - o
         dist = np.linalg.norm(to_light, axis=1)
-        ok = dist > 0.0
-        to_light = np.divide(to_light, dist[:, None], out=np.zeros_like(to_light), where=ok[:, None])
-        idx, n_w, p_w, to_light, dist = idx[ok], n_w[ok], p_w[ok], to_light[ok], dist[ok]  # on the light: lit
-    ndotl = np.sum(n_w * to_light, axis=1)
-    facing = ndotl > 0.0
-    vis[idx[~facing]] = 0.0
-    idx, n_w, p_w, to_light, dist = idx[facing], n_w[facing], p_w[facing], to_light[facing], dist[facing]
-    bounds = scene.bounds()
-    radius = 0.5 * float(np.linalg.norm(bounds[1] - bounds[0]))
-    eps = offset * (radius if radius > 0.0 else 1.0)
-    origins = p_w + eps * n_w
-    if lt.kind == "point":
-        dist = np.linalg.norm(np.asarray(lt.position, dtype=np.float64) - origins, axis=1)
-    blocked = cast_any_hit(scene.geometry(), origins, to_light, dist, engine=engine)
-    vis[idx[blocked]] = 0.0
-    return vis.reshape(h, w, 1)
+        lit_anyway = ~(dist > 0.0)  # an origin on the light: lit
+        to_light = np.divide(to_light, dist[:, None], out=np.zeros_like(to_light), where=~lit_anyway[:, None])
+    facing = (np.sum(n_w * to_light, axis=1) > 0.0) & ~lit_anyway
+    blocked = np.zeros(len(o), dtype=bool)
+    blocked[facing] = cast_any_hit(geo, o[facing], to_light[facing], dist[facing], engine=engine)
+    vis[ii, jj] = np.where(lit_anyway, 1.0, np.where(facing & ~blocked, 1.0, 0.0))
+    return vis[..., None]
