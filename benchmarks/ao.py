@@ -64,16 +64,48 @@ def bench_ssao(sizes, sample_counts, repeat):
     return out
 
 
+BLUR_MODES = ("none", "box", "edge", "bilateral")
+
+
 def bench_blur(sizes, repeat):
+    """Per mode: best wall ms, and the error against the 2-D bilateral over all covered pixels
+    and over the silhouette band (covered pixels within 2 px of an empty pixel or of a
+    neighbour more than 5% deeper or nearer), on the teapot's 16-sample SSAO."""
     out = {}
     for size in sizes:
         s, g = gbuffer(size)
         ao = ssao(g["position"], g["normal"], s.camera.projection_matrix(), depth=g["depth"])
-        out[f"{size}x{size}"] = {
-            mode: best_ms(lambda: blur(ao, mode=mode, size=4, position=g["position"], normal=g["normal"],
-                                       depth=g["depth"]), repeat)
-            for mode in ("none", "box", "bilateral")
-        }
+        row = {}
+        res = {}
+        for mode in BLUR_MODES:
+            def run(mode=mode):
+                return blur(ao, mode=mode, size=4, position=g["position"], normal=g["normal"], depth=g["depth"])
+            row[mode] = best_ms(run, repeat)
+            res[mode] = run()[..., 0]
+        d = g["depth"][..., 0]
+        cov = np.isfinite(d)
+        dz = np.where(cov, d, 0.0)
+        step = np.zeros_like(cov)
+        for ax in (0, 1):
+            a, b = np.take(dz, range(dz.shape[ax] - 1), ax), np.take(dz, range(1, dz.shape[ax]), ax)
+            ca, cb = np.take(cov, range(dz.shape[ax] - 1), ax), np.take(cov, range(1, dz.shape[ax]), ax)
+            jump = (ca != cb) | (ca & cb & (np.abs(a - b) > 0.05 * np.minimum(a, b)))
+            pad = [(0, 0), (0, 0)]
+            pad[ax] = (0, 1)
+            step |= np.pad(jump, pad)
+            pad[ax] = (1, 0)
+            step |= np.pad(jump, pad)
+        band = step.copy()
+        for _ in range(2):
+            band = band | np.roll(band, 1, 0) | np.roll(band, -1, 0) | np.roll(band, 1, 1) | np.roll(band, -1, 1)
+        band &= cov
+        errors = {}
+        for mode in ("none", "box", "edge"):
+            e = np.abs(res[mode] - res["bilateral"])
+            errors[mode] = {"mean_all": round(float(e[cov].mean()), 4), "max_all": round(float(e[cov].max()), 3),
+                            "mean_silhouette": round(float(e[band].mean()), 4),
+                            "max_silhouette": round(float(e[band].max()), 3)}
+        out[f"{size}x{size}"] = {"ms": row, "vs_bilateral": errors, "silhouette_pixels": int(band.sum())}
     return out
 
 
@@ -92,20 +124,21 @@ def bench_rays(size, samples, repeat):
 
 def accuracy(size, ref_samples, ssao_samples):
     s, g = gbuffer(size)
+    fid = render_gbuffer(s, outputs=("face_id",))["face_id"]  # the reference's exact ray origins
     engine = "embree" if "embree" in raytrace.available_engines() else "numba"
     ref = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), samples=ref_samples,
-                       engine=engine, depth=g["depth"])
+                       engine=engine, depth=g["depth"], face_id=fid)
     mask = np.isfinite(g["depth"][..., 0])
     rows = {}
     for n in ssao_samples:
         ao = ssao(g["position"], g["normal"], s.camera.projection_matrix(), samples=n, depth=g["depth"])
-        for mode in ("none", "box", "bilateral"):
+        for mode in BLUR_MODES:
             b = blur(ao, mode=mode, size=4, position=g["position"], normal=g["normal"], depth=g["depth"])
             m = compare_buffers(b, ref, kind="ao", mask=mask)
             rows[f"ssao{n}+{mode}"] = {k: round(m[k], 4) for k in ("rmse", "mean_bias", "max_error")}
     # The reference's own noise floor: two independent 256-ray estimates differ by sqrt(2) x it.
     ref2 = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), samples=ref_samples,
-                        seed=1, engine=engine, depth=g["depth"])
+                        seed=1, engine=engine, depth=g["depth"], face_id=fid)
     noise = compare_buffers(ref2, ref, kind="ao", mask=mask)["rmse"] / np.sqrt(2)
     return {"image": f"{size}x{size}", "reference": f"raytraced_ao, {ref_samples} rays, radius 0.5",
             "reference_noise_rmse": round(float(noise), 4), "pixels": int(mask.sum()), "rows": rows}
@@ -162,7 +195,7 @@ def main() -> None:
     }
     sections = {
         "ssao_ms": ("ssao", lambda: bench_ssao(sizes, (4, 8, 16, 32, 64), a.repeat)),
-        "blur_ms": ("blur", lambda: bench_blur(sizes, a.repeat)),
+        "blur": ("blur", lambda: bench_blur((256,) + sizes, a.repeat)),
         "raytraced_ao": ("rays", lambda: bench_rays(128 if a.quick else 512, 16, a.repeat)),
         "accuracy_vs_raytraced": ("accuracy", lambda: accuracy(64 if a.quick else 256, 256,
                                                                (16,) if a.quick else (8, 16, 32, 64))),

@@ -3,7 +3,7 @@
     python docs/make_accuracy.py [--size 256] [--repeat 3] [--quick]
 
 Runs `rendergraph.cli.sweep` (the machinery behind `rendergraph sweep`) for
-  * SSAO samples {4, 8, 16, 32, 64} x blur {none, box, bilateral} vs ray-traced AO (256 rays),
+  * SSAO samples {4, 8, 16, 32, 64} x blur {none, box, edge, bilateral} vs ray-traced AO (256 rays),
   * shadow-map resolution {256 ... 4096} x PCF {1, 3, 5} x bias vs ray-traced shadows,
 on the built-in teapot and the bunny scene (skipped when ../shared is absent), and the
 supersampling benchmark. Times are medians on this machine, of the nodes that depend on the
@@ -65,12 +65,12 @@ def main() -> None:
              "tables come from the command line, e.g.", "",
              "```sh",
              "rendergraph sweep graphs/ssao.json --reference graphs/ao_reference.json --compare ao_blur.ao \\",
-             "    --reference-port ao.ao --mask gb.mask --vary ao.samples=4,8,16,32,64 --vary ao_blur.mode=none,box,bilateral \\",
+             "    --reference-port ao.ao --mask gb.mask --vary ao.samples=4,8,16,32,64 --vary ao_blur.mode=none,box,edge,bilateral \\",
              f"    --set scene.width={args.size} --set scene.height={args.size}",
              "```", ""]
     for name, path in scenes():
         res = run_sweep("ssao.json", "ao_reference.json",
-                        [f"ao.samples={samples}", "ao_blur.mode=none,box,bilateral"], "ao_blur.ao", "ao.ao",
+                        [f"ao.samples={samples}", "ao_blur.mode=none,box,edge,bilateral"], "ao_blur.ao", "ao.ao",
                         args.size, path, args.repeat, f"ssao_{name}", "rmse")
         lines += [f"## SSAO vs ray-traced AO (256 rays), {name}, {args.size}x{args.size}", "",
                   res.to_markdown(), f"![SSAO error vs time, {name}](img/ssao_{name}.png)", ""]
@@ -96,9 +96,12 @@ def main() -> None:
                      f"{r['max_error_edges']} |")
     lines += ["", "![supersampling error vs time](img/antialias.png)", ""]
     lines += ["## Defaults and why", "",
-              "* `ssao.samples = 16`, `blur.mode = box` (size 4 = the noise tile): past 16 samples the error "
-              "against ray tracing stops falling (it is dominated by SSAO's systematic bias, see "
-              "[ao.md](ao.md)), while the time keeps growing linearly.",
+              "* `ssao.samples = 16`: past 16 samples the error against ray tracing stops falling (it is "
+              "dominated by SSAO's systematic bias, see [ao.md](ao.md)), while the time keeps growing linearly.",
+              "* `blur.mode = edge` (size 4 = the noise tile): the mode barely moves the RMSE against ray "
+              "tracing (SSAO's own bias dominates it), but the box bleeds AO across every silhouette and "
+              "`edge` does not, at about 4x the box's cost and a quarter of `bilateral`'s (the silhouette "
+              "figures are in [ao.md](ao.md), `blur`).",
               "* `shadow_map.resolution = 2048`, `shadow.pcf = 3`, `bias = 1` texel: the knee of the "
               "misclassification curve; 4096 halves the remaining error at four times the cost (see "
               "[shadows.md](shadows.md)).",

@@ -10,11 +10,14 @@ from test_ssao import gbuf, plane_scene
 from rendergraph import Executor, Graph
 from rendergraph.errors import ConnectionError_
 from rendergraph.render.blur import (
+    DEFAULT_MODE,
     bilateral_blur,
     bilateral_blur_reference,
     blur,
     box_blur,
     box_taps,
+    edge_blur,
+    edge_blur_reference,
 )
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.scene import builtin_scene
@@ -151,9 +154,82 @@ def test_bilateral_kernel_matches_reference_on_teapot(errstate):
         assert np.isfinite(a).all()
 
 
+# -- edge: the bilateral weights in two 1-D passes (the default) -------------------------------
+
+
+def test_default_mode_is_edge_aware():
+    assert DEFAULT_MODE == "edge"
+    from rendergraph.passes.blur import BlurPass
+
+    assert BlurPass.Params().mode == "edge"
+
+
+def test_edge_keeps_a_depth_step_and_rejects_creases(errstate):
+    # Rule: no weight crosses a silhouette or a crease, in either pass: the step stays exact.
+    ao, pos, nrm = _step_buffers()
+    np.testing.assert_array_equal(edge_blur(ao, pos, nrm, size=4), ao)
+    pos[..., 2] = -5.0
+    nrm[:, 8:] = [0.0, 0.0, -1.0]
+    np.testing.assert_array_equal(edge_blur(ao, pos, nrm, size=4), ao)
+
+
+@pytest.mark.parametrize("size", [3, 4])
+def test_edge_equals_box_on_one_plane(size, errstate):
+    # Rule: on one plane (however slanted) every weight is the tap, and the passes carry sums,
+    # not ratios, so the result is the box's normalized convolution, image borders included.
+    # (Beside empty pixels it is not: the box reaches a sample through an empty pixel, the
+    # edge blur, which has no guide there, does not.)
+    s = plane_scene(60, 24)
+    g = gbuf(s)
+    v = np.random.default_rng(2).random(g["depth"].shape).astype(np.float32)
+    cov = np.isfinite(g["depth"][..., 0])
+    assert cov.all()
+    a = edge_blur(v, g["position"], g["normal"], size=size, depth=g["depth"])
+    np.testing.assert_allclose(a, box_blur(v, size=size, depth=g["depth"]), atol=2e-6)
+
+
+@pytest.mark.parametrize("size", [2, 4])
+def test_edge_cancels_the_noise_period_on_a_plane(size, errstate):
+    # Rule: as the box, on a plane a constant plus size-periodic zero-mean noise blurs to the constant.
+    s = plane_scene(0, 8 * size)
+    g = gbuf(s)
+    rng = np.random.default_rng(size)
+    tile = rng.normal(size=(size, size))
+    tile -= tile.mean()
+    img = (0.6 + 0.1 * np.tile(tile, (8, 8)))[..., None].astype(np.float32)
+    out = edge_blur(img, g["position"], g["normal"], size=size, depth=g["depth"])
+    r = size // 2 + 1
+    np.testing.assert_allclose(out[r:-r, r:-r], 0.6, atol=1e-6)
+
+
+def test_edge_kernel_matches_reference_and_stays_near_bilateral(errstate):
+    s = builtin_scene("teapot").with_resolution(40, 32)
+    g = render_gbuffer(s, outputs=("position", "normal", "depth"))
+    v = np.random.default_rng(3).random(g["depth"].shape).astype(np.float32)
+    for size, sigma, power in ((3, 0.03, 4.0), (4, 0.05, 8.0), (4, 0.05, 2.5)):
+        kw = dict(size=size, depth=g["depth"], depth_sigma=sigma, normal_power=power)
+        a = edge_blur(v, g["position"], g["normal"], **kw)
+        # numpy and LLVM may round exp() and pow() differently in the last bit.
+        np.testing.assert_allclose(a, edge_blur_reference(v, g["position"], g["normal"], **kw), rtol=1e-6, atol=1e-7)
+        assert np.isfinite(a).all()
+    # Near the 2-D bilateral on SSAO's own output (same weights, reached through one
+    # intermediate pixel), far nearer than the box, which bleeds across every silhouette.
+    from rendergraph.render.ssao import ssao
+
+    s = builtin_scene("teapot").with_resolution(96, 96)
+    g = render_gbuffer(s, outputs=("position", "normal", "depth"))
+    v = ssao(g["position"], g["normal"], s.camera.projection_matrix(), depth=g["depth"], samples=8)
+    kw = dict(size=4, depth=g["depth"])
+    bil = bilateral_blur(v, g["position"], g["normal"], **kw)
+    cov = np.isfinite(g["depth"][..., 0])
+    edge_err = np.abs(edge_blur(v, g["position"], g["normal"], **kw) - bil)[cov].mean()
+    box_err = np.abs(box_blur(v, **kw) - bil)[cov].mean()
+    assert edge_err < 0.3 * box_err
+
+
 def test_one_pixel_and_all_empty(errstate):
     v = np.full((1, 1, 1), 0.5, np.float32)
-    for mode in ("box", "bilateral", "none"):
+    for mode in ("edge", "box", "bilateral", "none"):
         out = blur(v, mode=mode, position=np.zeros((1, 1, 3), np.float32),
                    normal=np.array([[[0, 0, 1]]], np.float32))
         assert out.tolist() == [[[0.5]]]
@@ -183,11 +259,16 @@ def test_pass_keeps_types_and_reports_missing_inputs(errstate):
     r = Executor().run(graph)
     assert r["bl.ao"].shape == (20, 24, 1) and np.isfinite(r["lit.color"]).all()
 
+    for mode in ({}, {"mode": "bilateral"}):  # the default (edge) needs the guides too
+        bad = _graph()
+        bad.add("bl", "blur", {"ao_in": "ao.ao"}, **mode)
+        bad.request("bl.ao")
+        with pytest.raises(ConnectionError_, match="position and normal"):
+            Executor().run(bad)
     bad = _graph()
-    bad.add("bl", "blur", {"ao_in": "ao.ao"}, mode="bilateral")
+    bad.add("bl", "blur", {"ao_in": "ao.ao"}, mode="box")
     bad.request("bl.ao")
-    with pytest.raises(ConnectionError_, match="position and normal"):
-        Executor().run(bad)
+    assert Executor().run(bad)["bl.ao"].shape == (20, 24, 1)  # the box needs no guides
     bad = _graph()
     bad.add("bl", "blur", {"ao_in": "ao.ao"})
     bad.request("bl.visibility")
