@@ -410,3 +410,35 @@ def test_swaps_with_ssao_in_a_graph(errstate):
         ex.run(_graph("raytraced_ao", noise_size=4))
     with pytest.raises(ParameterError, match="radius"):
         ex.run(_graph("raytraced_ao", radius=0.0))
+
+
+def coarse_ball(light=None, size: int = 96):
+    """An 80-triangle icosphere with radial (smooth) vertex normals, alone, seen from +z."""
+    import trimesh
+
+    from rendergraph.scene import Camera, Light, Material, Scene
+
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    normals = ico.vertices / np.linalg.norm(ico.vertices, axis=1, keepdims=True)
+    ball = MeshObject.from_arrays("ball", ico.vertices, np.asarray(ico.faces), normals)
+    cam = Camera(position=(0.0, 0.0, 4.0), target=(0.0, 0.0, 0.0), fov_y_deg=40.0, near=0.5, far=10.0,
+                 width=size, height=size)
+    lights = (light,) if light is not None else (Light("ambient"),)
+    return Scene(cam, lights, (ball,), (Material("m"),))
+
+
+def test_a_convex_ball_is_unoccluded(errstate):
+    # Rule: nothing occludes a convex object's surface, so AO is exactly 1 everywhere.  The
+    # hemisphere is the smooth shading normal's; on flat triangles part of it dips below the
+    # triangle's plane, and rays from the flat triangle would meet it (or its neighbour): the
+    # terminator lift puts the origin on the smooth surface first (docs/ao.md, "Which normal").
+    # Control: from the float32 position (no face ids, no lift) AO dips below 1.
+    s = coarse_ball()
+    g = render_gbuffer(s, outputs=("position", "normal", "depth", "face_id"))
+    kw = dict(samples=64, radius=1.0, depth=g["depth"])
+    lifted = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), face_id=g["face_id"], **kw)
+    flat = raytraced_ao(g["position"], g["normal"], s.camera.view_matrix(), s.geometry(), **kw)
+    covered = np.isfinite(g["depth"][..., 0])
+    assert covered.sum() > 1500
+    assert (lifted == 1.0).all()
+    assert flat[covered].min() < 1.0

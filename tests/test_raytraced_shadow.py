@@ -192,3 +192,28 @@ def test_teapot_casts_its_shadow_right_of_the_pot(errstate):
     cols = np.nonzero(ground_shadow)[1]
     pot_cols = np.nonzero(g["object_id"][..., 0] == 0)[1]
     assert cols.size > 20 and np.median(cols) > np.median(pot_cols)
+
+
+def test_the_terminator_of_a_smooth_ball_is_lit(errstate):
+    # Rule: a convex object shadows only its own far side, which N.L <= 0 (shading normal)
+    # already makes dark: every pixel with N.L > 0 is lit.  Pixels whose shading normal faces
+    # the light but whose flat triangle does not (the terminator of a coarse mesh) are where
+    # a ray from the flat triangle meets the triangle itself; with face ids the origin is
+    # lifted to the smooth surface first.  Control: without face ids they are shadowed.
+    from test_raytraced_ao import coarse_ball
+
+    s = coarse_ball(Light("directional", direction=(0.3, -0.2, -1.0), casts_shadows=True))
+    g = render_gbuffer(s, outputs=("position", "normal", "mask", "face_id"))
+    view = s.camera.view_matrix()
+    n = g["normal"].astype(np.float64) @ view[:3, :3]
+    to_light = -np.array([0.3, -0.2, -1.0]) / np.linalg.norm([0.3, -0.2, -1.0])
+    facing = (g["mask"][..., 0] > 0) & (n @ to_light > 0)
+    geo = s.geometry()
+    fid = g["face_id"][..., 0]
+    tri = geo.positions[geo.faces[np.maximum(fid, 0)]]
+    flat_facing = np.cross(tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :]) @ to_light > 0
+    terminator = facing & ~flat_facing
+    assert facing.sum() > 1000 and terminator.sum() >= 5
+    lifted = traced(s, g, face_id=g["face_id"])[..., 0]
+    assert (lifted[facing] == 1.0).all()
+    assert (traced(s, g)[..., 0][terminator] == 0.0).all()

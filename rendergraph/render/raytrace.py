@@ -37,7 +37,8 @@ if TYPE_CHECKING:
 
 __all__ = ["EMBREE_EPSILON", "ENGINES", "FLOAT32_POSITION_ULPS", "OFFSET_ULPS", "RayStarts", "SurfacePoints",
            "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
-           "float32_position_offset", "ray_starts", "ray_triangle_reference", "self_hit_offset", "surface_points"]
+           "float32_position_offset", "ray_starts", "ray_triangle_reference", "self_hit_offset", "surface_points",
+           "terminator_lift"]
 
 ENGINES = ("numba", "embree")
 LEAF_SIZE = 4
@@ -654,6 +655,55 @@ def float32_position_offset(view_points: ArrayLike) -> NDArray[np.float64]:
     return FLOAT32_POSITION_ULPS * 2.0 ** -24 * np.abs(np.asarray(view_points, dtype=np.float64)).max(axis=1)
 
 
+def terminator_lift(geometry: Any, face_id: ArrayLike, points: ArrayLike, side: ArrayLike) -> NDArray[np.float64]:
+    """Points on flat triangles lifted to the smooth surface their vertex normals describe.
+
+    Shading normals belong to a smooth surface; the triangles are flat.  Near a curved
+    object's terminator the shading normal still faces a light that the triangle's own plane
+    hides, and a ray from the flat triangle meets the triangle (or its neighbour) at once:
+    a dark fringe that neither the shading nor a shadow map shows (the "shadow terminator"
+    problem).  Following Hanika ("Hacking the Shadow Terminator", *Ray Tracing Gems II*,
+    ch. 4), each point is moved, for each corner ``i``, onto the tangent plane of that
+    corner's normal where it lies below it, and the three are blended with the point's
+    barycentrics: ``p' = sum_i b_i (p - min(0, (p - v_i) . n_i) n_i)``.  Where the mesh is
+    convex this lifts the point by about ``edge^2 / (8 radius of curvature)``; where it is
+    flat or concave it moves nothing.  The lift is the mesh's own geometry, so it scales with
+    the object, not the scene.
+
+    Args:
+        geometry: a ``SceneGeometry`` with per-vertex ``normals``; without them (or for a
+            corner with a zero normal) nothing moves.
+        face_id: ``(N,)`` face of each point.
+        points: ``(N, 3) float64`` points on those faces' planes.
+        side: ``(N,)`` +1 or -1: which side of the face is the outside (its front, or the
+            back seen by the camera); the corner normals are turned to it.
+
+    Returns:
+        ``(N, 3) float64``.
+    """
+    geo = _geometry_key(geometry)
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    normals = getattr(geo, "normals", None)
+    if normals is None or len(p) == 0:
+        return p
+    positions, faces = _triangles_of(geo)
+    f = faces[np.asarray(face_id, dtype=np.int64).reshape(-1)]
+    v = positions[f]  # (N, 3, 3)
+    n = np.asarray(normals, dtype=np.float64)[f] * np.asarray(side, dtype=np.float64).reshape(-1, 1, 1)
+    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    g = np.cross(e1, e2)
+    gg = np.sum(g * g, axis=1)
+    ok = gg > 0.0
+    d = p - v[:, 0]
+    b1 = np.sum(np.cross(d, e2) * g, axis=1) / np.where(ok, gg, 1.0)
+    b2 = np.sum(np.cross(e1, d) * g, axis=1) / np.where(ok, gg, 1.0)
+    b = np.clip(np.stack([1.0 - b1 - b2, b1, b2], axis=1), 0.0, 1.0)
+    b /= np.maximum(b.sum(axis=1, keepdims=True), 1e-300)
+    below = np.minimum(np.sum((p[:, None, :] - v) * n, axis=2), 0.0)  # (N, 3): height under each tangent plane
+    lifted = np.sum(b[:, :, None] * (p[:, None, :] - below[:, :, None] * n), axis=1)
+    return np.where(ok[:, None], lifted, p)
+
+
 @dataclass(frozen=True)
 class RayStarts:
     """Where the secondary rays of ``N`` G-buffer pixels start (see :func:`ray_starts`).
@@ -688,9 +738,10 @@ def ray_starts(geometry: Any, view: ArrayLike, position: ArrayLike, normal: Arra
         engine: the engine the rays go to (``"embree"`` adds :data:`EMBREE_EPSILON`).
 
     With ``face_id``, each point is recomputed in float64 on its face's plane
-    (:func:`surface_points`) and moved :func:`self_hit_offset` (``OFFSET_ULPS`` float64 ulps
-    of its scale) along the face's geometric normal, turned to the camera's side (the side the
-    pixel sees).  Without it, the point is moved along the shading normal by
+    (:func:`surface_points`), lifted to the smooth surface of the face's vertex normals where
+    the mesh is convex (:func:`terminator_lift`), and moved :func:`self_hit_offset`
+    (``OFFSET_ULPS`` float64 ulps of its scale) along the face's geometric normal, turned to
+    the camera's side (the side the pixel sees).  Without it, the point is moved along the shading normal by
     :func:`float32_position_offset` (the float32 rounding of a view-space position) plus the
     same float64 term.  Neither depends on the scene's extent.
     """
@@ -706,14 +757,15 @@ def ray_starts(geometry: Any, view: ArrayLike, position: ArrayLike, normal: Arra
     offsets = float32_position_offset(p_view) + self_hit_offset(np.abs(points).max(axis=1, initial=0.0))
     along = shading
     if face_id is not None:
-        sp = surface_points(geometry, face_id, points)
+        fid = np.asarray(face_id, dtype=np.int64).reshape(-1)
+        sp = surface_points(geometry, fid, points)
         eye = -(shift @ rot)
         side = np.sign(np.sum(sp.normals * (eye - sp.points), axis=1))
         side = np.where(side == 0.0, np.sign(np.sum(sp.normals * shading, axis=1)), side)  # seen edge-on
         side = np.where(side == 0.0, 1.0, side)
         along = np.where(sp.valid[:, None], sp.normals * side[:, None], shading)
-        points = sp.points
-        offsets = np.where(sp.valid, self_hit_offset(sp.scale), offsets)
+        points = np.where(sp.valid[:, None], terminator_lift(geometry, fid, sp.points, side), sp.points)
+        offsets = np.where(sp.valid, self_hit_offset(np.maximum(sp.scale, np.abs(points).max(axis=1))), offsets)
     if engine == "embree":
         pos = _triangles_of(geometry)[0]
         diagonal = float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0))) if len(pos) else 0.0

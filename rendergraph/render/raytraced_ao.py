@@ -21,11 +21,13 @@ triangle's plane and moved off it along the triangle's *geometric* normal, on th
 side, by a few float64 ulps of the point's and the triangle's own magnitudes
 (:func:`rendergraph.render.raytrace.ray_starts`, after Waechter and Binder): an amount that
 does not grow with the scene, so contact occlusion survives on a ground plane of any size.
-A direction of the shading hemisphere that dips below the triangle's plane then meets the
-triangle itself: that is the occlusion the tessellated surface really has (the "terminator"
-of a coarse mesh), and it is kept.  Without ``face_id`` the origin moves along the shading
-normal by enough to cover the float32 rounding of the G-buffer position (8 float32 ulps of
-its largest view coordinate), still scale-free.  ``bias`` adds a length of the user's choice.
+Part of the shading hemisphere dips below the flat triangle's plane, where a ray would meet
+the triangle itself (the "shadow terminator" of a coarse mesh: a convex ball came out
+occluded); so the origin is first lifted to the smooth surface the vertex normals describe,
+where the mesh is convex (:func:`rendergraph.render.raytrace.terminator_lift`).  Without
+``face_id`` the origin moves along the shading normal by enough to cover the float32 rounding
+of the G-buffer position (8 float32 ulps of its largest view coordinate), still scale-free,
+with no lift.  ``bias`` adds a length of the user's choice.
 
 Rays are cast with :mod:`rendergraph.render.raytrace` (``engine="numba"``, a float64 BVH, or
 ``"embree"`` through the optional ``embreex`` package; the latter is float32 over the scene's

@@ -8,12 +8,13 @@ stops at the light.
 
 The ray starts off the receiver by an amount that does not grow with the scene
 (:func:`rendergraph.render.raytrace.ray_starts`): with the G-buffer's ``face_id``, the
-receiver is recomputed in float64 on its triangle and moved a few float64 ulps of its own
-magnitude along the triangle's *geometric* normal, on the camera's side; without it, along
-the shading normal by 8 float32 ulps of its view position (the G-buffer's rounding).  Where
-``N.L > 0`` by the shading normal but the light lies below the triangle's own plane, the ray
-meets that triangle: the tessellated surface does shadow itself there (the terminator of a
-coarse mesh), and the reference says so.  ``extra_offset`` adds a length of the user's choice.
+receiver is recomputed in float64 on its triangle, lifted to the smooth surface its vertex
+normals describe where the mesh is convex, and moved a few float64 ulps of its own magnitude
+along the triangle's *geometric* normal, on the camera's side.  The lift is what keeps a
+coarse mesh's terminator lit where ``N.L > 0`` by the shading normal but the light lies just
+below the flat triangle's plane (a ray from the flat triangle would meet it).  Without
+``face_id``: along the shading normal by 8 float32 ulps of its view position (the G-buffer's
+rounding), no lift.  ``extra_offset`` adds a length of the user's choice.
 
 Rays are cast by :func:`rendergraph.render.raytrace.cast_any_hit`, the caster ray-traced AO shares:
 ``engine="numba"`` (default: a float64 BVH, numpy and numba only) or ``"embree"`` (float32,
