@@ -16,6 +16,14 @@ repeat the sweep with the sun 75 degrees from the zenith, where acne is hardest.
     python benchmarks/shadows.py                  # everything, JSON
     python benchmarks/shadows.py --markdown       # the tables in docs/shadows.md
     python benchmarks/shadows.py --only accuracy  # skip the timings
+    python benchmarks/shadows.py --only fit --markdown   # the map's fit and resolution, before/after
+
+``fit``: at 512x512, the old default map (fitted to the whole scene, 2048 texels) against the
+new one (fitted to what the camera sees, resolution 0 = auto) and the camera fit at 2048, on
+the teapot, the bunny (when ../shared has it) and a unit box on a ground 1e4 units wide: map
+time (median of ``--repeat``), texels, half-width of the box, and the misclassified percent of
+the pixels facing the light against ``raytraced_shadow`` (with face ids).  The reference is
+``raytraced_shadow`` with the G-buffer's face ids throughout.
 """
 
 from __future__ import annotations
@@ -56,7 +64,11 @@ def teapot(size: int, low_sun: bool = False):
 
 
 def gbuf(scene):
-    return render_gbuffer(scene, outputs=("position", "normal", "mask"))
+    return render_gbuffer(scene, outputs=("position", "normal", "mask", "face_id"))
+
+
+def truth_of(scene, g):
+    return raytraced_visibility(scene, g["position"], g["normal"], 0, mask=g["mask"], face_id=g["face_id"])
 
 
 def timings(repeat: int) -> dict:
@@ -80,7 +92,8 @@ def timings(repeat: int) -> dict:
         rt = {}
         for engine in available_engines():
             def trace(engine=engine):
-                return raytraced_visibility(s, g["position"], g["normal"], 0, mask=g["mask"], engine=engine)
+                return raytraced_visibility(s, g["position"], g["normal"], 0, mask=g["mask"], face_id=g["face_id"],
+                                            engine=engine)
             trace()  # JIT and the BVH build (cached per geometry), not timed
             rt[engine] = round(median_ms(trace, repeat)[0], 2)
         out["raytraced_shadow_ms"][f"{size}x{size}"] = rt
@@ -117,7 +130,7 @@ def classify(vis: np.ndarray, truth: np.ndarray, relevant: np.ndarray) -> dict:
 def accuracy(low_sun: bool) -> dict:
     s = teapot(ACCURACY_SIZE, low_sun)
     g = gbuf(s)
-    truth = raytraced_visibility(s, g["position"], g["normal"], 0, mask=g["mask"])
+    truth = truth_of(s, g)
     # Where the light matters: covered, and facing it (both passes give 0 elsewhere).
     n = g["normal"].reshape(-1, 3).astype(np.float64) @ s.camera.view_matrix()[:3, :3]
     sun = s.lights[1].direction
@@ -142,12 +155,61 @@ def accuracy(low_sun: bool) -> dict:
             "sweep": rows, "knobs_at_2048_pcf3": knobs, "cull_at_2048_pcf3": cull}
 
 
+def fit_scenes():
+    import dataclasses
+    from pathlib import Path
+
+    from rendergraph.scene import MeshObject, load_scene
+    from rendergraph.scene.primitives import box, plane
+
+    out = [("teapot", teapot(512))]
+    bunny = Path(__file__).resolve().parents[1] / "scenes" / "bunny.json"
+    if (bunny.parents[2] / "shared" / "data" / "meshes" / "bunny.obj").exists():
+        out.append(("bunny", load_scene(str(bunny)).with_resolution(512, 512)))
+    lift = np.eye(4)
+    lift[1, 3] = 0.5
+    base = teapot(512)
+    ground = dataclasses.replace(base, objects=(MeshObject("ground", *plane(1e4), material_index=1),
+                                                MeshObject("box", *box(1.0), transform=lift, material_index=0)))
+    out.append(("box on a 1e4 ground", ground.with_camera(position=(3.0, 5.0, 4.0), target=(0.5, 0.0, 0.0))))
+    return out
+
+
+def fit_comparison(repeat: int) -> list[dict]:
+    rows = []
+    for name, s in fit_scenes():
+        g = gbuf(s)
+        truth = truth_of(s, g)
+        view = s.camera.view_matrix()
+        n = g["normal"].reshape(-1, 3).astype(np.float64) @ view[:3, :3]
+        sun = [lt for lt in s.lights if lt.casts_shadows][0].direction
+        relevant = ((g["mask"][..., 0] > 0).reshape(-1) & (n @ -np.asarray(sun) > 0)).reshape(truth.shape[:2])
+        for label, kw in (("before: scene, 2048", dict(resolution=2048, fit="scene")),
+                          ("after: camera, auto", dict(resolution=0, fit="camera")),
+                          ("camera, 2048", dict(resolution=2048, fit="camera"))):
+            render_shadow_map(s, 0, **kw)  # JIT / cache load
+            ms, sm = median_ms(lambda kw=kw: render_shadow_map(s, 0, **kw), repeat)
+            v = shadow_visibility(g["position"], g["normal"], sm, view, mask=g["mask"])
+            rows.append({"scene": name, "map": label, "texels": sm.resolution, "half_width": round(sm.tan_half, 3),
+                         "map_ms": round(ms, 1), **classify(v, truth, relevant)})
+    return rows
+
+
 def pct(x: float) -> str:
     return f"{100 * x:.3f}"
 
 
 def markdown(result: dict) -> str:
     lines = []
+    if result.get("fit"):
+        lines += ["### Fit and resolution at 512x512", "",
+                  "| scene | map | texels | half-width | map ms | misclassified % | false-shadow % | false-lit % "
+                  "| of them farther than 2 px from an edge |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in result["fit"]:
+            lines.append(f"| {r['scene']} | {r['map']} | {r['texels']} | {r['half_width']:g} | {r['map_ms']} | "
+                         f"{pct(r['misclassified'])} | {pct(r['false_shadow'])} | {pct(r['false_lit'])} | "
+                         f"{r['false_shadow_off_edge'] + r['false_lit_off_edge']} |")
+        lines.append("")
     t = result.get("timing")
     if t:
         lines += ["### Timings (ms, median)", "", f"teapot, {t['triangles']} triangles; {result['machine']}", "",
@@ -195,7 +257,7 @@ def markdown(result: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--only", choices=("timing", "accuracy"))
+    ap.add_argument("--only", choices=("timing", "accuracy", "fit"))
     ap.add_argument("--markdown", action="store_true", help="print Markdown tables instead of JSON")
     args = ap.parse_args(argv)
     result: dict = {"machine": machine()}
@@ -203,6 +265,8 @@ def main(argv: list[str] | None = None) -> int:
         result["timing"] = timings(args.repeat)
     if args.only in (None, "accuracy"):
         result["accuracy"] = {"teapot": accuracy(False), "low_sun": accuracy(True)}
+    if args.only in (None, "fit"):
+        result["fit"] = fit_comparison(args.repeat)
     print(markdown(result) if args.markdown else json.dumps(result, indent=1))
     return 0
 

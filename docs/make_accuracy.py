@@ -102,8 +102,10 @@ def main() -> None:
               "tracing (SSAO's own bias dominates it), but the box bleeds AO across every silhouette and "
               "`edge` does not, at about 4x the box's cost and a quarter of `bilateral`'s (the silhouette "
               "figures are in [ao.md](ao.md), `blur`).",
-              "* `shadow_map.resolution = 2048`, `shadow.pcf = 3`, `bias = 1` texel: the knee of the "
-              "misclassification curve; 4096 halves the remaining error at four times the cost (see "
+              "* `shadow_map.resolution = 0` (auto: about two texels per pixel of the receivers the camera "
+              "sees; 1152 for the teapot at 512x512) with `fit = camera`, `shadow.pcf = 3`, `bias = 1` texel: "
+              "the sweep above shows the explicit resolutions (all fitted to what the camera sees); past "
+              "about two texels per pixel the remaining error halves only at four times the cost (see "
               "[shadows.md](shadows.md)).",
               "* Supersampling is off by default (`scene.supersample = 1`); 2x cuts edge error about 3x for "
               "about 2x the time.", ""]

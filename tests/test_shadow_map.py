@@ -96,7 +96,7 @@ def test_map_matches_float64_ray_cast(light, errstate):
 
 def test_directional_fit_encloses_the_scene_with_square_texels(errstate):
     s = builtin_scene("teapot", resolution=4)
-    sm = render_shadow_map(s, 0, resolution=128)
+    sm = render_shadow_map(s, 0, resolution=128, fit="scene")
     p = sm.projection
     assert p[0, 0] == p[1, 1] and p[3].tolist() == [0, 0, 0, 1]  # orthographic, square texels
     ndc = transform_points(p @ sm.view, s.geometry().positions)
@@ -117,7 +117,7 @@ def test_directional_fit_turns_the_map_to_the_smallest_square(yaw, errstate):
     scene = Scene(Camera(position=(0, 5, 5), target=(0, 0, 0)),
                   (Light("directional", direction=(0, -1, 0), casts_shadows=True),),
                   (MeshObject("ground", *plane(16.0), transform=turn),), (Material("m"),))
-    sm = render_shadow_map(scene, 0, resolution=256)
+    sm = render_shadow_map(scene, 0, resolution=256, fit="scene")
     assert sm.tan_half == pytest.approx(8.0 * 256 / (256 - 2 * EDGE_TEXELS), rel=1e-9)
     assert np.isfinite(sm.depth).mean() > 0.9
 
@@ -127,7 +127,7 @@ def test_point_fit_encloses_what_is_in_front(position, errstate):
     # (0, 0.6, 0) sits inside the scene's bounds; (0, 1.575, 0) at their centre (axis falls back to -Y).
     lt = Light("point", position=position, casts_shadows=True)
     s = box_on_plane(8, lights=(lt,))
-    sm = render_shadow_map(s, 0, resolution=64)
+    sm = render_shadow_map(s, 0, resolution=64, fit="scene")
     p = sm.projection
     assert p[3, 2] == -1.0 and p[0, 0] == p[1, 1]
     fov = 2.0 * math.degrees(math.atan(sm.tan_half))
@@ -267,9 +267,15 @@ def test_exr_replay_in_a_fresh_process(tmp_path):
 
 def test_pass_parameters_are_checked():
     g = map_graph()
-    g.nodes["sm"].params["resolution"] = 32
-    with pytest.raises(RenderGraphError, match="resolution.*must be >= 64"):
+    for bad, why in ((32, "must be 0 \\(auto\\) or 64..8192"), (-1, "must be >= 0"), (9000, "must be <= 8192")):
+        g.nodes["sm"].params["resolution"] = bad
+        with pytest.raises(RenderGraphError, match=f"resolution.*{why}"):
+            Executor().run(g)
+    g.nodes["sm"].params["resolution"] = 128
+    g.nodes["sm"].params["fit"] = "everything"
+    with pytest.raises(RenderGraphError, match="fit"):
         Executor().run(g)
+    g.nodes["sm"].params["fit"] = "scene"
     g.nodes["sm"].params["resolution"] = 128
     g.nodes["sm"].params["cull"] = "sideways"
     with pytest.raises(RenderGraphError, match="cull"):
@@ -291,3 +297,113 @@ def test_linear_depth_kernel_matches_numpy(ortho):
     # The ends of the depth range come back as near and far.
     ends = linear_depth_from_ndc(np.array([[-1.0, 1.0]]), proj)
     np.testing.assert_allclose(ends[0], [0.5, 40.0], rtol=1e-6)
+
+
+# -- fitted to what the camera sees ------------------------------------------------------------
+
+
+def box_on_ground(ground: float, size: int = 128, lights=None) -> Scene:
+    """The box of ``box_on_plane`` on a ground ``ground`` units wide, seen from the side."""
+    import dataclasses
+
+    base = box_on_plane(size, lights=lights)
+    s = dataclasses.replace(base, objects=(MeshObject("ground", *plane(ground), material_index=0), base.objects[1]))
+    return s.with_camera(position=(3.0, 5.0, 4.0), target=(0.5, 0.0, 0.0), up=(0.0, 1.0, 0.0))
+
+
+def misclassified(scene: Scene, sm: ShadowMap) -> tuple[float, int, int]:
+    """Fraction of the pixels facing the light that the map classifies otherwise than the rays,
+    and the ground's shadowed pixel counts (rays, map)."""
+    from rendergraph.render.metrics import visibility_confusion
+    from rendergraph.render.raytraced_shadow import raytraced_visibility
+
+    g = render_gbuffer(scene, outputs=("position", "normal", "mask", "face_id", "object_id"))
+    truth = raytraced_visibility(scene, g["position"], g["normal"], 0, mask=g["mask"], face_id=g["face_id"])
+    vis = shadow_visibility(g["position"], g["normal"], sm, scene.camera.view_matrix(), mask=g["mask"])
+    view = scene.camera.view_matrix()
+    n = g["normal"].astype(np.float64) @ view[:3, :3]
+    lt = scene.lights[0]
+    if lt.kind == "directional":
+        to_light = -np.asarray(lt.direction, dtype=np.float64)
+    else:
+        to_light = np.asarray(lt.position) - (g["position"].astype(np.float64) - view[:3, 3]) @ view[:3, :3]
+    facing = (g["mask"][..., 0] > 0) & (np.sum(n * to_light, axis=-1) > 0)
+    c = visibility_confusion(vis, truth, threshold=0.5, mask=facing)
+    ground = (g["object_id"][..., 0] == 0) & facing
+    return c["misclassified"], int(((truth[..., 0] == 0) & ground).sum()), int(((vis[..., 0] < 0.5) & ground).sum())
+
+
+def test_box_shadow_survives_a_1e4_unit_ground(errstate):
+    # Rule: the map covers the receivers the camera sees and the casters over them, not the
+    # whole scene, so a box's shadow on a ground 1e4 units wide is there and matches the ray-
+    # traced one: at most 0.3% of the pixels facing the light classified otherwise (0.04-0.3%
+    # measured at 128-512 px; the errors are the shadow's edge moving by under a texel).  Fitted
+    # to the whole scene, a 2048 map's texel is 5 units: the shadow is gone.
+    s = box_on_ground(1e4)
+    camera_fit = render_shadow_map(s, 0)
+    wrong, truth_px, map_px = misclassified(s, camera_fit)
+    assert truth_px > 400 and abs(map_px - truth_px) <= 0.05 * truth_px and wrong <= 0.003
+    assert camera_fit.tan_half < 10.0  # the box and what the camera sees of the ground, not 5000
+    wrong_scene, truth_px, map_px = misclassified(s, render_shadow_map(s, 0, resolution=2048, fit="scene"))
+    assert map_px == 0 and wrong_scene > 0.03
+
+
+def test_camera_fit_covers_every_visible_receiver_and_its_casters(errstate):
+    # Rule: every G-buffer point projects inside the map, at least EDGE_TEXELS from its border
+    # (so the widest PCF kernel reads only map texels), and in front of its far plane; every
+    # caster part over the square is behind its near plane.  A tall post outside the camera's
+    # view still shadows the ground in view.
+    import dataclasses
+
+    s = box_on_ground(100.0, 96, lights=(Light("directional", direction=(1.0, -0.6, 0.4), casts_shadows=True),))
+    lift = np.eye(4)
+    lift[:3, 3] = [-9.0, 4.0, -3.0]
+    post = MeshObject("post", *box((0.4, 8.0, 0.4)), transform=lift)
+    s = dataclasses.replace(s, objects=s.objects + (post,))
+    g = render_gbuffer(s, outputs=("position", "mask", "object_id"))
+    assert not (g["object_id"] == 2).any()  # the post itself is not in view
+    sm = render_shadow_map(s, 0, resolution=256)
+    view = s.camera.view_matrix()
+    world = (g["position"][g["mask"][..., 0] > 0].astype(np.float64) - view[:3, 3]) @ view[:3, :3]
+    ndc = transform_points(sm.projection @ sm.view, world)
+    assert (np.abs(ndc[:, :2]) <= 1.0 - 2.0 * EDGE_TEXELS / 256 + 1e-9).all()
+    assert (ndc[:, 2] > -1.0).all() and (ndc[:, 2] < 1.0).all()
+    post_ndc = transform_points(sm.projection @ sm.view, s.geometry().positions[-8:])
+    over = (np.abs(post_ndc[:, :2]) <= 1.0).all(axis=1)
+    assert (post_ndc[over, 2] > -1.0).all()
+    wrong, truth_px, map_px = misclassified(s, sm)
+    assert truth_px > 0 and wrong <= 0.01  # the post's shadow is in the map too
+
+
+def test_point_light_near_plane_stays_in_front_of_casters(errstate):
+    # Rule: fitted to the receivers in view, a point light's frustum still starts in front of a
+    # caster hanging between it and them, however close to the light.
+    import dataclasses
+
+    lamp = Light("point", position=(0.5, 6.0, 0.5), casts_shadows=True)
+    s = box_on_ground(40.0, 96, lights=(lamp,))
+    lift = np.eye(4)
+    lift[:3, 3] = [0.5, 5.5, 0.5]  # a plate 0.5 under the lamp
+    plate = MeshObject("plate", *box((1.0, 0.05, 1.0)), transform=lift)
+    s = dataclasses.replace(s, objects=s.objects + (plate,))
+    assert not (render_gbuffer(s, outputs=("object_id",))["object_id"] == 2).any()  # not a receiver in view
+    sm = render_shadow_map(s, 0, resolution=256)
+    near = sm.projection[2, 3] / (sm.projection[2, 2] - 1.0)
+    assert near < 0.45
+    wrong, truth_px, map_px = misclassified(s, sm)
+    assert truth_px > 100 and wrong <= 0.01
+
+
+def test_auto_resolution_follows_the_frame_not_the_scene_scale(errstate):
+    # Rule: resolution 0 gives about two texels per pixel of the light-facing receivers in view:
+    # it grows with the image, stays well under 2048 for a 512 x 512 view of the teapot, and
+    # does not change when the whole scene is scaled.
+    s = builtin_scene("teapot")
+    sizes = [render_shadow_map(s.with_resolution(n, n), 0).resolution for n in (256, 512, 1024)]
+    assert 256 <= sizes[0] < sizes[1] < sizes[2] and sizes[1] < 2048
+    assert 1.6 < sizes[2] / sizes[1] < 2.4
+    ref = render_shadow_map(box_on_plane(128), 0)
+    for scale in (1e-4, 1e4):
+        sm = render_shadow_map(box_on_plane(128, scale=scale), 0)
+        assert sm.resolution == ref.resolution
+        assert sm.tan_half == pytest.approx(ref.tan_half * scale, rel=1e-6)

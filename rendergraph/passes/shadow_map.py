@@ -10,9 +10,12 @@ from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
 from ..buffers import SCENE, SHADOW_MAP
+from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
-from ..render.shadow_map import render_shadow_map
+from ..render.shadow_map import AUTO, FITS, render_shadow_map
+
+MIN_RESOLUTION = 64  # smallest explicit map: below it the 5-texel edge padding eats the map
 
 if TYPE_CHECKING:
     from ..scene.model import Scene
@@ -22,9 +25,12 @@ if TYPE_CHECKING:
 class ShadowMapPass(Pass):
     """Light-space linear depth of every object, from the ``light``-th shadow-casting light.
 
-    Directional lights: orthographic, fitted to the light-space bounds of the scene; point
-    lights: one perspective frustum toward the scene's centre enclosing it (fov at most 150
-    degrees; no cube map).  Cost: one rasterization at ``resolution x resolution`` (numba).
+    Fitted to what the camera sees (``fit="camera"``): the receivers inside the camera's view
+    frustum and the casters between them and the light; ``fit="scene"`` covers all of the
+    geometry.  Directional lights: orthographic; point lights: one perspective frustum (fov at
+    most 150 degrees; no cube map).  ``resolution`` 0 (the default) picks about two texels per
+    pixel, along each axis, of the light-facing receivers the camera sees.  Cost: clipping the triangles to the
+    two frusta (numba) and one rasterization at ``resolution x resolution``.
     """
 
     scene = Input(SCENE, doc="the geometry that casts shadows and the light")
@@ -34,7 +40,13 @@ class ShadowMapPass(Pass):
     @dataclass(frozen=True)
     class Params:
         light: int = param(0, range=(0, 255), doc="index among the scene's shadow-casting lights (phong's channel)")
-        resolution: int = param(2048, range=(64, 8192), doc="texels per side of the square map")
+        # An int, with 0 for "auto", rather than a str-or-int: parameter types are single, so
+        # sweeps, schemas and plots keep a numeric axis (`--vary sun_map.resolution=0,1024,2048`).
+        resolution: int = param(AUTO, range=(0, 8192),
+                                doc="texels per side of the square map; 0 = auto (about two texels per pixel, "
+                                    "along each axis, of the receivers the camera sees)")
+        fit: str = param("camera", choices=FITS,
+                         doc="camera: the receivers in view and their casters; scene: all of the geometry")
         # Every triangle casts, whatever its winding: single-sided geometry (a ground plane,
         # a card, an open mesh) would cast nothing from its culled side.
         cull: str = param("none", choices=("none", "back", "front"),
@@ -42,4 +54,7 @@ class ShadowMapPass(Pass):
 
     def run(self, scene: Scene) -> dict[str, Any]:
         p = self.params
-        return {"map": render_shadow_map(scene, p.light, resolution=p.resolution, cull=p.cull)}
+        if 0 < p.resolution < MIN_RESOLUTION:
+            raise ParameterError(f"resolution must be 0 (auto) or {MIN_RESOLUTION}..8192, got {p.resolution}",
+                                 node=self.node_id, param="resolution", hint="use 0 for auto, or at least 64")
+        return {"map": render_shadow_map(scene, p.light, resolution=p.resolution, cull=p.cull, fit=p.fit)}

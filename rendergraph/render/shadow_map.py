@@ -1,15 +1,23 @@
 """Shadow maps: the :class:`ShadowMap` resource and the pure functions that fit and render one.
 
-A shadow map is the scene's depth seen from one shadow-casting light (see ``docs/shadows.md``):
+A shadow map is the scene's depth seen from one shadow-casting light (see ``docs/shadows.md``).
+It is **fitted to what the camera sees** by default (``fit="camera"``): the *receivers* are the
+scene's triangles clipped to the camera's view frustum, and the *casters* are whatever lies
+between them and the light; ``fit="scene"`` fits all of the geometry instead (the old rule,
+which on a large ground spends every texel on ground the camera never sees).
 
-* **directional** lights get an orthographic map whose box is the tight light-space AABB of
-  every vertex of ``scene.geometry()``, turned about the light's axis (in whole degrees) to
-  the smallest bounding square (square texels), and padded by
-  :data:`EDGE_TEXELS` texels so a PCF kernel at the edge of the scene still reads the map;
-* **point** lights get one perspective frustum (no cube map) from the light toward the
-  centre of the scene's bounds, square, whose field of view encloses every vertex in front of
-  the light, capped at :data:`MAX_POINT_FOV_DEG`.  Geometry outside it casts nothing and
-  receivers outside it are lit.
+* **directional** lights get an orthographic map whose box is the light-space bounds of the
+  receivers, turned about the light's axis (in whole degrees) to the smallest bounding square
+  (square texels), padded by :data:`EDGE_TEXELS` texels so a PCF kernel at its edge still
+  reads the map, and reaching toward the light to the nearest caster over that square;
+* **point** lights get one perspective frustum (no cube map) from the light toward the centre
+  of the receivers' bounds, square, whose field of view encloses every receiver in front of
+  the light (capped at :data:`MAX_POINT_FOV_DEG`), with its near plane in front of every
+  caster inside it.  Geometry outside it casts nothing and receivers outside it are lit.
+
+``resolution=0`` (:data:`AUTO`) picks the texel count from the receivers' screen footprint
+(:func:`auto_resolution`): about two texels per pixel, along each axis, of the light-facing
+receivers the camera sees, so a small frame does not pay for a map it cannot resolve.
 
 The stored depth is **light-space linear depth**: ``-z_light``, the distance along the light's
 view axis in scene units (not NDC z), ``+inf`` where nothing was drawn.  It is the
@@ -22,7 +30,6 @@ picks another axis, so a sun straight overhead needs no special case.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
@@ -31,21 +38,25 @@ from numba import njit, prange
 
 from ..errors import ParameterError
 from .raster import rasterize
-from .transforms import look_at, orthographic, perspective, transform_points
+from .shadow_fit import (  # noqa: F401 - EDGE_TEXELS and the fits are part of this module's API
+    AUTO,
+    AUTO_MAX,
+    AUTO_MIN,
+    DEPTH_MARGIN,
+    EDGE_TEXELS,
+    FITS,
+    MAX_POINT_FOV_DEG,
+    auto_resolution,
+    camera_receivers,
+    directional_frame,
+    fit_directional,
+    fit_point,
+)
+from .transforms import transform_points
 
 if TYPE_CHECKING:
     from ..scene.model import Light, Scene
     from numpy.typing import NDArray
-
-#: Padding of a directional map's box on each side, in texels: the widest PCF kernel
-#: (:data:`rendergraph.render.shadow.MAX_PCF`) centred on a receiver at the very edge of the
-#: scene then reads only texels of the map.
-EDGE_TEXELS = 5
-#: Widest field of view of a point light's single frustum, in degrees (``tan(75) = 3.7``: wider
-#: frusta spend almost every texel on the periphery).
-MAX_POINT_FOV_DEG = 150.0
-#: Depth padding of a directional box: this fraction of its largest extent on each end.
-DEPTH_MARGIN = 0.01
 
 KINDS = ("directional", "point")
 
@@ -177,122 +188,6 @@ def shadow_light(scene: Scene, index: int) -> Light:
     return casters[index][1]
 
 
-def _scale(points: NDArray[np.float64]) -> float:
-    """A length for floors and margins: the largest absolute coordinate, 1 for an empty set."""
-    s = float(np.abs(points).max()) if points.size else 0.0
-    return s if s > 0.0 else 1.0
-
-
-def _hull_candidates(xy: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Drop points strictly inside the octagon of the 8 extreme points (Akl-Toussaint): what is
-    left contains the 2-D convex hull, which alone decides a rotated bounding box."""
-    dirs = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]], dtype=np.float64)
-    octagon = xy[np.argmax(xy @ dirs.T, axis=0)]  # counter-clockwise
-    keep = np.zeros(len(xy), dtype=bool)
-    for a, b in zip(octagon, np.roll(octagon, -1, axis=0)):
-        e = b - a
-        if not (e != 0.0).any():
-            continue  # two directions share an extreme point
-        keep |= (e[0] * (xy[:, 1] - a[1]) - e[1] * (xy[:, 0] - a[0])) <= 0.0
-    return xy[keep | (len(xy) <= 8)]
-
-
-def _best_rotation(xy: NDArray[np.float64]) -> float:
-    """The angle (radians, whole degrees in [0, 90)) that turns ``(N, 2)`` points into the
-    smallest axis-aligned bounding square."""
-    pts = _hull_candidates(xy)
-    ang = np.radians(np.arange(90.0))
-    c, s = np.cos(ang), np.sin(ang)
-    xr, yr = pts @ np.stack([c, s]), pts @ np.stack([-s, c])
-    side = np.maximum(xr.max(axis=0) - xr.min(axis=0), yr.max(axis=0) - yr.min(axis=0))
-    return float(ang[int(np.argmin(side))])
-
-
-def fit_directional(direction: NDArray[np.float64], positions: NDArray[np.float64], resolution: int
-                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """View and orthographic projection of a sun's map, fitted to ``positions``.
-
-    Args:
-        direction: ``(3,)`` world-space direction the light travels (need not be unit).
-        positions: ``(V, 3)`` world-space points to enclose (may be empty).
-        resolution: ``R``, used to pad the box by :data:`EDGE_TEXELS` texels.
-
-    Returns:
-        ``(view, projection)``, each ``(4, 4) float64``.  The box is square in x, y (square
-        texels); depths run from ``margin`` to ``extent_z + margin`` with
-        ``margin = DEPTH_MARGIN * max extent``, so every point has NDC z strictly inside
-        ``(-1, 1)``.
-    """
-    d = np.asarray(direction, dtype=np.float64)
-    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    if len(pts) == 0:
-        pts = np.zeros((1, 3))
-    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-    rot = look_at(centre - d / np.linalg.norm(d), centre, (0.0, 1.0, 0.0))
-    # Turn the map about the light's axis so the scene's outline fills the square best.
-    a = _best_rotation(transform_points(rot, pts)[:, :2])
-    spin = np.eye(4)
-    spin[:2, :2] = [[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]]
-    rot = spin @ rot
-    q = transform_points(rot, pts)[:, :3]
-    lo, hi = q.min(axis=0), q.max(axis=0)
-    half = 0.5 * float(max(hi[0] - lo[0], hi[1] - lo[1]))
-    extent = max(2.0 * half, float(hi[2] - lo[2]))
-    if not extent > 1e-12 * _scale(pts):
-        extent = 1e-6 * _scale(pts)  # a single point (or nothing): any small box will do
-    half = max(half, 0.5 * extent * 1e-3)  # a scene seen edge-on (a plane along the light) stays 2-D
-    # Exactly EDGE_TEXELS empty texels on each side (tiny maps just double the box).
-    half *= resolution / (resolution - 2.0 * EDGE_TEXELS) if resolution > 4 * EDGE_TEXELS else 2.0
-    margin = DEPTH_MARGIN * extent
-    eye_shift = np.eye(4)
-    eye_shift[:3, 3] = [-0.5 * (lo[0] + hi[0]), -0.5 * (lo[1] + hi[1]), -(hi[2] + margin)]
-    view = eye_shift @ rot
-    proj = orthographic(-half, half, -half, half, 0.0, float(hi[2] - lo[2]) + 2.0 * margin)
-    return view, proj
-
-
-def fit_point(position: NDArray[np.float64], positions: NDArray[np.float64]
-              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """View and perspective projection of a point light's single frustum.
-
-    Args:
-        position: ``(3,)`` the light's world position.
-        positions: ``(V, 3)`` world-space points to enclose (may be empty).
-
-    Returns:
-        ``(view, projection)``, each ``(4, 4) float64``.  The frustum looks from the light at
-        the centre of the points' bounds (straight down, -Y, when the light sits on it), is
-        square, and its half-angle is the smallest that contains every point in front of the
-        light, times 1.001, capped at ``MAX_POINT_FOV_DEG / 2``.  ``far`` is 1.01 times the
-        deepest point; ``near`` half the shallowest, or ``1e-4 * far`` when some point lies
-        beside or behind the light (its triangles are clipped there).
-    """
-    lp = np.asarray(position, dtype=np.float64)
-    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    scale = _scale(pts - lp) if len(pts) else 1.0
-    if len(pts) == 0:
-        pts = (lp + np.array([0.0, -1.0, 0.0]))[None]
-    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-    axis = centre - lp
-    if not np.linalg.norm(axis) > 1e-9 * scale:
-        axis = np.array([0.0, -1.0, 0.0])
-    view = look_at(lp, lp + axis, (0.0, 1.0, 0.0))
-    q = transform_points(view, pts)[:, :3]
-    depth = -q[:, 2]
-    front = depth > 1e-9 * scale
-    t_max = math.tan(math.radians(MAX_POINT_FOV_DEG / 2.0))
-    if front.any():
-        lateral = np.maximum(np.abs(q[front, 0]), np.abs(q[front, 1])) / depth[front]
-        t = min(max(float(lateral.max()) * 1.001, 1e-6), t_max)
-        far = 1.01 * float(depth[front].max())
-    else:
-        t, far = t_max, scale
-    near = 0.5 * float(depth.min()) if front.all() else 1e-4 * far
-    near = min(max(near, 1e-6 * far), 0.5 * far)
-    proj = perspective(math.degrees(2.0 * math.atan(t)), 1.0, near, far)
-    return view, proj
-
-
 def linear_depth_from_ndc(ndc_z: np.ndarray, projection: np.ndarray) -> np.ndarray:
     """Light-space linear depth ``-z`` from the rasterizer's float64 NDC z, ``(R, R) float32``.
 
@@ -322,25 +217,47 @@ def _linear_depth(ndc, p22, p23, ortho, out):  # pragma: no cover - compiled
                 out[i, j] = max(p23 / (z + p22), 0.0)
 
 
-def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = 2048, cull: str = "none") -> ShadowMap:
+def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = AUTO, cull: str = "none",
+                      fit: str = "camera") -> ShadowMap:
     """Rasterize ``scene`` from its ``light``-th shadow-casting light.
 
     Args:
         scene: the scene; every object casts (``scene.geometry()``).
         light: index among the shadow-casting lights (:func:`shadow_casters`).
-        resolution: ``R``, texels per side, in ``[1, 65536]``.
+        resolution: ``R``, texels per side, in ``[1, 65536]``, or :data:`AUTO` (0) for
+            :func:`auto_resolution`.
         cull: ``"none"``, ``"back"`` or ``"front"``, seen from the light
             (:func:`rendergraph.render.raster.rasterize`).
+        fit: ``"camera"``: the map covers the receivers in the camera's view frustum and the
+            casters between them and the light; ``"scene"``: all of the geometry.
 
     Returns:
         :class:`ShadowMap` with ``(R, R)`` linear depth, ``+inf`` where empty.
     """
+    if fit not in FITS:
+        raise ParameterError(f"fit must be one of {', '.join(FITS)}, got {fit!r}", param="fit")
+    if resolution != AUTO and not 1 <= resolution <= 65536:
+        raise ParameterError(f"resolution must be 0 (auto) or in [1, 65536], got {resolution}", param="resolution")
     lt = shadow_light(scene, light)
     geo = scene.geometry()
-    if lt.kind == "directional":
-        view, proj = fit_directional(lt.direction, geo.positions, resolution)
-    else:
-        view, proj = fit_point(lt.position, geo.positions)
+    pts, casters = geo.positions, None
+    if fit == "camera":
+        seen = camera_receivers(scene)
+        if len(seen):  # else the camera sees nothing: any map will do, so the scene's
+            pts, casters = seen, (geo.positions, geo.faces)
+
+    frame = directional_frame(lt.direction, pts) if lt.kind == "directional" else None
+
+    def fitted(r: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if lt.kind == "directional":
+            return fit_directional(lt.direction, pts, r, casters, frame=frame)
+        return fit_point(lt.position, pts, casters)
+
+    if resolution == AUTO:
+        view, proj = fitted(AUTO_MIN)  # the padding barely depends on R: fit once to measure
+        vector = lt.direction if lt.kind == "directional" else lt.position
+        resolution = auto_resolution(scene, view, proj, np.asarray(vector, dtype=np.float64), lt.kind)
+    view, proj = fitted(resolution)
     light_view = transform_points(view, geo.positions)
     frags = rasterize(transform_points(proj, light_view[:, :3]), geo.faces, resolution, resolution, cull=cull,
                       barycentrics=False)
