@@ -28,9 +28,10 @@ class ShadowMapPass(Pass):
     Fitted to what the camera sees (``fit="camera"``): the receivers inside the camera's view
     frustum and the casters between them and the light; ``fit="scene"`` covers all of the
     geometry.  Directional lights: orthographic; point lights: one perspective frustum (fov at
-    most 150 degrees; no cube map).  ``resolution`` 0 (the default) picks about two texels per
-    pixel, along each axis, of the light-facing receivers the camera sees.  Cost: clipping the triangles to the
-    two frusta (numba) and one rasterization at ``resolution x resolution``.
+    most 150 degrees; no cube map); spot lights: one perspective frustum along the spot's axis,
+    no wider than its cone.  ``resolution`` 0 (the default) picks about two texels per pixel,
+    along each axis, of the light-facing receivers the camera sees.  Cost: clipping the
+    triangles to the two frusta (numba) and one rasterization at ``resolution x resolution``.
     """
 
     scene = Input(SCENE, doc="the geometry that casts shadows and the light")

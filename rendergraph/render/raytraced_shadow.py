@@ -3,8 +3,9 @@
 Same inputs as ``shadow`` minus the map, same output (``float32x1 visibility``), same rules:
 1 where empty, 0 where the shading normal faces away from the light (``N.L <= 0``, the test
 phong's diffuse term makes), else 0 or 1 as the ray from the receiver toward the light is
-blocked or not.  A directional light's ray is unbounded along ``-direction``, a point light's
-stops at the light.
+blocked or not.  A directional light's ray is unbounded along ``-direction``, a point or spot
+light's stops at the light.  (A spot light's cone is not visibility: it is applied by the
+shading passes.)
 
 The ray starts off the receiver by an amount that does not grow with the scene
 (:func:`rendergraph.render.raytrace.ray_starts`): with the G-buffer's ``face_id``, the

@@ -12,6 +12,7 @@ map has a texel of 5 units and the box's shadow is gone.  ``fit="scene"`` keeps 
   square (the casters clipped to its four sides).
 * **Point** lights: one perspective frustum toward the centre of the receivers' bounds whose
   field of view encloses them; its near plane is in front of every caster inside it.
+* **Spot** lights: the same along the spot's axis, no wider than its cone.
 
 :func:`auto_resolution` picks the texel count from the receivers' screen footprint.
 
@@ -327,7 +328,7 @@ def auto_resolution(scene: Scene, view: NDArray[np.float64], projection: NDArray
     out_s, out_m = np.empty(len(f)), np.empty(len(f))
     _lit_areas(pos, f, frustum_planes(cam.world_to_clip()), np.ascontiguousarray(cam.world_to_clip()),
                np.ascontiguousarray(projection @ view), np.ascontiguousarray(cam.position, dtype=np.float64),
-               np.ascontiguousarray(light_vector, dtype=np.float64), kind == "point", 0.5 * cam.width,
+               np.ascontiguousarray(light_vector, dtype=np.float64), kind != "directional", 0.5 * cam.width,
                0.5 * cam.height, out_s, out_m)
     a_s, a_m = float(out_s.sum()), float(out_m.sum())
     if not (a_s > 0.0 and a_m > 0.0):
@@ -458,6 +459,13 @@ def fit_point(position: NDArray[np.float64], positions: NDArray[np.float64],
     else:
         t, far = t_max, scale
     near = 0.5 * float(depth.min()) if front.all() else 1e-4 * far
+    return view, _frustum(view, t, near, far, scale, casters)
+
+
+def _frustum(view: NDArray[np.float64], t: float, near: float, far: float, scale: float,
+             casters: tuple[NDArray[np.float64], NDArray[np.int64]] | None) -> NDArray[np.float64]:
+    """The square perspective projection of half-angle ``atan(t)``; with casters, ``near`` also
+    in front of the shallowest caster part inside the frustum."""
     if casters is not None:
         # The frustum's four sides (x <= -t z, ... in the light's view) and its far plane, in
         # world space: the shallowest caster part inside decides near (its nearest point has
@@ -468,5 +476,41 @@ def fit_point(position: NDArray[np.float64], positions: NDArray[np.float64],
         if shallowest < math.inf:
             near = min(near, 0.5 * shallowest if shallowest > 1e-9 * scale else 1e-4 * far)
     near = min(max(near, 1e-6 * far), 0.5 * far)
-    proj = perspective(math.degrees(2.0 * math.atan(t)), 1.0, near, far)
-    return view, proj
+    return perspective(math.degrees(2.0 * math.atan(t)), 1.0, near, far)
+
+
+def fit_spot(position: NDArray[np.float64], direction: NDArray[np.float64], outer_angle: float,
+             positions: NDArray[np.float64], casters: tuple[NDArray[np.float64], NDArray[np.int64]] | None = None
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """View and perspective projection of a spot light's frustum, along its axis.
+
+    Args:
+        position: ``(3,)`` the light's world position.
+        direction: ``(3,)`` world-space direction the light travels (the cone's axis).
+        outer_angle: the cone's half-angle in degrees, in ``(0, 90]``.
+        positions: ``(V, 3)`` world-space points to enclose: the receivers (may be empty).
+        casters: as :func:`fit_point`.
+
+    Returns:
+        ``(view, projection)``, each ``(4, 4) float64``.  The frustum looks from the light
+        along ``direction``, is square, and its half-angle is the smallest that contains every
+        point in front of the light, times 1.001, but at most ``outer_angle`` (the square then
+        contains the cone) and ``MAX_POINT_FOV_DEG / 2``.  ``near`` and ``far`` as
+        :func:`fit_point`.
+    """
+    lp = np.asarray(position, dtype=np.float64)
+    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    scale = _scale(pts - lp) if len(pts) else 1.0
+    view = look_at(lp, lp + np.asarray(direction, dtype=np.float64), (0.0, 1.0, 0.0))
+    q = _apply(view, pts)[:, :3]
+    depth = -q[:, 2]
+    front = depth > 1e-9 * scale
+    t_max = math.tan(math.radians(min(outer_angle, MAX_POINT_FOV_DEG / 2.0)))
+    if front.any():
+        lateral = np.maximum(np.abs(q[front, 0]), np.abs(q[front, 1])) / depth[front]
+        t = min(max(float(lateral.max()) * 1.001, 1e-6), t_max)
+        far = 1.01 * float(depth[front].max())
+    else:
+        t, far = t_max, scale
+    near = 0.5 * float(depth.min()) if len(pts) and front.all() else 1e-4 * far
+    return view, _frustum(view, t, near, far, scale, casters)

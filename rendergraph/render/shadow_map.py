@@ -13,7 +13,12 @@ which on a large ground spends every texel on ground the camera never sees).
 * **point** lights get one perspective frustum (no cube map) from the light toward the centre
   of the receivers' bounds, square, whose field of view encloses every receiver in front of
   the light (capped at :data:`MAX_POINT_FOV_DEG`), with its near plane in front of every
-  caster inside it.  Geometry outside it casts nothing and receivers outside it are lit.
+  caster inside it.  Geometry outside it casts nothing and receivers outside it are lit;
+* **spot** lights get one perspective frustum along the spot's axis, square, whose field of
+  view encloses every receiver in front of the light but is no wider than the cone (beyond it
+  the spot sheds no light, and an occluder outside the cone cannot shade a receiver inside
+  it), capped at :data:`MAX_POINT_FOV_DEG` like a point light's, with its near plane in front
+  of every caster inside it.
 
 ``resolution=0`` (:data:`AUTO`) picks the texel count from the receivers' screen footprint
 (:func:`auto_resolution`): about two texels per pixel, along each axis, of the light-facing
@@ -51,6 +56,7 @@ from .shadow_fit import (  # noqa: F401 - EDGE_TEXELS and the fits are part of t
     directional_frame,
     fit_directional,
     fit_point,
+    fit_spot,
 )
 from .transforms import transform_points
 
@@ -58,7 +64,7 @@ if TYPE_CHECKING:
     from ..scene.model import Light, Scene
     from numpy.typing import NDArray
 
-KINDS = ("directional", "point")
+KINDS = ("directional", "point", "spot")
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,8 +77,8 @@ class ShadowMap:
             Row 0 is the top of the light's image (screen convention, y down).
         view: ``(4, 4) float64`` world-to-light-view matrix (rigid; the light looks down -Z).
         projection: ``(4, 4) float64`` light-view-to-clip matrix: orthographic for
-            ``"directional"``, perspective (``w = -z_light``) for ``"point"``.
-        kind: ``"directional"`` or ``"point"``.
+            ``"directional"``, perspective (``w = -z_light``) for ``"point"`` and ``"spot"``.
+        kind: ``"directional"``, ``"point"`` or ``"spot"``: the light's kind.
         light_index: index of the light among the scene's shadow-casting lights, which is
             also its channel in phong's ``visibility`` input.
     """
@@ -91,7 +97,7 @@ class ShadowMap:
         if np.isnan(lowest) or np.isneginf(lowest):
             raise ValueError("shadow map depth must not hold NaN or -inf")
         if self.kind not in KINDS:
-            raise ValueError(f"shadow map kind must be 'directional' or 'point', got {self.kind!r}")
+            raise ValueError(f"shadow map kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         for name in ("view", "projection"):
             m = np.asarray(getattr(self, name), dtype=np.float64)
             if m.shape != (4, 4) or not np.isfinite(m).all():
@@ -181,7 +187,7 @@ def shadow_light(scene: Scene, index: int) -> Light:
     """
     casters = shadow_casters(scene)
     if not 0 <= index < len(casters):
-        hint = ("set \"casts_shadows\": true on a directional or point light" if not casters else
+        hint = ("set \"casts_shadows\": true on a directional, point or spot light" if not casters else
                 f"use 0..{len(casters) - 1}")
         raise ParameterError(f"light {index} does not exist: the scene has {len(casters)} shadow-casting "
                              f"light(s)", param="light", hint=hint)
@@ -251,6 +257,8 @@ def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = AUTO, c
     def fitted(r: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         if lt.kind == "directional":
             return fit_directional(lt.direction, pts, r, casters, frame=frame)
+        if lt.kind == "spot":
+            return fit_spot(lt.position, lt.direction, lt.outer_angle, pts, casters)
         return fit_point(lt.position, pts, casters)
 
     if resolution == AUTO:

@@ -22,8 +22,12 @@ import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.jsonfile import parse_json
-from rendergraph.scene import placement
+from rendergraph.scene.textures import MISSING_TEXTURE_MODES, TexturePolicy
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
+from rendergraph.scene.framing import default_lights, frame_bounds
+from rendergraph.scene.geometry import flatten
+from rendergraph.scene.gltf import load_gltf_scene, read_gltf
+from rendergraph.scene.meshfile import read_mesh_file
 from rendergraph.scene.model import (
     FALLOFF_MODELS,
     Camera,
@@ -33,7 +37,9 @@ from rendergraph.scene.model import (
     Scene,
     file_sha256,
 )
+from rendergraph.scene.placement import compose
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
+from rendergraph.scene.validate import prepare_mesh
 
 __all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_json"]
 
@@ -47,13 +53,15 @@ _LIGHT_KEYS = {
     "ambient": ("type", "name", "color", "intensity", "casts_shadows"),
     "directional": ("type", "name", "color", "intensity", "casts_shadows", "direction"),
     "point": ("type", "name", "color", "intensity", "casts_shadows", "position", "falloff"),
+    "spot": ("type", "name", "color", "intensity", "casts_shadows", "position", "direction", "falloff", "inner_angle",
+             "outer_angle"),
 }
 _MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess", "diffuse_texture", "normal_texture",
                   "normal_scale")
 _OBJECT_KEYS = ("name", "mesh", "primitive", "material", "transform")
 _TRANSFORM_KEYS = ("translate", "rotate", "scale", "matrix")
 #: primitive -> its parameters; "teapot" is the Bezier teapot (``resolution`` = patch subdivisions).
-_PRIMITIVE_PARAMS = {name: params for name, (_, params) in PRIMITIVES.items()} | {"teapot": ("resolution",)}
+_PRIMITIVE_PARAMS = {name: params for name, (_, params) in PRIMITIVES.items()}
 _MAX_RESOLUTION = 16384
 
 
@@ -65,7 +73,7 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
         source: ``"builtin:teapot"``, or a path ending in ``.json``, ``.gltf`` or ``.glb``.
         resolution: ``(width, height)`` overriding the scene's own.
         missing_textures: ``"error"`` or ``"flat"`` (render the flat colour, with one
-            :class:`~rendergraph.render.texture.TextureFallbackWarning`); overrides the scene file's
+            :class:`~rendergraph.scene.textures.TextureFallbackWarning`); overrides the scene file's
             ``missing_textures``, whose default is ``"error"``.
 
     Raises:
@@ -83,8 +91,6 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
         elif suffix in (".gltf", ".glb"):
             if not path.is_file():
                 raise SceneFileNotFoundError("scene file not found", file=text, hint="check the path")
-            from rendergraph.scene.gltf import load_gltf_scene
-
             scene = load_gltf_scene(path, display=text, missing_textures=missing_textures or "error")
         elif suffix in _MESH_SCENE_SUFFIXES:
             scene = _mesh_scene(path, text, missing_textures or "error")
@@ -102,9 +108,6 @@ _MESH_SCENE_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 
 def _mesh_scene(path: Path, shown: str, missing_textures: str = "error") -> Scene:
     """One mesh file as a scene: its materials (or a default), a framing camera, default lights."""
-    from rendergraph.scene.framing import default_lights, frame_bounds
-    from rendergraph.scene.geometry import flatten
-
     if not path.is_file():
         raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
     builder = _Builder(path.parent, None, None, missing_textures)
@@ -162,8 +165,6 @@ def _type_name(value: Any) -> str:
 class _Builder:
     def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None,
                  missing_textures: str | None = None) -> None:
-        from rendergraph.render.texture import TexturePolicy
-
         self.base_dir = base_dir
         self.source = source
         self.missing_override = missing_textures
@@ -274,8 +275,6 @@ class _Builder:
             if key in data and not isinstance(data[key], str):
                 raise self.error(key, f"must be a string, got {_type_name(data[key])}")
         if self.missing_override is None and data.get("missing_textures") is not None:
-            from rendergraph.render.texture import MISSING_TEXTURE_MODES, TexturePolicy
-
             mode = data["missing_textures"]
             if mode not in MISSING_TEXTURE_MODES:
                 raise self.error("missing_textures", f"must be \"error\" or \"flat\", got {json.dumps(mode)}",
@@ -291,9 +290,6 @@ class _Builder:
         if data.get("gltf") is not None:
             gltf_camera = self.gltf(data["gltf"], objects, materials)
         if camera is None:
-            from rendergraph.scene.framing import frame_bounds
-            from rendergraph.scene.geometry import flatten
-
             bounds = flatten(objects).bounds()
             camera = gltf_camera(bounds, 512, None) if gltf_camera is not None else frame_bounds(bounds)
         self.textures.warn(stacklevel=5)
@@ -335,7 +331,7 @@ class _Builder:
                 close = difflib.get_close_matches(str(kind), list(_LIGHT_KEYS), n=1, cutoff=0.5)
                 raise self.error(where, "missing 'type'" if kind is None else f"unknown light type {json.dumps(kind)}",
                                  hint=f"did you mean '{close[0]}'?" if close else
-                                 "use \"ambient\", \"directional\" or \"point\"")
+                                 "use \"ambient\", \"directional\", \"point\" or \"spot\"")
             name = obj.get("name")
             if name is not None:
                 where = f"lights[{i}] ('{self.string(name, where + '.name')}')"
@@ -348,7 +344,7 @@ class _Builder:
             }
             if kind == "ambient" and args["casts_shadows"]:
                 raise self.error(where, "an ambient light cannot cast shadows", hint="remove casts_shadows")
-            if kind == "directional":
+            if kind in ("directional", "spot"):
                 self.keys(obj, _LIGHT_KEYS[kind], where, required=("direction",))
                 direction = self.vector(obj["direction"], 3, f"{where}.direction")
                 if not any(direction):
@@ -356,10 +352,18 @@ class _Builder:
                                      hint="give the direction the light travels, e.g. [-1, -2, -1] for a sun high "
                                           "on the right")
                 args["direction"] = direction
-            if kind == "point":
+            if kind in ("point", "spot"):
                 self.keys(obj, _LIGHT_KEYS[kind], where, required=("position",))
                 args["position"] = self.vector(obj["position"], 3, f"{where}.position")
                 args["falloff"] = self.falloff(obj.get("falloff", "inverse_square"), f"{where}.falloff")
+            if kind == "spot":
+                outer = self.number(obj.get("outer_angle", 45.0), f"{where}.outer_angle", low=0.0, high=90.0,
+                                    low_open=True)
+                inner = self.number(obj.get("inner_angle", 0.0), f"{where}.inner_angle", low=0.0, high=90.0)
+                if inner > outer:
+                    raise self.error(f"{where}.inner_angle", f"must not exceed outer_angle ({outer:g}), got {inner:g}",
+                                     hint="the spot is full within inner_angle and fades to 0 at outer_angle")
+                args["inner_angle"], args["outer_angle"] = inner, outer
             out.append(Light(kind, **args))
         return out
 
@@ -452,14 +456,12 @@ class _Builder:
                 scale: Any = self.vector(scale_value, 3, f"{where}.scale")
             else:
                 scale = self.number(scale_value, f"{where}.scale")
-            m = placement.compose(translate, rotate, scale)
+            m = compose(translate, rotate, scale)
         if abs(np.linalg.det(m[:3, :3])) < 1e-12:
             raise self.error(where, "is singular (a zero scale?)", hint="use non-zero scale factors")
         return m
 
     def objects(self, items: Any, materials: list[Material], by_name: dict[str, int]) -> list[MeshObject]:
-        from rendergraph.scene.validate import prepare_mesh
-
         if not isinstance(items, list):
             raise self.error("objects", f"must be a list of object objects, got {_type_name(items)}")
         out: list[MeshObject] = []
@@ -545,8 +547,6 @@ class _Builder:
                 taken.add(name)
                 continue
 
-            from rendergraph.scene.meshfile import read_mesh_file
-
             path = self.file(obj["mesh"], f"{where}.mesh", "mesh file")
             shown = str(path)
             mesh_file = read_mesh_file(path, display=shown, textures=self.textures)
@@ -572,8 +572,6 @@ class _Builder:
         return out
 
     def gltf(self, value: Any, objects: list[MeshObject], materials: list[Material]) -> Any:
-        from rendergraph.scene.gltf import read_gltf
-
         path = self.file(value, "gltf", "glTF file")
         if path.suffix.lower() not in (".gltf", ".glb"):
             raise self.error("gltf", f"'{value}' is not a .gltf or .glb file",
