@@ -103,8 +103,12 @@ def main() -> None:
             other.append(f"{r['codes_changed']} 8-bit codes changed")
         print(f"| {semantic} | {'half' if semantic in HALF_SEMANTICS else 'float'} | {r['max_value']:.4g} | "
               f"{r['max_abs']:.3g} | {r['max_rel']:.3g} | {', '.join(other)} |")
+    from rendergraph.render.shadow_map import render_shadow_map
+    from rendergraph.scene import builtin_scene
+
+    r = render_shadow_map(builtin_scene("teapot").with_resolution(args.size, args.size), 0).resolution
     print(f"\nmulti-layer file of the deferred run: auto {sizes['auto'] / 1e6:.2f} MB, float "
-          f"{sizes['float'] / 1e6:.2f} MB; without the 2048x2048 shadow map (always float): auto "
+          f"{sizes['float'] / 1e6:.2f} MB; without the {r}x{r} shadow map (always float): auto "
           f"{sizes['auto without shadow map'] / 1e6:.2f} MB, float {sizes['float without shadow map'] / 1e6:.2f} MB")
 
 

@@ -31,7 +31,7 @@ def test_cache_and_dumps_examples_run(tmp_path, capsys, monkeypatch):
                 assert main(words[1:]) == 0, line
     out = capsys.readouterr().out
     # What the prose says the commands print.
-    assert "part 'main' (128x128)" in out and "part 'sun_map.map' (2048x2048)" in out
+    assert "part 'main' (128x128)" in out and "part 'sun_map.map' (320x320)" in out
     assert "cryptomatte: CryptoObject (2 names: teapot, ground)" in out
     depth = next(line for line in out.splitlines() if line.startswith("depth "))
     assert "rmse=0 " in depth and "max=0" in depth
