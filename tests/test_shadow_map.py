@@ -152,7 +152,9 @@ def test_spot_fit_is_the_cone_or_the_scene_whichever_is_narrower(outer, expected
     lp = np.array([0.3, 3.0, -0.2])
     spot = Light("spot", position=lp, direction=(0.0, -1.0, 0.0), outer_angle=outer, casts_shadows=True)
     s = box_on_plane(8, lights=(spot,))
-    sm = render_shadow_map(s, 0, resolution=64)
+    sm = render_shadow_map(s, 0, resolution=64, fit="scene")
+    # Fitted to what the camera sees instead, the frustum is never wider.
+    assert render_shadow_map(s, 0, resolution=64).tan_half <= sm.tan_half * (1 + 1e-12)
     assert sm.kind == "spot" and sm.projection[3, 2] == -1.0 and sm.projection[0, 0] == sm.projection[1, 1]
     np.testing.assert_allclose(-sm.view[2, :3], [0.0, -1.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(sm.light_vector, lp, atol=1e-12)

@@ -673,7 +673,7 @@ def terminator_lift(geometry: Any, face_id: ArrayLike, points: ArrayLike, side: 
     Returns:
         ``(N, 3) float64``.
     """
-    geo = _geometry_key(geometry)
+    geo = geometry.geometry() if hasattr(geometry, "geometry") and callable(geometry.geometry) else geometry  # a Scene
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     normals = getattr(geo, "normals", None)
     if normals is None or len(p) == 0:
