@@ -327,6 +327,28 @@ def test_object_ao_does_not_change_when_the_ground_grows(face_ids, errstate):
     assert contact.sum() >= 5  # the contact occlusion under the pot is there at 2e5 units
 
 
+@pytest.mark.parametrize("face_ids", [False, True])
+def test_ray_starts_kernel_matches_reference(face_ids, errstate):
+    # Rule: the numba kernel is the numpy twin's arithmetic (a few ulps: LLVM and numpy sum some
+    # products in another order), with and without face ids, lift included (the teapot is curved).
+    s = builtin_scene("teapot", resolution=4).with_resolution(48, 40)
+    g = render_gbuffer(s, outputs=("position", "normal", "depth", "face_id"))
+    ii, jj = np.nonzero(np.isfinite(g["depth"][..., 0]))
+    fid = g["face_id"][ii, jj, 0] if face_ids else None
+    args = (s.geometry(), s.camera.view_matrix(), g["position"][ii, jj], g["normal"][ii, jj], fid)
+    a, b = raytrace.ray_starts(*args, bias=1e-3), raytrace.ray_starts_reference(*args, bias=1e-3)
+    scale = np.abs(b.origins).max(axis=1, keepdims=True)
+    np.testing.assert_allclose(a.origins, b.origins, rtol=0, atol=1e-14 * scale.max())
+    np.testing.assert_allclose(a.offsets, b.offsets, rtol=1e-12)
+    np.testing.assert_allclose(a.shading_normals, b.shading_normals, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(a.offset_normals, b.offset_normals, rtol=0, atol=1e-14)
+    if face_ids:  # and the lift did move convex points off their planes (by more than the offset)
+        view = s.camera.view_matrix()
+        on_plane = raytrace.surface_points(s.geometry(), fid, (g["position"][ii, jj] - view[:3, 3]) @ view[:3, :3])
+        height = np.sum((a.origins - on_plane.points) * a.offset_normals, axis=1)
+        assert (height > 2 * a.offsets).mean() > 0.1  # the teapot (the ground is flat: no lift)
+
+
 def test_face_id_must_match_the_buffers(errstate):
     s = builtin_scene("teapot", resolution=4).with_resolution(12, 10)
     g = render_gbuffer(s, outputs=("position", "normal", "depth", "face_id"))

@@ -39,8 +39,8 @@ if TYPE_CHECKING:
 
 __all__ = ["EMBREE_EPSILON", "ENGINES", "FLOAT32_POSITION_ULPS", "OFFSET_ULPS", "RayStarts", "SurfacePoints",
            "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
-           "float32_position_offset", "ray_starts", "ray_triangle_reference", "self_hit_offset", "surface_points",
-           "terminator_lift"]
+           "float32_position_offset", "ray_starts", "ray_starts_reference", "ray_triangle_reference",
+           "self_hit_offset", "surface_points", "terminator_lift"]
 
 ENGINES = ("numba", "embree")
 LEAF_SIZE = 4
@@ -716,6 +716,85 @@ class RayStarts:
     offsets: NDArray[np.float64]
 
 
+@njit(cache=True, parallel=True)
+def _starts_kernel(p_view, n_view, rot, shift, pos, faces, normals, fid, use_fid, extra, origins, shading, along,
+                   offsets):  # pragma: no cover - compiled
+    """:func:`ray_starts_reference`'s arithmetic per pixel, in one parallel pass."""
+    u64 = OFFSET_ULPS * 2.0 ** -52
+    u32 = FLOAT32_POSITION_ULPS * 2.0 ** -24
+    ex = -(shift[0] * rot[0, 0] + shift[1] * rot[1, 0] + shift[2] * rot[2, 0])
+    ey = -(shift[0] * rot[0, 1] + shift[1] * rot[1, 1] + shift[2] * rot[2, 1])
+    ez = -(shift[0] * rot[0, 2] + shift[1] * rot[1, 2] + shift[2] * rot[2, 2])
+    lift = normals.shape[0] > 0
+    for k in prange(p_view.shape[0]):
+        px, py, pz = np.float64(p_view[k, 0]), np.float64(p_view[k, 1]), np.float64(p_view[k, 2])
+        nx, ny, nz = np.float64(n_view[k, 0]), np.float64(n_view[k, 1]), np.float64(n_view[k, 2])
+        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / nl, ny / nl, nz / nl
+        dx, dy, dz = px - shift[0], py - shift[1], pz - shift[2]
+        wx = dx * rot[0, 0] + dy * rot[1, 0] + dz * rot[2, 0]
+        wy = dx * rot[0, 1] + dy * rot[1, 1] + dz * rot[2, 1]
+        wz = dx * rot[0, 2] + dy * rot[1, 2] + dz * rot[2, 2]
+        sx = nx * rot[0, 0] + ny * rot[1, 0] + nz * rot[2, 0]
+        sy = nx * rot[0, 1] + ny * rot[1, 1] + nz * rot[2, 1]
+        sz = nx * rot[0, 2] + ny * rot[1, 2] + nz * rot[2, 2]
+        sl = np.sqrt(sx * sx + sy * sy + sz * sz)
+        sx, sy, sz = sx / sl, sy / sl, sz / sl
+        off = u32 * max(abs(px), abs(py), abs(pz)) + u64 * max(abs(wx), abs(wy), abs(wz))
+        gx, gy, gz = sx, sy, sz
+        if use_fid:
+            i0, i1, i2 = faces[fid[k], 0], faces[fid[k], 1], faces[fid[k], 2]
+            ax, ay, az = pos[i0, 0], pos[i0, 1], pos[i0, 2]
+            e1x, e1y, e1z = pos[i1, 0] - ax, pos[i1, 1] - ay, pos[i1, 2] - az
+            e2x, e2y, e2z = pos[i2, 0] - ax, pos[i2, 1] - ay, pos[i2, 2] - az
+            cx, cy, cz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+            gg = cx * cx + cy * cy + cz * cz
+            gl = np.sqrt(gg)
+            if gl > 0.0:
+                ux, uy, uz = cx / gl, cy / gl, cz / gl
+                h = (wx - ax) * ux + (wy - ay) * uy + (wz - az) * uz
+                qx, qy, qz = wx - h * ux, wy - h * uy, wz - h * uz
+                l1 = np.sqrt(e1x * e1x + e1y * e1y + e1z * e1z)
+                l2 = np.sqrt(e2x * e2x + e2y * e2y + e2z * e2z)
+                fx, fy, fz = pos[i2, 0] - pos[i1, 0], pos[i2, 1] - pos[i1, 1], pos[i2, 2] - pos[i1, 2]
+                longest = max(l1, l2, np.sqrt(fx * fx + fy * fy + fz * fz))
+                corners = 0.0
+                for v in (i0, i1, i2):
+                    corners = max(corners, abs(pos[v, 0]), abs(pos[v, 1]), abs(pos[v, 2]))
+                scale = max(max(abs(qx), abs(qy), abs(qz)), corners) + longest * min(l1 * l2 / gl, _SLIVER_CAP)
+                side = np.sign(ux * (ex - qx) + uy * (ey - qy) + uz * (ez - qz))
+                if side == 0.0:
+                    side = np.sign(ux * sx + uy * sy + uz * sz)
+                if side == 0.0:
+                    side = 1.0
+                gx, gy, gz = ux * side, uy * side, uz * side
+                if lift:
+                    rx, ry, rz = qx - ax, qy - ay, qz - az
+                    b1 = ((ry * e2z - rz * e2y) * cx + (rz * e2x - rx * e2z) * cy + (rx * e2y - ry * e2x) * cz) / gg
+                    b2 = ((e1y * rz - e1z * ry) * cx + (e1z * rx - e1x * rz) * cy + (e1x * ry - e1y * rx) * cz) / gg
+                    c0 = min(max(1.0 - b1 - b2, 0.0), 1.0)
+                    c1 = min(max(b1, 0.0), 1.0)
+                    c2 = min(max(b2, 0.0), 1.0)
+                    total = max(c0 + c1 + c2, 1e-300)
+                    lx = ly = lz = 0.0
+                    for v, c in ((i0, c0), (i1, c1), (i2, c2)):
+                        mx, my, mz = normals[v, 0] * side, normals[v, 1] * side, normals[v, 2] * side
+                        below = min((qx - pos[v, 0]) * mx + (qy - pos[v, 1]) * my + (qz - pos[v, 2]) * mz, 0.0)
+                        lx += c / total * (qx - below * mx)
+                        ly += c / total * (qy - below * my)
+                        lz += c / total * (qz - below * mz)
+                    qx, qy, qz = lx, ly, lz
+                wx, wy, wz = qx, qy, qz
+                off = u64 * max(scale, max(abs(qx), abs(qy), abs(qz)))
+        off += extra
+        origins[k, 0] = wx + off * gx
+        origins[k, 1] = wy + off * gy
+        origins[k, 2] = wz + off * gz
+        shading[k, 0], shading[k, 1], shading[k, 2] = sx, sy, sz
+        along[k, 0], along[k, 1], along[k, 2] = gx, gy, gz
+        offsets[k] = off
+
+
 def ray_starts(geometry: Any, view: ArrayLike, position: ArrayLike, normal: ArrayLike,
                face_id: ArrayLike | None = None, *, bias: float = 0.0, engine: str = "numba") -> RayStarts:
     """Ray origins for secondary rays from G-buffer pixels, off their surface by a scale-free amount.
@@ -737,6 +816,31 @@ def ray_starts(geometry: Any, view: ArrayLike, position: ArrayLike, normal: Arra
     :func:`float32_position_offset` (the float32 rounding of a view-space position) plus the
     same float64 term.  Neither depends on the scene's extent.
     """
+    v = np.asarray(view, dtype=np.float64)
+    rot, shift = v[:3, :3], v[:3, 3]
+    p_view = np.ascontiguousarray(np.asarray(position).reshape(-1, 3), dtype=np.float32)
+    n_view = np.ascontiguousarray(np.asarray(normal).reshape(-1, 3), dtype=np.float32)
+    positions, faces = _triangles_of(geometry)
+    use_fid = face_id is not None
+    fid = np.ascontiguousarray(np.asarray(face_id, dtype=np.int64).reshape(-1) if use_fid else np.zeros(0, np.int64))
+    geo = geometry.geometry() if hasattr(geometry, "geometry") and callable(geometry.geometry) else geometry
+    normals = getattr(geo, "normals", None)
+    normals = np.ascontiguousarray(normals if normals is not None and use_fid else np.zeros((0, 3)), np.float64)
+    extra = float(bias)
+    if engine == "embree":
+        diagonal = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) if len(positions) else 0.0
+        extra += EMBREE_EPSILON * diagonal
+    n = len(p_view)
+    origins, shading, along, offsets = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    _starts_kernel(p_view, n_view, np.ascontiguousarray(rot), np.ascontiguousarray(shift), np.ascontiguousarray(positions),
+                   np.ascontiguousarray(faces), normals, fid, use_fid, extra, origins, shading, along, offsets)
+    return RayStarts(origins=origins, shading_normals=shading, offset_normals=along, offsets=offsets)
+
+
+def ray_starts_reference(geometry: Any, view: ArrayLike, position: ArrayLike, normal: ArrayLike,
+               face_id: ArrayLike | None = None, *, bias: float = 0.0, engine: str = "numba") -> RayStarts:
+    """numpy twin of :func:`ray_starts`, built from :func:`surface_points` and :func:`terminator_lift`
+    (agrees to a few ulps: numpy and LLVM sum some products in another order)."""
     v = np.asarray(view, dtype=np.float64)
     rot, shift = v[:3, :3], v[:3, 3]
     p_view = np.asarray(position, dtype=np.float64).reshape(-1, 3)
