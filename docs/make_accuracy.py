@@ -100,7 +100,7 @@ def main() -> None:
               "dominated by SSAO's systematic bias, see [ao.md](ao.md)), while the time keeps growing linearly.",
               "* `blur.mode = edge` (size 4 = the noise tile): the mode barely moves the RMSE against ray "
               "tracing (SSAO's own bias dominates it), but the box bleeds AO across every silhouette and "
-              "`edge` does not, at about 4x the box's cost and a quarter of `bilateral`'s (the silhouette "
+              "`edge` does not, at 2-4x the box's cost and a fifth of `bilateral`'s or less (the silhouette "
               "figures are in [ao.md](ao.md), `blur`).",
               "* `shadow_map.resolution = 0` (auto: about two texels per pixel of the receivers the camera "
               "sees; 1152 for the teapot at 512x512) with `fit = camera`, `shadow.pcf = 3`, `bias = 1` texel: "
