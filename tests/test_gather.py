@@ -102,12 +102,13 @@ def _ref_positions(face_id, bary, faces, pos, proj):
             c2 = g[0] * a[0] + g[1] * a[1] + g[2] * a[2]
             dv = np.array([r0[1] * r1[2] - r0[2] * r1[1], r0[2] * r1[0] - r0[0] * r1[2], r0[0] * r1[1] - r0[1] * r1[0]])
             det = g[0] * dv[0] + g[1] * dv[1] + g[2] * dv[2]
-            if not abs(det) > GRAZING_SINE * np.sqrt(dv @ dv) * np.sqrt(g @ g):
+            if not det * det > (GRAZING_SINE * GRAZING_SINE) * (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]) * (
+                    g[0] * g[0] + g[1] * g[1] + g[2] * g[2]):
                 out[i, j] = sum(np.float64(bary[i, j, k]) * pos[faces[f, k]] for k in range(3))
                 continue
             u = np.array([r1[1] * g[2] - r1[2] * g[1], r1[2] * g[0] - r1[0] * g[2], r1[0] * g[1] - r1[1] * g[0]])
             v = np.array([g[1] * r0[2] - g[2] * r0[1], g[2] * r0[0] - g[0] * r0[2], g[0] * r0[1] - g[1] * r0[0]])
-            out[i, j] = (c0 * u + c1 * v + c2 * dv) / det
+            out[i, j] = (c0 * u + c1 * v + c2 * dv) * (1.0 / det)
     return out.astype(np.float32)
 
 

@@ -119,9 +119,8 @@ def _plane_point(proj, x, y, ax, ay, az, gx, gy, gz):  # pragma: no cover - comp
     dy = r0z * r1x - r0x * r1z
     dz = r0x * r1y - r0y * r1x
     det = gx * dx + gy * dy + gz * dz
-    dl = np.sqrt(dx * dx + dy * dy + dz * dz)
-    gl = np.sqrt(gx * gx + gy * gy + gz * gz)
-    if not abs(det) > GRAZING_SINE * dl * gl:
+    # |det| > GRAZING_SINE |d| |g|, squared (no square roots on the per-pixel path).
+    if not det * det > (GRAZING_SINE * GRAZING_SINE) * (dx * dx + dy * dy + dz * dz) * (gx * gx + gy * gy + gz * gz):
         return 0.0, 0.0, 0.0, False
     ux = r1y * gz - r1z * gy
     uy = r1z * gx - r1x * gz
@@ -129,9 +128,10 @@ def _plane_point(proj, x, y, ax, ay, az, gx, gy, gz):  # pragma: no cover - comp
     vx = gy * r0z - gz * r0y
     vy = gz * r0x - gx * r0z
     vz = gx * r0y - gy * r0x
-    px = (c0 * ux + c1 * vx + c2 * dx) / det
-    py = (c0 * uy + c1 * vy + c2 * dy) / det
-    pz = (c0 * uz + c1 * vz + c2 * dz) / det
+    inv = 1.0 / det  # one division, not three (a float64 ulp more, far below float32's)
+    px = (c0 * ux + c1 * vx + c2 * dx) * inv
+    py = (c0 * uy + c1 * vy + c2 * dy) * inv
+    pz = (c0 * uz + c1 * vz + c2 * dz) * inv
     return px, py, pz, True
 
 
