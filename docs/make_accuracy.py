@@ -108,7 +108,14 @@ def main() -> None:
               "about two texels per pixel the remaining error halves only at four times the cost (see "
               "[shadows.md](shadows.md)).",
               "* Supersampling is off by default (`scene.supersample = 1`); 2x cuts edge error about 3x for "
-              "about 2x the time.", ""]
+              "about 2x the time.",
+              "* The references changed with issue 11 (`raytraced_ao` and `raytraced_shadow` start their rays a "
+              "few float64 ulps off the surface, with face ids and the terminator lift, instead of 1e-4 of the "
+              "scene's size). The sweeps' errors at the highest settings moved with them, not with the passes: "
+              "against the same reference the camera-fitted map is better than the old scene-fitted one at every "
+              "resolution (teapot, 2048: 0.00049 vs 0.00056 misclassified with the new reference, 0.00034 vs "
+              "0.00042 with the old offset; `rendergraph sweep graphs/shadow.json --reference "
+              "graphs/shadow_reference.json ... --vary sun_map.fit=scene,camera`, [shadows.md](shadows.md)).", ""]
     (ROOT / "docs" / "accuracy.md").write_text("\n".join(lines))
     print("wrote docs/accuracy.md")
 
