@@ -8,6 +8,9 @@ Events, in order, for one run::
 
     on_start(plan)                        after compiling, before any key or look-up
     needs()                               outputs the observer wants in ``values`` (default none)
+    on_plan(plan)                         after the keys: the plan as it will run, less the
+                                          nodes the scene's data pruned (a shadow map of a
+                                          light that casts no shadows; reasons in plan.pruned)
     on_node_start(node)                   for each scheduled node, in run order ...
     on_node_end(node, report, values)     ... whether it ran, was cached or was skipped
     on_end(result)                        the finished RunResult
@@ -34,10 +37,12 @@ from typing import Any
 
 import numpy as np
 
+from .buffers import BufferSpec
 from .compile import Plan, PlannedNode
 from .dump import Dump
 from .graph import PortRef
 from .memo import MEMO, ProcessMemo
+from .preview import thumbnail
 from .runreport import NodeReport, RunResult
 
 __all__ = ["DumpObserver", "MemoryObserver", "ProgressFn", "ProgressObserver", "ReportObserver", "RunObserver",
@@ -59,6 +64,11 @@ class RunObserver:
         nothing downstream reads them."""
         return ()
 
+    def on_plan(self, plan: Plan) -> None:
+        """The keys are planned: ``plan`` is what will run (the compiled plan when the data
+        pruned nothing; otherwise a copy without the pruned nodes, whose reasons are in
+        ``plan.pruned``)."""
+
     def on_node_start(self, node: PlannedNode) -> None:
         """``node`` is next: it will run now, or be served from the cache, or be skipped."""
 
@@ -73,8 +83,9 @@ class RunObserver:
 
 
 class ReportObserver(RunObserver):
-    """Assembles the run report: each node's report with its outputs described, in schedule
-    order, then the pruned nodes; and the process memo's hits and misses during the run."""
+    """Assembles the run report: each node's report with its outputs described (and a
+    thumbnail of each image buffer, for the notebook table), in schedule order, then the
+    pruned nodes; and the process memo's hits and misses during the run."""
 
     def __init__(self, memo: ProcessMemo = MEMO) -> None:
         self.memo = memo
@@ -87,8 +98,14 @@ class ReportObserver(RunObserver):
         self.nodes = []
         self._before = self.memo.stats()
 
+    def on_plan(self, plan: Plan) -> None:
+        self._plan = plan
+
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
         report.outputs = {port: _describe_value(v) for port, v in values.items()}
+        report.previews = {port: thumbnail(v, spec) for port, v in values.items()
+                           if isinstance(v, np.ndarray) and v.size
+                           and isinstance(spec := node.output_specs.get(port), BufferSpec)}
         self.nodes.append(report)
 
     def node_reports(self) -> list[NodeReport]:
@@ -178,6 +195,9 @@ class ProgressObserver(RunObserver):
     def on_start(self, plan: Plan) -> None:
         self._i, self._n = 0, len(plan.order)
 
+    def on_plan(self, plan: Plan) -> None:
+        self._n = len(plan.order)
+
     def on_node_end(self, node: PlannedNode, report: NodeReport, values: Mapping[str, Any]) -> None:
         self._i += 1
         self.callback(self._i, self._n, node.id, node.pass_cls.name, report.status, report.seconds)
@@ -193,6 +213,9 @@ class TerminalProgress(RunObserver):
 
     def on_start(self, plan: Plan) -> None:
         self._i, self._n = 0, len(plan.order)
+
+    def on_plan(self, plan: Plan) -> None:
+        self._n = len(plan.order)
 
     def on_node_start(self, node: PlannedNode) -> None:
         self._i += 1

@@ -13,6 +13,7 @@ from ..passdef import Output, Pass, param
 from ..registry import register_pass
 from ..scene import Scene, load_scene
 from ..scene.builtin import BUILTIN_PREFIX
+from ..scene.framing import orbit_camera
 
 
 def _signature(scene: Scene) -> tuple | None:
@@ -60,9 +61,12 @@ def _loaded(source: str, load: Any) -> Scene:
 class ScenePass(Pass):
     """Load a scene file (or ``builtin:NAME``) and feed it into the graph.
 
-    With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it). Its
-    cache key is the hash of the scene description and of every file it read, so editing a
-    mesh re-renders and nothing else does.
+    With ``path`` empty the graph's own ``scene`` is used (``--scene`` overrides it, and so
+    does ``Executor.run(scene=...)``, with a path or a scene loaded in Python). Its cache key
+    is the hash of the scene description and of every file it read, so editing a mesh
+    re-renders and nothing else does.  Its consumers are keyed only by the scene *parts*
+    they read (geometry, materials, lights, camera: ``docs/cache-and-dumps.md``), so moving
+    the camera (``orbit_deg``, ``elevation_deg``: a turntable) re-runs only what reads it.
     """
 
     scene = Output(SCENE, doc="the loaded scene")
@@ -76,18 +80,29 @@ class ScenePass(Pass):
         supersample: int = param(1, choices=(1, 2, 4, 8, 16),
                                  doc="render every camera-space raster pass at this many samples per pixel "
                                      "along each axis; resolve with a `resolve` node of the same factor")
+        orbit_deg: float = param(0.0, range=(-360.0, 360.0),
+                                 doc="turn the camera this many degrees round the vertical axis through its "
+                                     "target, from +Z towards +X (a turntable frame; 0 = keep)")
+        elevation_deg: float = param(0.0, range=(-179.0, 179.0),
+                                     doc="raise the camera this many degrees on the sphere about its target; "
+                                         "its elevation must stay within (-90, 90) (0 = keep)")
 
     def _load(self) -> Scene:
         cached = getattr(self, "_scene", None)
         if cached is not None:
             return cached
         ctx = self.context
-        path = ctx.scene_for(self.params.path) if ctx is not None else self.params.path
-        if not path:
+        source = ctx.scene_for(self.params.path) if ctx is not None else self.params.path
+        if isinstance(source, Scene):  # Executor.run(scene=<Scene>): already loaded
+            scene = source
+        elif not source:
             raise SceneError("no scene to load", param="path",
                              hint='set "scene" in the graph, the node\'s "path" parameter, or pass --scene FILE')
-        scene = _loaded(path, load_scene)
+        else:
+            scene = _loaded(source, load_scene)
         p = self.params
+        if p.orbit_deg or p.elevation_deg:
+            scene = scene.with_camera(orbit_camera(scene.camera, p.orbit_deg, p.elevation_deg))
         if p.width or p.height or p.supersample != 1:
             w, h = p.width or scene.camera.width, p.height or scene.camera.height
             scene = scene.with_resolution(w * p.supersample, h * p.supersample)
@@ -96,6 +111,10 @@ class ScenePass(Pass):
 
     def cache_token(self) -> str:
         return self._load().content_key()
+
+    def early_output(self, port: str) -> Scene:
+        # Loaded to key it: consumers are keyed by the parts they read of it.
+        return self._load()
 
     def run(self) -> dict[str, Any]:
         return {"scene": self._load()}

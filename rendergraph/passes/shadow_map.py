@@ -7,6 +7,7 @@ and the projection fits); this module is the pass that adapts it to the graph.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any, TYPE_CHECKING
 
 from ..buffers import SCENE, SHADOW_MAP
@@ -14,6 +15,7 @@ from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.shadow_map import AUTO, FITS, render_shadow_map
+from ..scene.parts import shadow_channel, shadow_light_parts
 
 MIN_RESOLUTION = 64  # smallest explicit map: below it the 5-texel edge padding eats the map
 
@@ -23,7 +25,14 @@ if TYPE_CHECKING:
 
 @register_pass("shadow_map")
 class ShadowMapPass(Pass):
-    """Light-space linear depth of every object, from the ``light``-th shadow-casting light.
+    """Light-space linear depth of every object, seen from one shadow-casting light.
+
+    ``light`` names the light (``"sun"``), or gives its index among the shadow-casting lights
+    (``0``, the default: the first).  A light that casts no shadows -- or an index past the
+    scene's shadow casters -- prunes this node and what needs its map; the lighting pass then
+    treats the missing visibility as lit.  The key covers the geometry, that light's pose
+    (``light_pose:NAME``; every light's pose for an index) and, with ``fit="camera"`` (the
+    default), the camera; not the light's colour.
 
     Fitted to what the camera sees (``fit="camera"``): the receivers inside the camera's view
     frustum and the casters between them and the light; ``fit="scene"`` covers all of the
@@ -34,15 +43,18 @@ class ShadowMapPass(Pass):
     triangles to the two frusta (numba) and one rasterization at ``resolution x resolution``.
     """
 
-    scene = Input(SCENE, doc="the geometry that casts shadows and the light")
+    scene = Input(SCENE, reads=("geometry", "light_poses"),
+                  doc="the geometry that casts shadows and the light's pose (its colour is not read)")
     map = Output(SHADOW_MAP, doc="depth (R, R) float32, +inf where empty, with the light's view and projection")
 
 
     @dataclass(frozen=True)
     class Params:
-        light: int = param(0, range=(0, 255), doc="index among the scene's shadow-casting lights (phong's channel)")
-        # An int, with 0 for "auto", rather than a str-or-int: parameter types are single, so
-        # sweeps, schemas and plots keep a numeric axis (`--vary sun_map.resolution=0,1024,2048`).
+        light: int | str = param(0, range=(0, 255),
+                                 doc="the light's name, or its index among the shadow-casting lights (phong's "
+                                     "channel); a light that casts no shadows prunes this node")
+        # One number, with 0 for "auto": a sweep, table or plot over resolutions keeps a single
+        # numeric axis (`--vary sun_map.resolution=0,1024,2048`).
         resolution: int = param(AUTO, range=(0, 8192),
                                 doc="texels per side of the square map; 0 = auto (about two texels per pixel, "
                                     "along each axis, of the receivers the camera sees)")
@@ -53,9 +65,29 @@ class ShadowMapPass(Pass):
         cull: str = param("none", choices=("none", "back", "front"),
                           doc="faces not drawn into the map, seen from the light")
 
+    def parts_read(self, port: str) -> frozenset[str]:
+        # The geometry and this light's pose; the camera too when the map is fitted to the
+        # view rather than to the whole scene, or sized from what the view sees (auto).
+        parts = {"geometry", *shadow_light_parts(self.params.light)}
+        if self.params.fit != "scene" or self.params.resolution == AUTO:
+            parts.add("camera")
+        return frozenset(parts)
+
+    def prune_reason(self, known: Mapping[str, Any]) -> str | None:
+        scene = known.get("scene")
+        if scene is None:
+            return None
+        channel, why = shadow_channel(scene, self.params.light)
+        return why if channel is None else None
+
     def run(self, scene: Scene) -> dict[str, Any]:
         p = self.params
         if 0 < p.resolution < MIN_RESOLUTION:
             raise ParameterError(f"resolution must be 0 (auto) or {MIN_RESOLUTION}..8192, got {p.resolution}",
                                  node=self.node_id, param="resolution", hint="use 0 for auto, or at least 64")
-        return {"map": render_shadow_map(scene, p.light, resolution=p.resolution, cull=p.cull, fit=p.fit)}
+        channel, why = shadow_channel(scene, p.light)
+        if channel is None:
+            raise ParameterError(f"no shadow map to render: {why}", param="light",
+                                 hint="set \"casts_shadows\": true on the light (fed by a scene node, this node "
+                                      "is pruned instead)")
+        return {"map": render_shadow_map(scene, channel, resolution=p.resolution, cull=p.cull, fit=p.fit)}
