@@ -102,11 +102,23 @@ def test_a_light_direction_also_re_runs_its_shadow_map(tmp_path, deferred) -> No
 def test_moving_the_camera_keeps_the_scene_fitted_shadow_map_and_the_loaded_meshes(tmp_path, deferred) -> None:
     ex = Executor()
     scene = write_scene(tmp_path, "a")
-    ex.run(deferred, scene=scene, overrides=SMALL)
-    second = ex.run(deferred, scene=scene, overrides=[*SMALL, "scene.orbit_deg=30"])
+    fixed = [*SMALL, "sun_map.fit=scene", "sun_map.resolution=512"]  # neither fitted nor sized by the view
+    ex.run(deferred, scene=scene, overrides=fixed)
+    second = ex.run(deferred, scene=scene, overrides=[*fixed, "scene.orbit_deg=30"])
     assert ran(second) == {"scene", "gb", "ao", "ao_blur", "sun", "lit", "tm"}
     assert statuses(second)["sun_map"] == "cached"
     assert second.memo["scene"]["hits"] >= 1 and second.memo["scene"]["misses"] == 0
+
+
+@pytest.mark.parametrize("sun_map", [[], ["sun_map.fit=scene", "sun_map.resolution=0"], ["sun_map.resolution=0"]])
+def test_moving_the_camera_re_renders_a_map_fitted_or_sized_to_the_view(tmp_path, deferred, sun_map) -> None:
+    # A map fitted to the view (the default), sized from it (resolution 0, the default), or both
+    # reads the camera and re-runs when the camera moves.
+    ex = Executor()
+    scene = write_scene(tmp_path, "a")
+    ex.run(deferred, scene=scene, overrides=[*SMALL, *sun_map])
+    second = ex.run(deferred, scene=scene, overrides=[*SMALL, *sun_map, "scene.orbit_deg=30"])
+    assert "sun_map" in ran(second)
 
 
 def test_moving_the_camera_reuses_the_bvh(tmp_path) -> None:
@@ -139,7 +151,7 @@ def test_the_report_lists_the_parts_each_key_covered(tmp_path, deferred) -> None
     result = Executor().run(deferred, scene=write_scene(tmp_path, "a"), overrides=SMALL)
     parts = {n["node"]: n.get("scene_parts") for n in result.report()["nodes"]}
     assert parts["gb"] == ["camera", "geometry", "materials"]
-    assert parts["sun_map"] == ["geometry", "light_poses"]
+    assert parts["sun_map"] == ["camera", "geometry", "light_poses"]  # fitted to the view by default
     assert parts["lit"] == ["camera", "lights"]
     assert parts["sun"] == ["camera"]
     assert parts["tm"] is None and parts["scene"] is None
@@ -188,7 +200,7 @@ def test_shadow_map_by_name_and_by_index_agree(tmp_path, deferred) -> None:
     by_name = Executor().run(deferred, scene=scene, overrides=[*SMALL, "sun_map.light=sun"])
     np.testing.assert_array_equal(by_index["tm.image"], by_name["tm.image"])
     parts = {n.node: n.scene_parts for n in by_name.nodes}
-    assert parts["sun_map"] == ["geometry", "light_pose:sun"]
+    assert parts["sun_map"] == ["camera", "geometry", "light_pose:sun"]
 
 
 def test_a_light_name_that_does_not_exist_is_an_error(tmp_path, deferred) -> None:
@@ -395,26 +407,17 @@ def test_an_undeclared_scene_input_reads_and_is_keyed_on_everything(tmp_path) ->
     assert "all" not in ran(ex.run(g, scene=write_scene(tmp_path, "b", no_shadows)))
 
 
-@register_pass("test_parts_view_fitted_map")
-class ViewFittedShadowMap(ShadowMapPass):
-    """shadow_map with a ``fit`` parameter, as a view-fitted map would have."""
-
-    @dataclass(frozen=True)
-    class Params(ShadowMapPass.Params):
-        fit: str = param("scene", choices=("scene", "view"), doc="what the map encloses")
-
-
 def test_a_shadow_map_fitted_to_the_view_reads_the_camera(tmp_path) -> None:
     def graph(fit: str) -> Graph:
         return Graph.from_json({"format": "rendergraph.graph", "version": 1, "nodes": [
             {"id": "scene", "pass": "scene"},
-            {"id": "map", "pass": "test_parts_view_fitted_map", "params": {"fit": fit, "resolution": 64},
+            {"id": "map", "pass": "shadow_map", "params": {"fit": fit, "resolution": 64},
              "inputs": {"scene": "scene.scene"}}], "outputs": ["map.map"]})
 
     scene = write_scene(tmp_path, "a")
     ex = Executor()
     for fit, parts, reruns in (("scene", ["geometry", "light_poses"], False),
-                               ("view", ["camera", "geometry", "light_poses"], True)):
+                               ("camera", ["camera", "geometry", "light_poses"], True)):
         first = ex.run(graph(fit), scene=scene)
         assert {n.node: n.scene_parts for n in first.nodes}["map"] == parts
         moved = ex.run(graph(fit), scene=scene, overrides=["scene.orbit_deg=45"])
@@ -507,7 +510,8 @@ def relayed_graph() -> Graph:
     return Graph.from_json({"format": "rendergraph.graph", "version": 1, "nodes": [
         {"id": "scene", "pass": "scene"},
         {"id": "relay", "pass": "test_parts_scene_relay", "inputs": {"scene": "scene.scene"}},
-        {"id": "map", "pass": "shadow_map", "params": {"resolution": 64}, "inputs": {"scene": "relay.out"}}],
+        {"id": "map", "pass": "shadow_map", "params": {"resolution": 64, "fit": "scene"},
+         "inputs": {"scene": "relay.out"}}],
         "outputs": ["map.map"]})
 
 
