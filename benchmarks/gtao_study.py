@@ -12,7 +12,7 @@ setting of
 * ``gtao`` over slices x steps at its default thickness and falloff, and its default's
   neighbours in thickness and falloff,
 
-each followed by the default blur (box, size 4).  ``ms`` is the median (and ``min ms`` the
+each followed by the default blur (``blur``'s default mode, edge since issue 11; size 4).  ``ms`` is the median (and ``min ms`` the
 best) of ``--repeat`` runs of the AO function plus the blur only (the graph's ``ao`` and
 ``ao_blur`` nodes), after a warm-up run; the runs are interleaved across settings, so a busy
 spell on a shared machine tends to slow every setting alike rather than one.  For the
@@ -45,7 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from rendergraph.passes.gtao import GTAOPass  # noqa: E402
 from rendergraph.render import raytrace  # noqa: E402
-from rendergraph.render.blur import blur  # noqa: E402
+from rendergraph.render.blur import DEFAULT_MODE, blur  # noqa: E402
 from rendergraph.render.gbuffer import render_gbuffer  # noqa: E402
 from rendergraph.render.gtao import gtao  # noqa: E402
 from rendergraph.render.metrics import compare_buffers  # noqa: E402
@@ -56,7 +56,7 @@ from rendergraph.scene.loader import scene_from_json  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RADIUS = 0.5
-BLUR = {"mode": "box", "size": 4}
+BLUR = {"mode": DEFAULT_MODE, "size": 4}  # the blur pass's default (edge-aware since issue 11)
 
 
 def find_bunny_mesh(shared: str | None) -> Path:
@@ -87,7 +87,7 @@ def reference(scene, g, samples: int, cache: Path) -> tuple[np.ndarray, float | 
     h = hashlib.sha256()
     for a in (g["position"], g["normal"], g["depth"], scene.camera.view_matrix()):
         h.update(np.ascontiguousarray(a).tobytes())
-    h.update(f"{samples} {RADIUS} seed0 numba {scene.geometry().positions.shape}".encode())
+    h.update(f"{samples} {RADIUS} seed0 numba face_id {scene.geometry().positions.shape}".encode())
     key = h.hexdigest()[:20]
     cache.mkdir(parents=True, exist_ok=True)
     path, meta = cache / f"rt_{key}.npy", cache / f"rt_{key}.json"
@@ -95,7 +95,7 @@ def reference(scene, g, samples: int, cache: Path) -> tuple[np.ndarray, float | 
         return np.load(path), json.loads(meta.read_text()).get("seconds"), True
     t = time.perf_counter()
     ao = raytraced_ao(g["position"], g["normal"], scene.camera.view_matrix(), scene.geometry(), samples=samples,
-                      radius=RADIUS, depth=g["depth"], engine="numba")
+                      radius=RADIUS, depth=g["depth"], engine="numba", face_id=g["face_id"])  # as ao_reference.json
     seconds = time.perf_counter() - t
     np.save(path, ao)
     meta.write_text(json.dumps({"seconds": seconds}))
@@ -163,7 +163,7 @@ def head_to_head(runs: list, pairs: int) -> dict[str, Any]:
 def study(name: str, size: int, repeat: int, ref_samples: int, cache: Path, shared: str | None,
           quick: bool, pairs: int) -> dict[str, Any]:
     scene = load(name, size, shared)
-    g = render_gbuffer(scene)
+    g = render_gbuffer(scene, outputs=("position", "normal", "depth", "mask", "face_id"))
     ref, rt_seconds, cached = reference(scene, g, ref_samples, cache)
     mask = g["mask"][..., 0] > 0
     cfgs = settings(quick)

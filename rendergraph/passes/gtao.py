@@ -39,7 +39,9 @@ class GTAOPass(Pass):
     (``size`` = ``noise_size``), whose box averages all ``noise_size^2`` slice rotations.
 
     The defaults sit on the time/error front of ``benchmarks/gtao_study.py`` (teapot and
-    bunny at 512 x 512 against 256-ray ``raytraced_ao``, after the default box blur):
+    bunny at 512 x 512 against 256-ray ``raytraced_ao``, after the then default box blur; the
+    figures below predate issue 11's reference and edge-aware blur, with which the same study
+    gives teapot 0.0425 / 0.0396 / 0.0395 at 4 / 6 / 8 steps, 2 x 4 0.0401: the same choices):
 
     * ``slices`` 1: the blur already averages the 16 slice rotations of the 4 x 4 noise tile,
       and a second slice costs as much as three or four steps for the same gain (teapot:
