@@ -10,7 +10,6 @@ port and says how to fix it.
 from __future__ import annotations
 
 import difflib
-import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,6 +27,7 @@ from .errors import (
     RenderGraphError,
 )
 from .graph import Graph, PortRef
+from .jsonfile import JsonValueError, parse_json_value
 from .passdef import Output, Pass
 from .registry import get_pass
 
@@ -90,11 +90,13 @@ def parse_override(text: str) -> tuple[str, str, Any]:
         raise GraphError(f"--set {text!r} is not of the form NODE.PARAM=VALUE", hint="e.g. --set ao.samples=32")
     target, raw = text.split("=", 1)
     node, name = target.split(".", 1)
+    # The graph files' strict reader: NaN, Infinity, 1e999 and absurd nesting are refused here,
+    # naming the --set, rather than reaching the parameter check or the cache key.
     try:
-        value = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw
-    return node, name, value
+        is_json, value = parse_json_value(raw, what=f"--set {text if len(text) <= 60 else text[:50] + '...'}")
+    except JsonValueError as exc:
+        raise GraphError(str(exc)) from None
+    return node, name, value if is_json else raw
 
 
 def apply_overrides(graph: Graph, overrides: Iterable[str | tuple[str, str, Any]]) -> Graph:

@@ -26,6 +26,7 @@ from ..compile import parse_override
 from ..errors import RenderGraphError
 from ..executor import Executor
 from ..graph import Graph, PortRef
+from ..jsonfile import JsonValueError, parse_json_value
 from ..render.metrics import compare_buffers
 
 _KIND = {"ao": "ao", "visibility": "visibility", "depth": "depth", "color": "color"}
@@ -44,9 +45,10 @@ def parse_vary(text: str) -> tuple[str, str, list[Any]]:
     values = []
     for part in str(raw).split(","):
         try:
-            values.append(json.loads(part))
-        except json.JSONDecodeError:
-            values.append(part)
+            is_json, value = parse_json_value(part, what=f"--vary {text if len(text) <= 60 else text[:50] + '...'}")
+        except JsonValueError as exc:
+            raise RenderGraphError(str(exc)) from None
+        values.append(value if is_json else part)
     if not values or values == [""]:
         raise RenderGraphError(f"--vary {text!r} lists no values", hint="e.g. --vary ao.samples=4,8,16")
     return node, name, values
