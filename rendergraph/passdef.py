@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import inspect
+import math
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -84,21 +85,30 @@ def param(
     choices: Sequence[Any] | None = None,
     doc: str = "",
     open_range: bool = False,
+    finite: bool = True,
 ) -> Any:
     """A parameter field for a pass's ``Params`` dataclass.
 
     Args:
         default: default value (must itself be valid).
-        range: inclusive ``(lo, hi)`` bounds for numbers; either may be ``None``.
+        range: inclusive ``(lo, hi)`` bounds for numbers; either may be ``None`` (unbounded,
+            but still finite).
         choices: allowed values for strings (or any hashable).
         doc: one line, with units.
         open_range: treat the bounds as exclusive.
+        finite: floats must be finite (no ``inf``, no NaN), whatever the range says.  Set
+            ``False`` only for a parameter whose code gives ``inf`` a meaning; no built-in pass
+            does.  NaN is never accepted.
     """
     meta = {"range": range, "choices": tuple(choices) if choices is not None else None, "doc": doc,
-            "open_range": open_range}
+            "open_range": open_range, "finite": finite}
     if isinstance(default, (list, dict, set)):
         raise TypeError("mutable parameter defaults are not allowed; use a tuple")
     return dataclasses.field(default=default, metadata=meta)
+
+
+#: Integer parameters must fit a signed 64-bit integer: numpy and the numba kernels hold them so.
+INT_RANGE = (-(2**63), 2**63 - 1)
 
 
 @dataclass(frozen=True)
@@ -112,6 +122,7 @@ class ParamInfo:
     choices: tuple[Any, ...] | None
     doc: str
     open_range: bool
+    finite: bool = True
 
     @property
     def type_name(self) -> str:
@@ -126,18 +137,21 @@ class ParamInfo:
             return value, None
         if self.choices is not None and value not in self.choices:
             return None, f"must be one of {', '.join(map(repr, self.choices))}, got {value!r}"
-        if self.range is not None:
-            lo, hi = self.range
-            items = value if isinstance(value, tuple) else (value,)
-            for v in items:
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    continue
-                if v != v:  # NaN compares false with everything
-                    return None, "must not be NaN"
-                if lo is not None and (v < lo or (self.open_range and v == lo)):
-                    return None, f"must be {'>' if self.open_range else '>='} {lo}, got {value!r}"
-                if hi is not None and (v > hi or (self.open_range and v == hi)):
-                    return None, f"must be {'<' if self.open_range else '<='} {hi}, got {value!r}"
+        lo, hi = self.range if self.range is not None else (None, None)
+        items = value if isinstance(value, tuple) else (value,)
+        for v in items:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                continue
+            if v != v:  # NaN compares false with everything
+                return None, "must not be NaN"
+            if isinstance(v, float) and self.finite and not math.isfinite(v):
+                return None, f"must be finite, got {value!r}"
+            if isinstance(v, int) and not INT_RANGE[0] <= v <= INT_RANGE[1]:
+                return None, f"must fit in a 64-bit integer, got {value!r}"
+            if lo is not None and (v < lo or (self.open_range and v == lo)):
+                return None, f"must be {'>' if self.open_range else '>='} {lo}, got {value!r}"
+            if hi is not None and (v > hi or (self.open_range and v == hi)):
+                return None, f"must be {'<' if self.open_range else '<='} {hi}, got {value!r}"
         return value, None
 
     def describe_range(self) -> str:
@@ -146,6 +160,10 @@ class ParamInfo:
         if self.range is not None:
             lo, hi = self.range
             lb, rb = ("(", ")") if self.open_range else ("[", "]")
+            if lo is None:  # an open end: finite parameters never reach the infinity
+                lb = "[" if not self.finite else "("
+            if hi is None:
+                rb = "]" if not self.finite else ")"
             return f"{lb}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{rb}"
         return ""
 
@@ -203,7 +221,10 @@ def _coerce(t: Any, value: Any) -> tuple[Any, str | None]:
     if t is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return None, f"expected float, got {type(value).__name__} {value!r}"
-        return float(value), None
+        try:
+            return float(value), None
+        except OverflowError:  # an int beyond any double
+            return None, f"must be finite, got an integer of {len(str(abs(value)))} digits"
     if t is str:
         return (value, None) if isinstance(value, str) else (None, f"expected str, got {type(value).__name__} {value!r}")
     return None, f"unsupported parameter type {_type_name(t)}"
@@ -365,6 +386,7 @@ def _finalize_pass_class(cls: type[Pass]) -> None:
         info = ParamInfo(
             name=f.name, type=t, default=f.default, range=meta.get("range"), choices=meta.get("choices"),
             doc=meta.get("doc", ""), open_range=bool(meta.get("open_range", False)),
+            finite=bool(meta.get("finite", True)),
         )
         _, why = info.check(f.default)
         if why:
