@@ -25,6 +25,7 @@ from typing import TypeVar
 
 from .errors import RegistryError, UnknownPassError
 from .passdef import Pass
+from .warn import RenderGraphWarning
 
 ENTRY_POINT_GROUP = "rendergraph.passes"
 
@@ -101,6 +102,10 @@ def _load_builtin(name: str) -> None:
             raise RegistryError(f"built-in module {module} does not register pass '{name}'")
 
 
+class PluginWarning(RenderGraphWarning):
+    """A plugin from the entry-point group could not be loaded; it is skipped, the rest work."""
+
+
 def load_plugins(*, force: bool = False) -> None:
     """Load passes from the ``rendergraph.passes`` entry-point group (once)."""
     global _plugins_loaded
@@ -115,12 +120,12 @@ def load_plugins(*, force: bool = False) -> None:
         except Exception as exc:  # noqa: BLE001 - a broken plugin must not break the rest
             warnings.warn(
                 f"rendergraph plugin '{ep.name}' ({ep.value}) failed to import: {exc}; it is skipped",
-                stacklevel=2,
+                PluginWarning, stacklevel=2,
             )
             continue
         if not (isinstance(obj, type) and issubclass(obj, Pass)):
             warnings.warn(f"rendergraph plugin '{ep.name}' ({ep.value}) is not a Pass subclass; it is skipped",
-                          stacklevel=2)
+                          PluginWarning, stacklevel=2)
             continue
         if obj.name and obj.name != ep.name:
             raise RegistryError(

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import RenderGraphError
+from ..warn import WarningPrinter
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -31,8 +32,26 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dump-nodes", metavar="A,B", help="with --dump: only these nodes")
     p.add_argument("--cache", metavar="DIR", help="on-disk cache that survives across runs")
     p.add_argument("--report", metavar="FILE.json", help="write the JSON run report (with per-node peak memory)")
-    p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for -o PNG of a linear colour")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary")
+    p.add_argument("--exposure", type=_exposure, default=0.0, metavar="STOPS",
+                   help=f"exposure in stops for -o PNG of a linear colour, in [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
+
+
+#: --exposure bounds, the tonemap pass's own: 2**20 brightens a million times, plenty for any
+#: linear image, while 2**1024 overflows and NaN or inf stops make an all-black or all-white PNG.
+_EXPOSURE = (-20.0, 20.0)
+
+
+def _exposure(text: str) -> float:
+    """``--exposure`` as argparse's ``type``: a finite number of stops in :data:`_EXPOSURE`."""
+    try:
+        stops = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of stops") from None
+    if not (_EXPOSURE[0] <= stops <= _EXPOSURE[1]):  # also false for NaN
+        raise argparse.ArgumentTypeError(f"{text} stops is outside [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]; "
+                                         "e.g. --exposure 1 doubles the brightness")
+    return stops
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -89,7 +108,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        return _dispatch(args)
+        from ..cache import CacheWarning  # defined before RenderGraphWarning existed
+
+        with WarningPrinter(quiet=getattr(args, "quiet", False), categories=(CacheWarning,)) as printer:
+            args.warnings = printer
+            return _dispatch(args)
     except RenderGraphError as exc:
         if args.debug:
             traceback.print_exc()
@@ -157,6 +180,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = ex.run(graph, outputs=args.output or None, overrides=args.overrides, scene=args.scene,
                     dump_dir=args.dump, dump_nodes=dump_nodes,
                     progress=None if args.quiet else terminal_progress())
+    for msg in result.cache_events:  # each was also issued as a CacheWarning: shown once
+        args.warnings.note(msg)
     if args.out:
         ref = result.plan.requested[0]
         node = result.plan.node(ref.node)
@@ -170,8 +195,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
             counts[n.status] = counts.get(n.status, 0) + 1
         summary = ", ".join(f"{v} {k}" for k, v in counts.items())
         print(f"{graph.source}: {summary} in {result.seconds * 1e3:.1f} ms", file=sys.stderr)
-        for msg in result.cache_events:
-            print(f"rendergraph: warning: {msg}", file=sys.stderr)
         if args.out:
             print(f"wrote {args.out}", file=sys.stderr)
         if result.dumped:

@@ -41,6 +41,7 @@ from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.imageio import srgb_to_linear
 from rendergraph.memo import MEMO
 from rendergraph.render.texture import WRAP_MODES, pack_levels, sample
+from rendergraph.warn import RenderGraphWarning
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -66,7 +67,7 @@ __all__ = [
 GLTF_WRAP = {10497: "repeat", 33071: "clamp", 33648: "mirror"}
 
 
-class TextureFallbackWarning(UserWarning):
+class TextureFallbackWarning(RenderGraphWarning):
     """Textures that could not be used were replaced by their material's flat colour.
 
     Issued once per scene load (``"missing_textures": "flat"``), listing every texture.
