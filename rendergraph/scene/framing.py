@@ -7,6 +7,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rendergraph.errors import SceneError
+from rendergraph.scene.limits import MIN_LENGTH
 from rendergraph.scene.model import Camera, Light
 
 __all__ = ["frame_bounds", "default_lights", "DEFAULT_SUN_DIRECTION"]
@@ -32,7 +34,12 @@ def frame_bounds(bounds: ArrayLike, *, width: int = 512, height: int = 512, fov_
     """
     b = np.asarray(bounds, dtype=np.float64).reshape(2, 3)
     centre = b.mean(axis=0)
-    radius = max(float(np.linalg.norm(b[1] - b[0])) / 2.0, 1e-6)
+    radius = float(np.linalg.norm(b[1] - b[0])) / 2.0
+    if not radius > 0.0:  # a single point (or nothing): frame a small sphere round it
+        radius = max(1e-6 * float(np.abs(centre).max()), 1e-6)
+    if radius < MIN_LENGTH:
+        raise SceneError(f"the scene is only {2 * radius:.3g} across, smaller than {MIN_LENGTH:.0e}, the smallest "
+                         "length the renderer handles", hint="scale it up (a transform's scale, or in the file)")
     half_y = math.radians(fov_y_deg) / 2.0
     half_x = math.atan(math.tan(half_y) * width / height)
     distance = max(radius / (fill * math.tan(min(half_x, half_y))), radius * 1.05)

@@ -37,6 +37,7 @@ from rendergraph.scene.model import (
     Scene,
     file_sha256,
 )
+from rendergraph.scene.limits import MAX_COORDINATE, coordinate_problem, flattening_problem
 from rendergraph.scene.placement import compose
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
 from rendergraph.scene.validate import prepare_mesh
@@ -79,6 +80,18 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
         SceneError: anything else wrong with the input (the message says where and how to fix).
     """
     text = str(source)
+    try:
+        scene = _load(text, missing_textures)
+    except SceneError as exc:
+        if exc.file is None:  # e.g. the framing camera's complaint: say which scene it is about
+            raise type(exc)(str(exc), file=text) from None
+        raise
+    if resolution is not None:
+        scene = scene.with_resolution(*resolution)
+    return scene
+
+
+def _load(text: str, missing_textures: str | None) -> Scene:
     if text.startswith(BUILTIN_PREFIX):
         scene = builtin_scene(text)
     else:
@@ -96,8 +109,6 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
             raise SceneError(f"unsupported scene format '{path.suffix or path.name}'", file=text,
                              hint="use a rendergraph scene .json, a .gltf/.glb file, a mesh file (.obj, .ply, "
                                   ".stl, .off) or builtin:teapot")
-    if resolution is not None:
-        scene = scene.with_resolution(*resolution)
     return scene
 
 
@@ -447,8 +458,9 @@ class _Builder:
             else:
                 scale = self.number(scale_value, f"{where}.scale")
             m = compose(translate, rotate, scale)
-        if abs(np.linalg.det(m[:3, :3])) < 1e-12:
-            raise self.error(where, "is singular (a zero scale?)", hint="use non-zero scale factors")
+        flat = flattening_problem(m)
+        if flat:
+            raise self.error(where, flat, hint="use non-zero scale factors")
         return m
 
     def objects(self, items: Any, materials: list[Material], by_name: dict[str, int]) -> list[MeshObject]:

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from rendergraph.errors import SceneError
 from rendergraph.render import transforms
 from rendergraph.scene.geometry import SceneGeometry, flatten
+from rendergraph.scene.limits import MAX_CAMERA_COORDINATE, MIN_LENGTH, coordinate_problem, flattening_problem
 from rendergraph.scene.textures import MaterialTextures, Texture, material_textures
 from rendergraph.scene.validate import prepare_mesh
 
@@ -100,6 +101,10 @@ class Camera:
     def __post_init__(self) -> None:
         for name in ("position", "target", "up"):
             _set(self, name, _vec(getattr(self, name), 3, f"camera {name}"))
+        for name in ("position", "target"):
+            if np.abs(getattr(self, name)).max() > MAX_CAMERA_COORDINATE:
+                raise SceneError(f"camera {name} {getattr(self, name).tolist()} is beyond +-{MAX_CAMERA_COORDINATE:.0e}, "
+                                 "the farthest the renderer handles exactly", hint="keep the scene near the origin")
         if np.linalg.norm(self.target - self.position) == 0:
             raise SceneError("camera position and target are the same point", hint="move the target")
         if np.linalg.norm(self.up) == 0:
@@ -110,6 +115,12 @@ class Camera:
         if not (0.0 < near < far and math.isfinite(far)):
             raise SceneError(f"camera needs 0 < near < far < inf, got near={near:g}, far={far:g}",
                              hint="e.g. near 0.1, far 100")
+        if near < MIN_LENGTH:
+            raise SceneError(f"camera near {near:g} is below {MIN_LENGTH:.0e}, the smallest depth the float32 G-buffer "
+                             "holds exactly", hint="move near out (e.g. 0.1); a scene that small needs scaling up")
+        if far > MAX_CAMERA_COORDINATE:
+            raise SceneError(f"camera far {far:g} is beyond {MAX_CAMERA_COORDINATE:.0e}, the farthest the renderer "
+                             "handles exactly", hint="bring far in to just past the scene")
         for name in ("width", "height"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -379,9 +390,15 @@ class MeshObject:
         if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
             raise SceneError(f"{label}: transform must be affine (last row [0, 0, 0, 1]), got {m[3].tolist()}",
                              file=self.source)
-        if abs(np.linalg.det(m[:3, :3])) < 1e-12:
-            raise SceneError(f"{label}: transform is singular (a scale of zero?)", file=self.source,
-                             hint="use non-zero scale factors")
+        flat = flattening_problem(m)
+        if flat:
+            raise SceneError(f"{label}: transform {flat}", file=self.source, hint="use non-zero scale factors")
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(8, 3)
+        far_out = coordinate_problem(corners @ m[:3, :3].T + m[:3, 3])
+        if far_out:
+            raise SceneError(f"{label}: its transform places it too far out: of its bounding box's corners, {far_out}",
+                             file=self.source, hint="scale or translate it less; keep the scene near the origin")
         _set(self, "transform", _frozen(m))
         if isinstance(self.material_index, bool) or not isinstance(self.material_index, (int, np.integer)) \
                 or self.material_index < 0:

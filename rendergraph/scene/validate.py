@@ -25,6 +25,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rendergraph.errors import SceneError
+from rendergraph.scene.limits import MIN_LENGTH, coordinate_problem
+from rendergraph.warn import RenderGraphWarning
 
 __all__ = [
     "SceneWarning",
@@ -42,7 +44,7 @@ DEGENERATE_RTOL = 1e-12
 ZERO_NORMAL = 1e-8
 
 
-class SceneWarning(UserWarning):
+class SceneWarning(RenderGraphWarning):
     """Base of the warnings rendergraph issues while loading scenes."""
 
 
@@ -188,6 +190,16 @@ def prepare_mesh(
         raise _fail(f"{int(bad_pos.sum())} of {n_vertices} vertices have NaN or Inf coordinates "
                     f"(first: vertex {first} = {pos[first].tolist()})", file=file, name=name,
                     hint="fix or remove those vertices in the file")
+    # Before any arithmetic: a coordinate near 1e300 overflows the area test below and would be
+    # reported as "zero area" after numpy's overflow warnings.
+    far_out = coordinate_problem(pos)
+    if far_out:
+        raise _fail(f"vertices: {far_out}", file=file, name=name,
+                    hint="the file's units are off, or the data is damaged; scale the model down in the file")
+    extent = float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0)))
+    if 0.0 < extent < MIN_LENGTH:
+        raise _fail(f"is only {extent:.3g} across, smaller than {MIN_LENGTH:.0e}, the smallest length the renderer "
+                    "handles", file=file, name=name, hint="scale the model up in the file")
     out_of_range = (f < 0) | (f >= n_vertices)
     if out_of_range.any():
         bad_face = int(np.argmax(out_of_range.any(axis=1)))
