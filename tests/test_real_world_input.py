@@ -42,7 +42,8 @@ TRI = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 def test_gltf_indices_out_of_range(tmp_path):
     path = write_gltf(tmp_path / "oor.gltf", TRI, np.array([0, 1, 5]))
-    with pytest.raises(SceneError, match=r"oor.gltf: mesh 'oor': 1 triangles use vertex indices outside \[0, 3\)"):
+    with pytest.raises(SceneError, match=r"oor.gltf: meshes\[0\].primitives\[0\].indices: accessors\[1\] holds vertex "
+                                         r"index 5 .*but POSITION has 3 vertices"):
         load_scene(path)
 
 

@@ -60,8 +60,8 @@ CASES = [
                                        "but only 3"]),
     ("out_of_range_off.json", SceneError, ["out_of_range.off", "face index"]),
     ("empty_mesh.json", SceneError, ["empty.obj: the mesh is empty: no triangles"]),
-    ("points_only.json", SceneError, ["points_only.obj: the mesh is empty", "PointCloud"]),
-    ("unparseable.json", SceneError, ["garbage.ply: cannot parse the file", "re-export"]),
+    ("points_only.json", SceneError, ["points_only.obj: the mesh is empty", "only points"]),
+    ("unparseable.json", SceneError, ["garbage.ply: truncated binary PLY", "re-export"]),
     ("missing_mtl.json", SceneFileNotFoundError, ["missing_mtl.obj: material library 'missing.mtl' not found"]),
     ("mtl_missing_texture.json", SceneFileNotFoundError, ["mtl_missing_texture.mtl: line 3: material 'wood': "
                                                           "texture 'wood.png' not found"]),

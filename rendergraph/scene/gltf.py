@@ -36,7 +36,7 @@ from rendergraph.scene.geometry import flatten
 from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json
 from rendergraph.scene.meshfile import read_mesh_file
 from rendergraph.scene.model import Camera, Material, MeshObject, Scene, file_sha256
-from rendergraph.scene.validate import prepare_mesh
+from rendergraph.scene.validate import prepare_mesh, warn_repairs
 
 __all__ = ["GltfContent", "read_gltf", "load_gltf_scene", "read_gltf_json", "gltf_dependencies", "gltf_materials"]
 
@@ -77,6 +77,7 @@ def read_gltf(path: str | Path, *, display: str | None = None, material_offset: 
     materials = [mesh_file.materials[n] for n in names]
     default_index = None
     objects = []
+    repairs = list(mesh_file.repairs)
     for part in mesh_file.parts:
         if part.material is not None:
             index = names.index(part.material)
@@ -86,14 +87,16 @@ def read_gltf(path: str | Path, *, display: str | None = None, material_offset: 
                 materials.append(Material(_unique("default", names)))
             index = default_index
         name = name_prefix + part.name
-        m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=name, file=shown)
+        m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=name, file=shown, warn=False)
+        if m.repairs:
+            repairs.append(f"mesh '{name}': " + "; ".join(m.repairs))
         objects.append(MeshObject(name, m.positions, m.faces, m.normals, m.uv, part.transform,
                                   material_offset + index, shown))
+    warn_repairs(shown, repairs, stacklevel=2)  # one warning per file, however many meshes
     camera = None
     scene = mesh_file.trimesh_scene
     if getattr(scene, "has_camera", False):
-        doc = read_gltf_json(p, shown)
-        camera = _camera_maker(scene, doc)
+        camera = _camera_maker(scene, mesh_file.gltf_doc or read_gltf_json(p, shown))
     return GltfContent(objects, materials, camera, mesh_file.files)
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import base64
 import dataclasses
-import json
 import struct
 from pathlib import Path
 from typing import Any
@@ -20,40 +19,90 @@ from urllib.parse import unquote
 import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
+from rendergraph.jsonfile import parse_json
+from rendergraph.scene.gltfcheck import check_document
+from rendergraph.scene.sniff import check_text
 from rendergraph.scene.textures import GLTF_WRAP, Texture, TextureDecodeError, TexturePolicy
 from rendergraph.scene.model import Material
 
-__all__ = ["read_gltf_json", "gltf_dependencies", "gltf_materials"]
+__all__ = ["read_gltf_json", "split_glb", "gltf_dependencies", "gltf_materials"]
+
+
+def split_glb(data: bytes, shown: str) -> tuple[bytes, bytes | None]:
+    """A ``.glb``'s JSON chunk and BIN chunk (``None`` without one), its container checked.
+
+    Raises:
+        SceneError: not a GLB, a version other than 2, or a header or chunk length the file's
+            size cannot hold.
+    """
+    n = len(data)
+    cut = "the file was cut short; re-export it"
+    if n < 12:
+        raise SceneError(f"truncated GLB: {n} bytes, less than its 12-byte header", file=shown, hint=cut)
+    magic, version, length = struct.unpack_from("<4sII", data, 0)
+    if magic != b"glTF":
+        text = data.lstrip()[:1] == b"{"
+        raise SceneError(f"not a GLB file: it starts with {magic!r}, not b'glTF'", file=shown,
+                         hint="it looks like a text glTF: rename it to .gltf" if text else
+                         "check that it really is a .glb; re-export it")
+    if version != 2:
+        raise SceneError(f"GLB container version {version}; only glTF 2.0 (version 2) is read", file=shown,
+                         hint="convert it to glTF 2.0 (e.g. with Blender)")
+    if length > n:
+        raise SceneError(f"truncated GLB: its header says {length} bytes, the file has {n}", file=shown, hint=cut)
+    if length < 20:
+        raise SceneError(f"the GLB has no JSON chunk (its header says {length} bytes)", file=shown, hint=cut)
+    json_length, kind = struct.unpack_from("<I4s", data, 12)
+    if kind != b"JSON":
+        raise SceneError(f"the GLB's first chunk is {kind!r}, not JSON", file=shown, hint="re-export the file")
+    if 20 + json_length > length:
+        raise SceneError(f"truncated GLB: its JSON chunk says {json_length} bytes, but {length - 20} follow",
+                         file=shown, hint=cut)
+    chunk = data[20:20 + json_length]
+    rest = 20 + json_length
+    binary = None
+    if rest + 8 <= length:
+        bin_length, kind = struct.unpack_from("<I4s", data, rest)
+        if kind == b"BIN\x00":
+            if rest + 8 + bin_length > length:
+                raise SceneError(f"truncated GLB: its BIN chunk says {bin_length} bytes, but {length - rest - 8} "
+                                 "follow", file=shown, hint=cut)
+            binary = data[rest + 8:rest + 8 + bin_length]
+    return chunk, binary
 
 
 def read_gltf_json(path: Path, shown: str | None = None) -> dict[str, Any]:
-    """The JSON document of a ``.gltf`` file, or the JSON chunk of a ``.glb``."""
+    """The checked JSON document of a ``.gltf`` file, or of a ``.glb``'s JSON chunk.
+
+    The text must be UTF-8 JSON (:func:`rendergraph.jsonfile.parse_json`: no NaN, bounded
+    nesting) and its structure valid (:func:`rendergraph.scene.gltfcheck.check_document`:
+    every index in range).
+    """
     shown = shown or str(path)
-    data = path.read_bytes()
     try:
-        if path.suffix.lower() == ".glb":
-            magic, _version, _length = struct.unpack_from("<4sII", data, 0)
-            chunk_length, chunk_type = struct.unpack_from("<I4s", data, 12)
-            if magic != b"glTF" or chunk_type != b"JSON":
-                raise ValueError("no glTF header / JSON chunk")
-            data = data[20:20 + chunk_length]
-        doc = json.loads(data.decode("utf-8"))
-    except (ValueError, struct.error, UnicodeDecodeError) as exc:
-        raise SceneError(f"not a valid glTF file ({exc})", file=shown,
-                         hint="re-export it as glTF 2.0 (.gltf with its .bin, or .glb)") from None
-    if not isinstance(doc, dict):
-        raise SceneError("not a valid glTF file (the JSON is not an object)", file=shown)
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"cannot read the file ({exc.strerror or exc})", file=shown) from None
+    glb = path.suffix.lower() == ".glb"
+    chunk = split_glb(data, shown)[0] if glb else data
+    if not chunk.strip():
+        raise SceneError("the glTF JSON is empty" + (" (0 bytes)" if not chunk else ""), file=shown,
+                         hint="re-export it as glTF 2.0 (.gltf with its .bin, or .glb)")
+    text = check_text(chunk, "gltf", shown, offset=20 if glb else 0).decode("utf-8")
+    doc = parse_json(text, source=shown, error=SceneError)
+    check_document(doc, shown, glb=glb)
     return doc
 
 
-def gltf_dependencies(path: Path, shown: str | None = None) -> list[Path]:
+def gltf_dependencies(path: Path, shown: str | None = None, doc: dict[str, Any] | None = None) -> list[Path]:
     """External buffer and image files a glTF refers to (``data:`` URIs excluded).
 
     Every buffer must exist.  Missing images are left out here: a material that uses one
-    reports it by name (:func:`gltf_materials`).
+    reports it by name (:func:`gltf_materials`).  ``doc`` is the file's document when it was
+    already read.
     """
     shown = shown or str(path)
-    doc = read_gltf_json(path, shown)
+    doc = doc if doc is not None else read_gltf_json(path, shown)
     out = []
     for kind in ("buffers", "images"):
         for i, item in enumerate(doc.get(kind, []) or []):
@@ -79,15 +128,10 @@ def _uri_bytes(uri: str, base: Path) -> bytes:
 
 
 def _glb_bin_chunk(path: Path) -> bytes:
-    data = path.read_bytes()
-    json_length = struct.unpack_from("<I", data, 12)[0]
-    offset = 20 + json_length
-    if len(data) < offset + 8:
+    binary = split_glb(path.read_bytes(), str(path))[1]
+    if binary is None:
         raise ValueError("the .glb has no BIN chunk")
-    length, kind = struct.unpack_from("<I4s", data, offset)
-    if kind != b"BIN\x00":
-        raise ValueError("the .glb's second chunk is not BIN")
-    return data[offset + 8:offset + 8 + length]
+    return binary
 
 
 def _image_bytes(doc: dict[str, Any], path: Path, index: int) -> tuple[bytes, str]:

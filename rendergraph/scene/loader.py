@@ -40,7 +40,7 @@ from rendergraph.scene.model import (
 from rendergraph.scene.limits import MAX_COORDINATE, coordinate_problem, flattening_problem
 from rendergraph.scene.placement import compose
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
-from rendergraph.scene.validate import prepare_mesh
+from rendergraph.scene.validate import prepare_mesh, warn_repairs
 
 __all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_json"]
 
@@ -554,6 +554,7 @@ class _Builder:
             mesh_file = read_mesh_file(path, display=shown, textures=self.textures)
             self.record(mesh_file.files)
             multi = len(mesh_file.parts) > 1
+            repairs = list(mesh_file.repairs)
             for part in mesh_file.parts:
                 part_name = f"{name}/{part.name}" if multi else name
                 if material_index is not None:
@@ -567,10 +568,14 @@ class _Builder:
                     index = by_name[key]
                 else:
                     index = default()
-                m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=part_name, file=shown)
+                m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=part_name, file=shown,
+                                 warn=False)
+                if m.repairs:
+                    repairs.append(f"mesh '{part_name}': " + "; ".join(m.repairs))
                 out.append(MeshObject(part_name, m.positions, m.faces, m.normals, m.uv, transform @ part.transform,
                                       index, shown))
                 taken.add(part_name)
+            warn_repairs(shown, repairs, stacklevel=3)  # one warning per file, however many parts
         return out
 
     def gltf(self, value: Any, objects: list[MeshObject], materials: list[Material]) -> Any:

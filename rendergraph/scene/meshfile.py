@@ -15,8 +15,10 @@ texture is an error naming the file and the material, unless the load's
 
 from __future__ import annotations
 
+import io
 import logging
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,10 +28,13 @@ from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.scene.textures import TexturePolicy
-from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json
+from rendergraph.scene.gltfcheck import check_data
+from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json, split_glb
 from rendergraph.scene.model import Material
+from rendergraph.scene.sniff import sniff_mesh
+from rendergraph.scene.validate import SceneWarning
 
-__all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "read_mesh_file", "read_mtl"]
+__all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "UndefinedMaterialWarning", "read_mesh_file", "read_mtl"]
 
 #: Suffix -> trimesh file type.
 MESH_FORMATS: dict[str, str] = {".obj": "obj", ".gltf": "gltf", ".glb": "glb", ".ply": "ply", ".stl": "stl",
@@ -70,6 +75,9 @@ class MeshFile:
         materials: Phong materials it defines (MTL, glTF), by name.
         files: every file read, the mesh first (for content keys).
         trimesh_scene: trimesh's scene graph (glTF cameras are read from it).
+        gltf_doc: a glTF's checked JSON document, ``None`` for other formats.
+        repairs: what was repaired in the file's bytes (reported by the caller, in the file's
+            one :class:`~rendergraph.scene.validate.MeshRepairWarning`).
     """
 
     path: Path
@@ -77,6 +85,8 @@ class MeshFile:
     materials: dict[str, Material] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
     trimesh_scene: Any = None
+    gltf_doc: dict[str, Any] | None = None
+    repairs: list[str] = field(default_factory=list)
 
 
 def _trimesh() -> Any:
@@ -112,36 +122,34 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
                          hint=f"use one of {', '.join(MESH_FORMATS)} (convert other formats, e.g. with Blender)")
     if not p.is_file():
         raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
+    fmt = MESH_FORMATS[suffix]
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"cannot read the file ({exc.strerror or exc})", file=shown) from None
+    # The bytes are checked first (format, encoding, sizes the header claims) and trimesh is
+    # handed exactly the bytes that were checked.
+    sniffed = sniff_mesh(data, fmt, shown)
     files = [p]
     materials: dict[str, Material] = {}
-    if suffix == ".obj":
-        for mtl in _mtllibs(p, shown):
+    obj_text = None
+    if fmt == "obj":
+        obj_text = sniffed.data.decode("utf-8")
+        for mtl in _mtllibs(obj_text, p, shown):
             files.append(mtl)
             mats, images = read_mtl(mtl, textures=textures)
             materials.update(mats)
             files.extend(images)
     node_order: dict[str, int] = {}
     gltf_doc = None
-    if suffix in (".gltf", ".glb"):
-        files.extend(gltf_dependencies(p, shown))
+    if fmt in ("gltf", "glb"):
         gltf_doc = read_gltf_json(p, shown)
+        files.extend(gltf_dependencies(p, shown, gltf_doc))
+        check_data(gltf_doc, p, shown, split_glb(data, shown)[1] if fmt == "glb" else None)
         nodes = gltf_doc.get("nodes", []) or []
         node_order = {n.get("name"): i for i, n in reversed(list(enumerate(nodes))) if isinstance(n, dict)}
 
-    tm = _trimesh()
-    # trimesh logs (rather than raises) on some malformed input; its messages are not ours.
-    log = logging.getLogger("trimesh")
-    level = log.level
-    log.setLevel(logging.ERROR)
-    try:
-        scene = tm.load_scene(str(p), file_type=MESH_FORMATS[suffix], process=False)
-    except IndexError as exc:
-        raise _index_error(p, shown, exc) from None
-    except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad input
-        raise SceneError(f"cannot parse the file ({type(exc).__name__}: {exc})", file=shown,
-                         hint="check that it really is a valid file of that format; re-export it") from None
-    finally:
-        log.setLevel(level)
+    scene = _trimesh_scene(sniffed.data, p, fmt, shown, obj_text)
 
     parts = []
     # File order (glTF node order), not trimesh's graph order, so object order is predictable.
@@ -152,7 +160,7 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
             continue  # points and lines are not rendered
         parts.append(_part(geom, str(node), np.asarray(transform, dtype=np.float64), materials))
     if not parts:
-        kinds = sorted({type(g).__name__ for g in scene.geometry.values()})
+        kinds = sorted({_KINDS.get(type(g).__name__, type(g).__name__) for g in scene.geometry.values()})
         what = f"only {', '.join(kinds)}" if kinds else "nothing trimesh could read"
         raise SceneError(f"the mesh is empty: no triangles in the file ({what})", file=shown,
                          hint="check that it holds a triangle mesh, not only points or lines")
@@ -160,7 +168,38 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         parts[0].name = p.stem
     if gltf_doc is not None:
         gltf_materials(gltf_doc, p, shown, materials, textures)
-    return MeshFile(p, parts, materials, files, scene)
+    if obj_text is not None:
+        _warn_undefined_materials(obj_text, materials, [f for f in files[1:] if f.suffix.lower() == ".mtl"], shown)
+    return MeshFile(p, parts, materials, files, scene, gltf_doc, list(sniffed.repairs))
+
+
+#: trimesh geometry classes, as a user would say them.
+_KINDS = {"PointCloud": "points", "Path3D": "lines", "Path2D": "lines", "Trimesh": "vertices without faces"}
+
+
+def _trimesh_scene(data: bytes, p: Path, fmt: str, shown: str, obj_text: str | None) -> Any:
+    """trimesh's scene of ``data`` (the file's checked bytes); its failures said in our words."""
+    tm = _trimesh()
+    from trimesh.resolvers import FilePathResolver  # part of trimesh, imported with it above
+
+    # trimesh logs (rather than raises) on some malformed input; its messages are not ours.
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        # The resolver finds MTL, .bin and image files next to the file, as a path load would.
+        return tm.load_scene(io.BytesIO(data), file_type=fmt, resolver=FilePathResolver(str(p)), process=False)
+    except IndexError as exc:
+        raise _index_error(obj_text, shown, exc) from None
+    except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad input
+        where = _obj_syntax_error(obj_text) if obj_text is not None else None
+        said = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
+        reason = where or (said if str(exc) else
+                           f"trimesh's {fmt.upper()} reader failed ({type(exc).__name__}) without saying why")
+        raise SceneError(f"cannot parse the file: {reason}", file=shown,
+                         hint="check that it really is a valid file of that format; re-export it") from None
+    finally:
+        log.setLevel(level)
 
 
 def _part(geom: Any, node: str, transform: NDArray[np.float64], materials: dict[str, Material]) -> MeshPart:
@@ -206,8 +245,7 @@ def _from_trimesh_material(name: str, mat: Any) -> Material | None:
     return Material(name, diffuse=rgb * (1.0 - metallic), specular=specular, shininess=shininess)
 
 
-def _mtllibs(obj: Path, shown: str) -> list[Path]:
-    text = obj.read_text(encoding="utf-8", errors="replace")
+def _mtllibs(text: str, obj: Path, shown: str) -> list[Path]:
     out = []
     for match in re.finditer(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
         mtl = obj.parent / match.group(1)
@@ -287,30 +325,84 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
     return materials, textures
 
 
-def _index_error(p: Path, shown: str, exc: IndexError) -> SceneError:
+def _index_error(obj_text: str | None, shown: str, exc: IndexError) -> SceneError:
     """Locate the OBJ face that trimesh choked on; other formats report trimesh's message."""
-    if p.suffix.lower() == ".obj":
+    if obj_text is not None:
         counts = {"v": 0, "vt": 0, "vn": 0}
         kinds = ("v", "vt", "vn")
-        with open(p, encoding="utf-8", errors="replace") as fh:
-            for lineno, line in enumerate(fh, 1):
-                words = line.split()
-                if not words:
-                    continue
-                if words[0] in counts:
-                    counts[words[0]] += 1
-                elif words[0] == "f":
-                    for corner in words[1:]:
-                        for kind, ref in zip(kinds, corner.split("/")):
-                            if not ref:
-                                continue
-                            try:
-                                i = int(ref)
-                            except ValueError:
-                                continue
-                            if i == 0 or i > counts[kind] or -i > counts[kind]:
-                                return SceneError(
-                                    f"line {lineno}: face index out of range: {kind} index {i}, but only "
-                                    f"{counts[kind]} '{kind}' lines come before it", file=shown,
-                                    hint="OBJ indices start at 1 and may only refer to earlier lines; re-export it")
+        for lineno, line in enumerate(obj_text.splitlines(), 1):
+            words = line.split()
+            if not words:
+                continue
+            if words[0] in counts:
+                counts[words[0]] += 1
+            elif words[0] == "f":
+                for corner in words[1:]:
+                    for kind, ref in zip(kinds, corner.split("/")):
+                        if not ref:
+                            continue
+                        try:
+                            i = int(ref)
+                        except ValueError:
+                            continue
+                        if i == 0 or i > counts[kind] or -i > counts[kind]:
+                            return SceneError(
+                                f"line {lineno}: face index out of range: {kind} index {i}, but only "
+                                f"{counts[kind]} '{kind}' lines come before it", file=shown,
+                                hint="OBJ indices start at 1 and may only refer to earlier lines; re-export it")
     return SceneError(f"face index out of range ({exc})", file=shown, hint="re-export the file")
+
+
+#: OBJ statements whose arguments are numbers: statement -> (fewest numbers, what they are).
+_OBJ_NUMBERS = {"v": (3, "coordinates"), "vn": (3, "normal components"), "vt": (1, "texture coordinates")}
+
+
+def _obj_syntax_error(text: str) -> str | None:
+    """The first OBJ line whose numbers or face corners cannot be read, described; ``None`` if none."""
+    for lineno, line in enumerate(text.splitlines(), 1):
+        words = line.split("#", 1)[0].split()
+        if not words:
+            continue
+        shown = " ".join(words)[:60]
+        if words[0] in _OBJ_NUMBERS:
+            need, what = _OBJ_NUMBERS[words[0]]
+            if len(words) - 1 < need:
+                return f"line {lineno}: '{shown}' has {len(words) - 1} of the {need} {what} it needs"
+            for w in words[1:]:
+                try:
+                    float(w)
+                except ValueError:
+                    return f"line {lineno}: '{shown}': {w!r} is not a number"
+        elif words[0] == "f":
+            if len(words) < 4:
+                return f"line {lineno}: '{shown}' has {len(words) - 1} corners; a face needs at least 3"
+            for corner in words[1:]:
+                refs = corner.split("/")
+                if len(refs) > 3 or not refs[0] or not all(r == "" or r.lstrip("-").isdigit() for r in refs):
+                    return f"line {lineno}: '{shown}': face corner {corner!r} is not v, v/vt, v//vn or v/vt/vn"
+    return None
+
+
+class UndefinedMaterialWarning(SceneWarning):
+    """An OBJ's ``usemtl`` names a material no MTL file defines; those faces get the default material."""
+
+
+def _warn_undefined_materials(text: str, materials: dict[str, Material], libraries: list[Path], shown: str) -> None:
+    """One warning naming every ``usemtl`` (with its first line) that no MTL defines."""
+    missing: dict[str, int] = {}
+    for match in re.finditer(r"^[ \t]*usemtl[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
+        name = match.group(1)
+        if name not in materials and name not in missing:
+            missing[name] = text.count("\n", 0, match.start()) + 1
+    if not missing:
+        return
+    listed = ", ".join(f"'{n}' (line {line})" for n, line in missing.items())
+    if libraries:
+        names = [f"'{n}'" for n in materials]
+        defined = ", ".join(names[:10]) + (f" and {len(names) - 10} more" if len(names) > 10 else "")
+        where = f"in {', '.join(p.name for p in libraries)} (defined: {defined or 'none'})"
+    else:
+        where = "anywhere: the file has no mtllib line"
+    warnings.warn(UndefinedMaterialWarning(
+        f"{shown}: usemtl {listed} names no material {where}; those faces render with the default material"),
+        stacklevel=3)

@@ -33,6 +33,7 @@ __all__ = [
     "MeshRepairWarning",
     "PreparedMesh",
     "prepare_mesh",
+    "warn_repairs",
     "face_normals",
     "smooth_vertex_normals",
 ]
@@ -254,14 +255,24 @@ def prepare_mesh(
         out_normals, f = _repair_normals(nrm, smooth, pos, f, fn, repairs)
 
     if repairs and warn:
-        where = f"{file}: " if file else ""
-        warnings.warn(MeshRepairWarning(f"{where}mesh '{name}': " + "; ".join(repairs)), stacklevel=3)
+        warn_repairs(file, [f"mesh '{name}': " + "; ".join(repairs)], stacklevel=3)
     arrays = [np.ascontiguousarray(pos), f.astype(np.int32), np.ascontiguousarray(out_normals)]
     if tex is not None:
         arrays.append(np.ascontiguousarray(tex))
     for a in arrays:
         a.flags.writeable = False  # lets MeshObject take them without another copy
     return PreparedMesh(arrays[0], arrays[1], arrays[2], arrays[3] if tex is not None else None, tuple(repairs))
+
+
+def warn_repairs(file: str | None, repairs: list[str], *, stacklevel: int = 2) -> None:
+    """Issue the one :class:`MeshRepairWarning` of a file: everything repaired in it, mesh by mesh.
+
+    ``repairs`` holds one entry per mesh (``"mesh 'lid': dropped 2 zero-area triangles"``) or
+    per repair to the file itself; nothing is issued when it is empty.
+    """
+    if repairs:
+        where = f"{file}: " if file else ""
+        warnings.warn(MeshRepairWarning(where + "; ".join(repairs)), stacklevel=stacklevel + 1)
 
 
 def _repair_normals(nrm: NDArray[np.float64], smooth: NDArray[np.float64], pos: NDArray[np.float64],
