@@ -266,6 +266,12 @@ UV = BufferSpec("float32", 2, "uv")
 OBJECT_ID = BufferSpec("int32", 1, "id")
 TANGENT_VIEW = BufferSpec("float32", 4, "tangent", "view")
 LINES = BufferSpec("float32", 1, "lines")
+#: Largest linear colour (or colour factor) a parameter may give.  Colour buffers are float32
+#: (largest 3.4e38): 1e6 leaves room for a product of two colours (composite ``multiply``) and
+#: for +20 stops of exposure (another 1e6) without overflowing.
+MAX_COLOR = 1e6
+#: The ``range`` of a linear-RGB colour parameter.
+COLOR_RANGE = (0.0, MAX_COLOR)
 #: Consumer specs that accept a family.
 VISIBILITY_ANY = BufferSpec("float32", None, "visibility")
 COVERAGE = BufferSpec("float32", 1, "any", "any")

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ..buffers import COLOR, COVERAGE
+from ..buffers import COLOR, COLOR_RANGE, COVERAGE
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.composite import MODES, composite
@@ -29,7 +29,7 @@ class CompositePass(Pass):
     class Params:
         mode: str = param("over", choices=MODES, doc="over: a over b; multiply; screen; mix: mask picks b over a")
         opacity: float = param(1.0, range=(0.0, 1.0), doc="multiplies the mask (unitless)")
-        a_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
+        a_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=COLOR_RANGE,
                                                   doc="linear RGB used as a when a is not connected")
 
     def run(self, a, b, mask) -> dict[str, Any]:

@@ -11,6 +11,10 @@ from ..passdef import Output, Pass, param
 from ..registry import register_pass
 
 
+#: The buffer is float32: a larger fill would become inf.
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def constant_image(width: int, height: int, value: float, channels: int = 1) -> np.ndarray:
     """``(height, width, channels) float32`` filled with ``value``."""
     return np.full((height, width, channels), value, dtype=np.float32)
@@ -26,7 +30,7 @@ class ConstantPass(Pass):
     class Params:
         width: int = param(512, range=(1, 16384), doc="pixels")
         height: int = param(512, range=(1, 16384), doc="pixels")
-        fill: float = param(0.0, doc="the value of every pixel")
+        fill: float = param(0.0, range=(-_FLOAT32_MAX, _FLOAT32_MAX), doc="the value of every pixel")
 
     def run(self) -> dict[str, np.ndarray]:
         p = self.params

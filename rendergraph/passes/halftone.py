@@ -11,6 +11,7 @@ from ..buffers import (
     ALBEDO,
     AO,
     COLOR,
+    COLOR_RANGE,
     MASK,
     NORMAL_VIEW,
     POSITION_VIEW,
@@ -56,9 +57,9 @@ class HalftonePass(Pass):
         thresholds: tuple[float, ...] = param(DEFAULT_THRESHOLDS, range=(0.0, 1.0),
                                               doc="n-1 increasing band edges of the ink colour on the tone "
                                                   "(unitless); an edge goes to the band above")
-        shades: tuple[float, ...] = param(DEFAULT_SHADES, range=(0.0, None),
+        shades: tuple[float, ...] = param(DEFAULT_SHADES, range=COLOR_RANGE,
                                           doc="n ink values multiplying the albedo (unitless), dark to bright")
-        background: tuple[float, float, float] = param((1.0, 1.0, 1.0), range=(0.0, None),
+        background: tuple[float, float, float] = param((1.0, 1.0, 1.0), range=COLOR_RANGE,
                                                        doc="paper colour, linear RGB, between dots and where mask is 0")
 
         def __post_init__(self) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
-from ..buffers import COLOR, DEPTH, SCENE
+from ..buffers import COLOR, COLOR_RANGE, DEPTH, SCENE
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.line_art import render_line_art
@@ -33,9 +33,9 @@ class LineArtPass(Pass):
 
     @dataclass(frozen=True)
     class Params(HullParams):
-        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
+        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=COLOR_RANGE,
                                                        doc="line colour, linear RGB")
-        background_color: tuple[float, float, float] = param((1.0, 1.0, 1.0), range=(0.0, None),
+        background_color: tuple[float, float, float] = param((1.0, 1.0, 1.0), range=COLOR_RANGE,
                                                              doc="colour of the front faces and the background, "
                                                                  "linear RGB")
 

@@ -9,7 +9,7 @@ from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
-from ..buffers import COLOR, DEPTH, LINES, SCENE
+from ..buffers import COLOR, COLOR_RANGE, DEPTH, LINES, SCENE
 from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
@@ -40,10 +40,10 @@ class OutlinePass(Pass):
 
     @dataclass(frozen=True)
     class Params(HullParams):
-        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
+        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=COLOR_RANGE,
                                                        doc="outline colour, linear RGB")
         background_color: tuple[float, float, float] = param(
-            (1.0, 1.0, 1.0), range=(0.0, None), doc="linear RGB behind the lines without a background input")
+            (1.0, 1.0, 1.0), range=COLOR_RANGE, doc="linear RGB behind the lines without a background input")
 
     def run(self, scene: Scene, surface_depth, background) -> dict[str, Any]:
         p = self.params

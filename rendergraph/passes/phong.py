@@ -11,6 +11,7 @@ from ..buffers import (
     ALBEDO,
     AO,
     COLOR,
+    COLOR_RANGE,
     MASK,
     NORMAL_VIEW,
     POSITION_VIEW,
@@ -53,7 +54,7 @@ class PhongPass(Pass):
     class Params:
         model: str = param("blinn", choices=("blinn", "phong"), doc="specular lobe: N.H (Blinn) or R.V (Phong)")
         ao_mode: str = param("ambient", choices=("ambient", "all"), doc="what AO multiplies")
-        background: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
+        background: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=COLOR_RANGE,
                                                        doc="linear RGB where mask is 0")
 
     def run(self, scene: Scene, position, normal, albedo, specular, shininess, ambient, mask, ao,

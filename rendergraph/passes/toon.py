@@ -11,6 +11,7 @@ from ..buffers import (
     ALBEDO,
     AO,
     COLOR,
+    COLOR_RANGE,
     MASK,
     NORMAL_VIEW,
     POSITION_VIEW,
@@ -54,10 +55,10 @@ class ToonPass(Pass):
         thresholds: tuple[float, ...] = param(DEFAULT_THRESHOLDS, range=(0.0, 1.0),
                                               doc="n-1 increasing band edges on max(N.L,0)*visibility "
                                                   "(unitless); a value on an edge goes to the band above")
-        shades: tuple[float, ...] = param(DEFAULT_SHADES, range=(0.0, None),
+        shades: tuple[float, ...] = param(DEFAULT_SHADES, range=COLOR_RANGE,
                                           doc="n band values multiplying albedo*radiance (unitless), dark to bright")
         quantize_ao: bool = param(True, doc="band the AO with the same table before it scales the ambient term")
-        background: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
+        background: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=COLOR_RANGE,
                                                        doc="linear RGB where mask is 0")
 
         def __post_init__(self) -> None:

@@ -9,7 +9,7 @@ from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
-from ..buffers import COLOR, DEPTH, LINES, SCENE
+from ..buffers import COLOR, COLOR_RANGE, DEPTH, LINES, SCENE
 from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
@@ -39,10 +39,10 @@ class WireframePass(Pass):
 
     @dataclass(frozen=True)
     class Params:
-        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=(0.0, None),
+        line_color: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=COLOR_RANGE,
                                                        doc="line colour, linear RGB")
         background_color: tuple[float, float, float] = param(
-            (1.0, 1.0, 1.0), range=(0.0, None), doc="linear RGB behind the lines without a background input")
+            (1.0, 1.0, 1.0), range=COLOR_RANGE, doc="linear RGB behind the lines without a background input")
         width: int = param(1, range=(1, 8), doc="line width in pixels")
         footprint: str = param("square", choices=("square", "disk"), doc="shape of a line pixel when width > 1")
         depth_tolerance: float = param(0.01, range=(0.0, 1.0),

@@ -49,6 +49,8 @@ UNITS = ("world", "pixels")
 #: Lattice coordinates must stay within +-2**20 so three of them pack into one int64 key.
 _KEY_BITS = 21
 _KEY_HALF = 1 << (_KEY_BITS - 1)
+#: The period the lattice repeats with beyond that (a cell and its +1 corner still pack).
+_WRAP = float(1 << (_KEY_BITS - 2))
 #: The package's corner order: itertools.product((floor, floor + 1), repeat=3).
 _CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
 
@@ -113,7 +115,9 @@ def perlin_noise(points: ArrayLike, *, seed: int, octaves: float = 1.0) -> NDArr
         octaves: the package's frequency multiplier.
 
     Returns:
-        ``(N,) float64``, equal bit for bit to calling the package point by point (tested).
+        ``(N,) float64``, equal bit for bit to calling the package point by point (tested)
+        wherever the lattice coordinates ``floor(points * octaves)`` lie within ``+-(2**20 - 1)``;
+        beyond, the lattice repeats every ``2**19`` cells (any finite point gives finite noise).
         Values lie in about ``[-0.75, 0.75]`` (standard deviation about 0.19).
 
     The package evaluates a point in pure Python (about 0.2 ms), far too slow for 10**5
@@ -136,9 +140,17 @@ def perlin_noise(points: ArrayLike, *, seed: int, octaves: float = 1.0) -> NDArr
     if len(q) == 0:
         return out
     base = np.floor(q)
-    if not np.isfinite(base).all() or np.abs(base).max() >= _KEY_HALF - 1:
-        raise ParameterError(f"noise coordinates must be finite and within +-{_KEY_HALF - 1}",
-                             param="noise_scale", hint="use a larger noise_scale")
+    if not np.isfinite(base).all():
+        raise ParameterError("noise coordinates must be finite", param="noise_scale",
+                             hint="use a larger noise_scale")
+    far = np.abs(base) >= _KEY_HALF - 1
+    if far.any():
+        # Three lattice coordinates pack into one int64 key, 21 bits each.  Far out (a small
+        # noise_scale, or a large object) the lattice repeats every _WRAP cells, as Perlin
+        # lattices commonly do; the fractional part, and so the noise's smoothness, is kept.
+        wrapped = np.mod(base, _WRAP)
+        q = np.where(far, wrapped + (q - base), q)
+        base = np.where(far, wrapped, base)
     base = base.astype(np.int64)
     cells, cell_of = _sorted_unique(_pack(base))
     # Corners of the distinct cells, and the distinct corners among them.
