@@ -31,7 +31,7 @@ from rendergraph.scene.textures import TexturePolicy
 from rendergraph.scene.gltfcheck import check_data
 from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json, split_glb
 from rendergraph.scene.model import Material
-from rendergraph.scene.sniff import sniff_mesh
+from rendergraph.scene.sniff import check_text, sniff_mesh
 from rendergraph.scene.validate import SceneWarning
 
 __all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "UndefinedMaterialWarning", "read_mesh_file", "read_mtl"]
@@ -149,6 +149,9 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         nodes = gltf_doc.get("nodes", []) or []
         node_order = {n.get("name"): i for i, n in reversed(list(enumerate(nodes))) if isinstance(n, dict)}
 
+    repairs = list(sniffed.repairs)
+    if obj_text is not None:
+        _check_obj_references(obj_text, shown, repairs)
     scene = _trimesh_scene(sniffed.data, p, fmt, shown, obj_text)
 
     parts = []
@@ -158,7 +161,11 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         geom = scene.geometry[geom_name]
         if not hasattr(geom, "faces") or len(geom.faces) == 0:
             continue  # points and lines are not rendered
-        parts.append(_part(geom, str(node), np.asarray(transform, dtype=np.float64), materials))
+        part = _part(geom, str(node), np.asarray(transform, dtype=np.float64), materials)
+        if obj_text is not None and part.positions.shape[1:] != (3,):  # trimesh read "v 0 1" as 2-D
+            raise SceneError(f"cannot parse the file: {_obj_syntax_error(obj_text) or 'vertices are not 3-D'}",
+                             file=shown, hint="every 'v' line needs x, y and z; re-export it")
+        parts.append(part)
     if not parts:
         kinds = sorted({_KINDS.get(type(g).__name__, type(g).__name__) for g in scene.geometry.values()})
         what = f"only {', '.join(kinds)}" if kinds else "nothing trimesh could read"
@@ -170,11 +177,12 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         gltf_materials(gltf_doc, p, shown, materials, textures)
     if obj_text is not None:
         _warn_undefined_materials(obj_text, materials, [f for f in files[1:] if f.suffix.lower() == ".mtl"], shown)
-    return MeshFile(p, parts, materials, files, scene, gltf_doc, list(sniffed.repairs))
+    return MeshFile(p, parts, materials, files, scene, gltf_doc, repairs)
 
 
 #: trimesh geometry classes, as a user would say them.
-_KINDS = {"PointCloud": "points", "Path3D": "lines", "Path2D": "lines", "Trimesh": "vertices without faces"}
+_KINDS = {"PointCloud": "vertices without faces", "Path3D": "lines", "Path2D": "lines",
+          "Trimesh": "vertices without faces"}
 
 
 def _trimesh_scene(data: bytes, p: Path, fmt: str, shown: str, obj_text: str | None) -> Any:
@@ -281,7 +289,12 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
             except SceneError as exc:
                 raise SceneError(str(exc), file=str(path), hint="fix the material's values") from None
 
-    for lineno, raw in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"cannot read the material library ({exc.strerror or exc})", file=str(path)) from None
+    text = check_text(data, "mtl", str(path)).decode("utf-8")
+    for lineno, raw in enumerate(text.splitlines(), 1):
         words = raw.split("#", 1)[0].split()
         if not words:
             continue
@@ -351,6 +364,26 @@ def _index_error(obj_text: str | None, shown: str, exc: IndexError) -> SceneErro
                                 f"{counts[kind]} '{kind}' lines come before it", file=shown,
                                 hint="OBJ indices start at 1 and may only refer to earlier lines; re-export it")
     return SceneError(f"face index out of range ({exc})", file=shown, hint="re-export the file")
+
+
+# A face corner whose v, vt or vn index is 0 (OBJ counts from 1): trimesh would read it as -1,
+# the last vertex, and draw a wrong triangle.
+_OBJ_ZERO_INDEX = re.compile(r"^[ \t]*f[ \t][^\n#]*?(?<![\d.eE+-])-?0+(?=[/ \t\r]|$)", re.MULTILINE)
+_OBJ_FACE_VT = re.compile(r"^[ \t]*f[ \t]+-?\d+/-?\d", re.MULTILINE)
+_OBJ_FACE_VN = re.compile(r"^[ \t]*f[ \t]+-?\d+/-?\d*/-?\d", re.MULTILINE)
+
+
+def _check_obj_references(text: str, shown: str, repairs: list[str]) -> None:
+    """Face indices of 0 are errors; faces naming vt or vn in a file without any are repaired
+    (trimesh ignores them; said once) -- all found with whole-text regexes, no per-line loop."""
+    if _OBJ_ZERO_INDEX.search(text):
+        raise _index_error(text, shown, IndexError("index 0"))
+    for pattern, kind, what in ((_OBJ_FACE_VT, "vt", "texture coordinates"), (_OBJ_FACE_VN, "vn", "normals")):
+        match = pattern.search(text)
+        if match and re.search(rf"^[ \t]*{kind}[ \t]", text, re.MULTILINE) is None:
+            line = text.count("\n", 0, match.start()) + 1
+            repairs.append(f"faces refer to {what} ('{kind}', first on line {line}) but the file has none: "
+                           f"ignored them")
 
 
 #: OBJ statements whose arguments are numbers: statement -> (fewest numbers, what they are).

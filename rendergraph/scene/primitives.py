@@ -67,6 +67,18 @@ def _size(value: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
     return s
 
 
+#: Most triangles one primitive may have: the finest teapot's (resolution 256) 4.2 million.  A
+#: plane or sphere whose counts each pass (up to 4096) could otherwise ask for 33 million,
+#: gigabytes of arrays and minutes of tessellation.
+MAX_TRIANGLES = 1 << 22
+
+
+def _budget(triangles: int, what: str) -> None:
+    if triangles > MAX_TRIANGLES:
+        raise SceneError(f"{what} would have {triangles:,} triangles, more than the {MAX_TRIANGLES:,} a primitive may "
+                         "have", hint="use fewer subdivisions (or a mesh file)")
+
+
 def _count(value: int, least: int, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not least <= value <= 4096:
         raise SceneError(f"{what} must be an integer in [{least}, 4096], got {value!r}")
@@ -80,6 +92,7 @@ def plane(size: ArrayLike = 10.0, subdivisions: int = 1) -> MeshArrays:
     """
     w, d = _size(size, 2, "plane size")
     n = _count(subdivisions, 1, "plane subdivisions")
+    _budget(2 * n * n, f"a plane of {n} subdivisions")
     t = np.linspace(0.0, 1.0, n + 1)
     v_grid, u_grid = np.meshgrid(t, t, indexing="ij")  # rows along v, columns along u
     pos = np.stack([(u_grid - 0.5) * w, np.zeros_like(u_grid), (0.5 - v_grid) * d], -1).reshape(-1, 3)
@@ -129,6 +142,7 @@ def sphere(radius: float = 1.0, segments: int = 32, rings: int = 16) -> MeshArra
     """A UV sphere: ``segments`` around the Y axis, ``rings`` from the south to the north pole."""
     (rad,) = _size(radius, 1, "sphere radius")
     n_seg, n_ring = _count(segments, 3, "sphere segments"), _count(rings, 2, "sphere rings")
+    _budget(2 * n_seg * n_ring, f"a sphere of {n_seg} segments and {n_ring} rings")
 
     def profile(t: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
         theta = (t - 0.5) * math.pi  # latitude
