@@ -136,7 +136,7 @@ class ParamInfo:
         if value is None:
             return value, None
         if self.choices is not None and value not in self.choices:
-            return None, f"must be one of {', '.join(map(repr, self.choices))}, got {value!r}"
+            return None, f"must be one of {', '.join(map(repr, self.choices))}, got {_shown(value)}"
         lo, hi = self.range if self.range is not None else (None, None)
         items = value if isinstance(value, tuple) else (value,)
         for v in items:
@@ -145,13 +145,13 @@ class ParamInfo:
             if v != v:  # NaN compares false with everything
                 return None, "must not be NaN"
             if isinstance(v, float) and self.finite and not math.isfinite(v):
-                return None, f"must be finite, got {value!r}"
+                return None, f"must be finite, got {_shown(value)}"
             if isinstance(v, int) and not INT_RANGE[0] <= v <= INT_RANGE[1]:
-                return None, f"must fit in a 64-bit integer, got {value!r}"
+                return None, f"must fit in a 64-bit integer, got {_shown(value)}"
             if lo is not None and (v < lo or (self.open_range and v == lo)):
-                return None, f"must be {'>' if self.open_range else '>='} {lo}, got {value!r}"
+                return None, f"must be {'>' if self.open_range else '>='} {lo}, got {_shown(value)}"
             if hi is not None and (v > hi or (self.open_range and v == hi)):
-                return None, f"must be {'<' if self.open_range else '<='} {hi}, got {value!r}"
+                return None, f"must be {'<' if self.open_range else '<='} {hi}, got {_shown(value)}"
         return value, None
 
     def describe_range(self) -> str:
@@ -166,6 +166,12 @@ class ParamInfo:
                 rb = "]" if not self.finite else ")"
             return f"{lb}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{rb}"
         return ""
+
+
+def _shown(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` for a message, cut to ``limit`` characters (a hostile value may be huge)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 12] + "..." + text[-9:]
 
 
 def _type_name(t: Any) -> str:
@@ -192,13 +198,13 @@ def _coerce(t: Any, value: Any) -> tuple[Any, str | None]:
             if why is None:
                 return v, None
             errors.append(why)
-        return None, f"expected {_type_name(t)}, got {type(value).__name__} {value!r}"
+        return None, f"expected {_type_name(t)}, got {type(value).__name__} {_shown(value)}"
     if t is type(None):
-        return (None, None) if value is None else (None, f"expected None, got {value!r}")
+        return (None, None) if value is None else (None, f"expected None, got {_shown(value)}")
     if origin is tuple:
         args = typing.get_args(t)
         if not isinstance(value, (list, tuple)):
-            return None, f"expected {_type_name(t)}, got {type(value).__name__} {value!r}"
+            return None, f"expected {_type_name(t)}, got {type(value).__name__} {_shown(value)}"
         if len(args) == 2 and args[1] is Ellipsis:
             args = (args[0],) * len(value)
         if len(args) != len(value):
@@ -207,26 +213,26 @@ def _coerce(t: Any, value: Any) -> tuple[Any, str | None]:
         for a, v in zip(args, value):
             cv, why = _coerce(a, v)
             if why:
-                return None, f"expected {_type_name(t)}, got {value!r} ({why})"
+                return None, f"expected {_type_name(t)}, got {_shown(value)} ({why})"
             out.append(cv)
         return tuple(out), None
     if t is bool:
-        return (value, None) if isinstance(value, bool) else (None, f"expected bool, got {type(value).__name__} {value!r}")
+        return (value, None) if isinstance(value, bool) else (None, f"expected bool, got {type(value).__name__} {_shown(value)}")
     if t is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 return int(value), None
-            return None, f"expected int, got {type(value).__name__} {value!r}"
+            return None, f"expected int, got {type(value).__name__} {_shown(value)}"
         return value, None
     if t is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return None, f"expected float, got {type(value).__name__} {value!r}"
+            return None, f"expected float, got {type(value).__name__} {_shown(value)}"
         try:
             return float(value), None
         except OverflowError:  # an int beyond any double
             return None, f"must be finite, got an integer of {len(str(abs(value)))} digits"
     if t is str:
-        return (value, None) if isinstance(value, str) else (None, f"expected str, got {type(value).__name__} {value!r}")
+        return (value, None) if isinstance(value, str) else (None, f"expected str, got {type(value).__name__} {_shown(value)}")
     return None, f"unsupported parameter type {_type_name(t)}"
 
 

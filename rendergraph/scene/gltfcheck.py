@@ -53,7 +53,9 @@ class _Checker:
         self.shown = shown
 
     def fail(self, path: str, message: str, hint: str = _HINT) -> SceneError:
-        return SceneError(f"{path}: {message}" if path else message, file=self.shown, hint=hint, where=path)
+        """``path = value: why`` when ``message`` starts with ``"= "``, else ``path: message``."""
+        text = (f"{path} {message}" if message.startswith("= ") else f"{path}: {message}") if path else message
+        return SceneError(text, file=self.shown, hint=hint, where=path)
 
     # -- values --------------------------------------------------------------------------
 
@@ -95,7 +97,8 @@ class _Checker:
 
     def numbers(self, value: Any, n: int, path: str) -> list[float]:
         if not isinstance(value, list) or len(value) != n:
-            raise self.fail(path, f"must be a list of {n} numbers, got {_json(value)}")
+            got = f"{len(value)} of them" if isinstance(value, list) else _json(value)
+            raise self.fail(path, f"must be a list of {n} numbers, got {got}")
         return [self.number(v, f"{path}[{k}]") for k, v in enumerate(value)]
 
     def index(self, value: Any, path: str, target: str) -> int:
@@ -135,6 +138,27 @@ def check_document(doc: Any, shown: str, *, glb: bool = False) -> None:
                          hint="convert it to glTF 2.0 (e.g. with Blender)")
     arrays = {key: c.array(key) for key in _ARRAYS}
 
+    # The data layer first: meshes refer to accessors' types, which are then known to be valid.
+    for i, accessor in enumerate(arrays["accessors"]):
+        _accessor(c, accessor, f"accessors[{i}]", arrays["bufferViews"])
+    for i, view in enumerate(arrays["bufferViews"]):
+        where = f"bufferViews[{i}]"
+        b = c.index(view.get("buffer"), f"{where}.buffer", "buffers")
+        offset = c.integer(view.get("byteOffset", 0), f"{where}.byteOffset")
+        length = c.integer(view.get("byteLength"), f"{where}.byteLength", low=1)
+        if "byteStride" in view:
+            c.integer(view["byteStride"], f"{where}.byteStride", low=4, high=252)
+        have = arrays["buffers"][b].get("byteLength")
+        if isinstance(have, int) and not isinstance(have, bool) and offset + length > have:
+            raise c.fail(where, f"bytes {offset} to {offset + length} lie outside buffers[{b}], which has {have} bytes")
+    for i, buffer in enumerate(arrays["buffers"]):
+        where = f"buffers[{i}]"
+        c.integer(buffer.get("byteLength"), f"{where}.byteLength", low=1)
+        if "uri" in buffer:
+            if not isinstance(buffer["uri"], str):
+                raise c.fail(f"{where}.uri", f"= {_json(buffer['uri'])}: must be a string")
+        elif not (glb and i == 0):
+            raise c.fail(where, "has no uri (only the first buffer of a .glb may live in the file itself)")
     if "scene" in doc:
         c.index(doc["scene"], "scene", "scenes")
     for i, scene in enumerate(arrays["scenes"]):
@@ -159,26 +183,6 @@ def check_document(doc: Any, shown: str, *, glb: bool = False) -> None:
         for key in ("magFilter", "minFilter", "wrapS", "wrapT"):
             if key in sampler:
                 c.integer(sampler[key], f"samplers[{i}].{key}")
-    for i, accessor in enumerate(arrays["accessors"]):
-        _accessor(c, accessor, f"accessors[{i}]", arrays["bufferViews"])
-    for i, view in enumerate(arrays["bufferViews"]):
-        where = f"bufferViews[{i}]"
-        b = c.index(view.get("buffer"), f"{where}.buffer", "buffers")
-        offset = c.integer(view.get("byteOffset", 0), f"{where}.byteOffset")
-        length = c.integer(view.get("byteLength"), f"{where}.byteLength", low=1)
-        if "byteStride" in view:
-            c.integer(view["byteStride"], f"{where}.byteStride", low=4, high=252)
-        have = arrays["buffers"][b].get("byteLength")
-        if isinstance(have, int) and not isinstance(have, bool) and offset + length > have:
-            raise c.fail(where, f"bytes {offset} to {offset + length} lie outside buffers[{b}], which has {have} bytes")
-    for i, buffer in enumerate(arrays["buffers"]):
-        where = f"buffers[{i}]"
-        c.integer(buffer.get("byteLength"), f"{where}.byteLength", low=1)
-        if "uri" in buffer:
-            if not isinstance(buffer["uri"], str):
-                raise c.fail(f"{where}.uri", f"= {_json(buffer['uri'])}: must be a string")
-        elif not (glb and i == 0):
-            raise c.fail(where, "has no uri (only the first buffer of a .glb may live in the file itself)")
     for i, camera in enumerate(arrays["cameras"]):
         _camera(c, camera, f"cameras[{i}]")
     for i, skin in enumerate(arrays["skins"]):

@@ -145,7 +145,9 @@ def _stl(data: bytes, shown: str) -> Sniffed:
     expect = 84 + 50 * count if count is not None else None
     if n == expect:
         return Sniffed(data)  # binary, whatever its 80-byte header says (some start with "solid")
-    head = data[:1024].lstrip()
+    if data.startswith(tuple(bom for bom, _ in _BOMS)):
+        check_text(data, "stl", shown)  # raises: UTF-16 or UTF-32 text
+    head = data[:1024].removeprefix(_UTF8_BOM).lstrip()
     if head[:5].lower() == b"solid" and (b"facet" in head or b"endsolid" in head or n < 84):
         return Sniffed(check_text(data, "stl", shown))  # ASCII STL
     if count is None:
@@ -161,6 +163,10 @@ def _stl(data: bytes, shown: str) -> Sniffed:
 
 
 def _ply(data: bytes, shown: str) -> Sniffed:
+    if data.startswith(tuple(bom for bom, _ in _BOMS)):
+        check_text(data, "ply", shown)  # raises: a UTF-16 or UTF-32 header
+    if data.startswith(_UTF8_BOM):
+        data = data[len(_UTF8_BOM):]
     if not (data.startswith(b"ply\n") or data.startswith(b"ply\r\n")):
         raise _fail(shown, f"not a PLY file: it starts with {data[:12]!r}, not 'ply'",
                     hint="check that it really is a PLY file")

@@ -197,7 +197,9 @@ def prepare_mesh(
     if far_out:
         raise _fail(f"vertices: {far_out}", file=file, name=name,
                     hint="the file's units are off, or the data is damaged; scale the model down in the file")
-    extent = float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0)))
+    span = pos.max(axis=0) - pos.min(axis=0)
+    largest = float(span.max())
+    extent = largest * float(np.linalg.norm(span / largest)) if largest > 0 else 0.0  # no underflow at 1e-200
     if 0.0 < extent < MIN_LENGTH:
         raise _fail(f"is only {extent:.3g} across, smaller than {MIN_LENGTH:.0e}, the smallest length the renderer "
                     "handles", file=file, name=name, hint="scale the model up in the file")
