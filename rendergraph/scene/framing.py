@@ -37,7 +37,7 @@ def frame_bounds(bounds: ArrayLike, *, width: int = 512, height: int = 512, fov_
     radius = float(np.linalg.norm(b[1] - b[0])) / 2.0
     if not radius > 0.0:  # a single point (or nothing): frame a small sphere round it
         radius = max(1e-6 * float(np.abs(centre).max()), 1e-6)
-    if radius < MIN_LENGTH:
+    if 2.0 * radius < MIN_LENGTH:
         raise SceneError(f"the scene is only {2 * radius:.3g} across, smaller than {MIN_LENGTH:.0e}, the smallest "
                          "length the renderer handles", hint="scale it up (a transform's scale, or in the file)")
     half_y = math.radians(fov_y_deg) / 2.0

@@ -49,12 +49,22 @@ def _vec(value: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
     """A read-only finite float64 vector of length ``n`` (a scalar is broadcast)."""
     try:
         a = np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise SceneError(f"{what} must be {n} numbers, got {value!r}") from None
     if not np.isfinite(a).all():
         raise SceneError(f"{what} must be finite, got {a.tolist()}")
     a.flags.writeable = False
     return a
+
+
+def _number(value: Any, what: str) -> float:
+    """``float(value)``, or a :class:`SceneError` naming ``what`` when it is not a number."""
+    if isinstance(value, bool):
+        raise SceneError(f"{what} must be a number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise SceneError(f"{what} must be a number, got {value!r}") from None
 
 
 def _frozen(a: NDArray[Any]) -> NDArray[Any]:
@@ -101,7 +111,7 @@ class Camera:
     def __post_init__(self) -> None:
         for name in ("position", "target", "up"):
             _set(self, name, _vec(getattr(self, name), 3, f"camera {name}"))
-        for name in ("position", "target"):
+        for name in ("position", "target", "up"):
             if np.abs(getattr(self, name)).max() > MAX_CAMERA_COORDINATE:
                 raise SceneError(f"camera {name} {getattr(self, name).tolist()} is beyond +-{MAX_CAMERA_COORDINATE:.0e}, "
                                  "the farthest the renderer handles exactly", hint="keep the scene near the origin")
@@ -109,7 +119,16 @@ class Camera:
             raise SceneError("camera position and target are the same point", hint="move the target")
         if np.linalg.norm(self.up) == 0:
             raise SceneError("camera up is the zero vector", hint="use [0, 1, 0]")
-        fov, near, far = float(self.fov_y_deg), float(self.near), float(self.far)
+        forward = self.target - self.position
+        f, u = forward / np.abs(forward).max(), self.up / np.abs(self.up).max()  # scaled: no overflow
+        if np.linalg.norm(np.cross(f, u)) <= 1e-9 * np.linalg.norm(f) * np.linalg.norm(u):
+            raise SceneError(f"camera up {self.up.tolist()} is parallel to the view direction {forward.tolist()}: the "
+                             "image's rotation is undefined", hint="give an up that is not along the line of sight")
+        try:
+            fov, near, far = float(self.fov_y_deg), float(self.near), float(self.far)
+        except (TypeError, ValueError):
+            raise SceneError(f"camera fov_y, near and far must be numbers, got {self.fov_y_deg!r}, {self.near!r}, "
+                             f"{self.far!r}", hint="e.g. fov_y 45, near 0.1, far 100") from None
         if not 0.0 < fov < 180.0:
             raise SceneError(f"camera fov_y must be in (0, 180) degrees, got {fov:g}", hint="try 45")
         if not (0.0 < near < far and math.isfinite(far)):
@@ -301,7 +320,7 @@ class Material:
         _set(self, "diffuse", _colour(self.diffuse, f"{label} diffuse"))
         _set(self, "ambient", self.diffuse if self.ambient is None else _colour(self.ambient, f"{label} ambient"))
         _set(self, "specular", _colour(self.specular, f"{label} specular"))
-        shininess = float(self.shininess)
+        shininess = _number(self.shininess, f"{label}: shininess")
         if not (math.isfinite(shininess) and shininess > 0):
             raise SceneError(f"{label}: shininess must be a finite number > 0, got {self.shininess!r}",
                              hint="try 32")
@@ -310,7 +329,7 @@ class Material:
             v = getattr(self, name)
             if v is not None and not isinstance(v, Texture):  # a decoded Texture stays as it is
                 _set(self, name, Path(v))
-        scale = float(self.normal_scale)
+        scale = _number(self.normal_scale, f"{label}: normal_scale")
         if not math.isfinite(scale):
             raise SceneError(f"{label}: normal_scale must be a finite number, got {self.normal_scale!r}")
         _set(self, "normal_scale", scale)
