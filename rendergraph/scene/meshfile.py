@@ -378,6 +378,14 @@ def _check_obj_references(text: str, shown: str, repairs: list[str]) -> None:
     (trimesh ignores them; said once) -- all found with whole-text regexes, no per-line loop."""
     if _OBJ_ZERO_INDEX.search(text):
         raise _index_error(text, shown, IndexError("index 0"))
+    # A file cut short mid-line (a failed copy or download) leaves a last statement trimesh
+    # skips; an OBJ has no counts to tell otherwise, so say it is probably truncated.
+    body = text.rstrip()
+    start = body.rfind("\n") + 1
+    if _obj_syntax_error(body[start:]) is not None:
+        statement = " ".join(body[start:].split())[:40]
+        repairs.append(f"the last line (line {body.count(chr(10)) + 1}, '{statement}') is incomplete, as if the file "
+                       "were cut short: ignored it")
     for pattern, kind, what in ((_OBJ_FACE_VT, "vt", "texture coordinates"), (_OBJ_FACE_VN, "vn", "normals")):
         match = pattern.search(text)
         if match and re.search(rf"^[ \t]*{kind}[ \t]", text, re.MULTILINE) is None:
@@ -408,7 +416,8 @@ def _obj_syntax_error(text: str) -> str | None:
                     return f"line {lineno}: '{shown}': {w!r} is not a number"
         elif words[0] == "f":
             if len(words) < 4:
-                return f"line {lineno}: '{shown}' has {len(words) - 1} corners; a face needs at least 3"
+                corners = f"{len(words) - 1} corner{'s' if len(words) != 2 else ''}"
+                return f"line {lineno}: '{shown}' has {corners}; a face needs at least 3"
             for corner in words[1:]:
                 refs = corner.split("/")
                 if len(refs) > 3 or not refs[0] or not all(r == "" or r.lstrip("-").isdigit() for r in refs):

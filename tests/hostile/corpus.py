@@ -92,6 +92,8 @@ def _obj_cases() -> Iterator[Case]:
     poly = "".join(f"v {math.cos(k / 10):.6f} {math.sin(k / 10):.6f} 0\n" for k in range(60))
     yield Case("obj-60-gon", {"poly.obj": _text(poly + "f " + " ".join(str(k + 1) for k in range(60)) + "\n")}, RENDERED)
     yield Case("obj-1MB-comment-line", {"long.obj": _text("# " + "x" * (1 << 20) + "\n" + TRI_OBJ)}, RENDERED)
+    yield Case("obj-last-line-cut", {"cut.obj": _text(TRI_OBJ + "v 0 0 1\nf 1 2 3\nf 2 3")}, REPAIRED,
+               r"the last line \(line 7, 'f 2 3'\) is incomplete, as if the file were cut short: ignored it")
     yield Case("obj-unknown-statements", {"extra.obj": _text("o thing\ns 1\ng grp\ncstype bspline\n" + TRI_OBJ)},
                RENDERED)
     yield Case("obj-coordinates-1e14", {"far.obj": _text("v 1e14 0 0\nv 0 1e14 0\nv 0 0 0\nf 1 2 3\n")}, RENDERED)
