@@ -1,8 +1,9 @@
 """The numeric range a scene must stay inside, and the checks that name what left it.
 
 The renderer is scale-invariant inside a range of lengths: the shipped graphs give the same
-image for a scene scaled by any factor from 1e-34 to 3e15 (measured by
-``tests/hostile/test_ranges.py``, which renders the teapot scaled to the range's ends).
+image for a scene scaled by any factor from 1e-34 to 3e15 (measured with the limits lifted by
+``benchmarks/scale_range.py``; ``tests/hostile/test_ranges.py`` renders the teapot scaled to
+the ends of the allowed range).
 Outside it, values stop fitting what the pipeline holds, and the failure would otherwise
 surface far from its cause ("zero area" after an overflow, "not a finite non-zero vector",
 "clip has vertices with non-finite coordinates").  So these are checked on load:
