@@ -46,6 +46,7 @@ import networkx as nx
 
 from .errors import GraphError, GraphSyntaxError
 from .jsonfile import parse_json
+from .textfile import decode_text
 
 FORMAT = "rendergraph.graph"
 VERSION = 1
@@ -270,13 +271,13 @@ class Graph:
         """
         p = Path(path)
         try:
-            text = p.read_text(encoding="utf-8")
+            data = p.read_bytes()
         except FileNotFoundError:
             raise GraphFileNotFound("graph file not found", file=str(path),
                                     hint="check the path; the shipped graphs live in graphs/") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise GraphError(f"cannot read graph file: {exc}", file=str(path)) from None
-        return cls.loads(text, source=str(path))
+        except OSError as exc:
+            raise GraphError(f"cannot read graph file: {exc.strerror or exc}", file=str(path)) from None
+        return cls.loads(decode_text(data, "graph", str(path), GraphSyntaxError, suffix="json"), source=str(path))
 
     @classmethod
     def loads(cls, text: str, *, source: str | None = None) -> Graph:

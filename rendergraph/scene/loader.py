@@ -22,6 +22,7 @@ import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.jsonfile import parse_json
+from rendergraph.textfile import decode_text
 from rendergraph.scene.textures import MISSING_TEXTURE_MODES, TexturePolicy
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
 from rendergraph.scene.framing import default_lights, frame_bounds
@@ -140,10 +141,7 @@ def load_scene_file(path: str | Path, *, missing_textures: str | None = None) ->
         raise SceneFileNotFoundError("scene file not found", file=shown, hint="check the path") from None
     except OSError as exc:
         raise SceneError(f"cannot read the scene file: {exc}", file=shown) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise SceneError(f"not UTF-8 text ({exc})", file=shown, hint="save the scene file as UTF-8") from None
+    text = decode_text(raw, "scene", shown, SceneError, suffix="json")
     data = parse_json(text, source=shown, error=SceneError)
     return scene_from_json(data, base_dir=p.parent, source=shown, source_sha256=file_sha256(p),
                            missing_textures=missing_textures)

@@ -20,15 +20,20 @@ import struct
 from dataclasses import dataclass, field
 
 from rendergraph.errors import SceneError
+from rendergraph.textfile import BOMS as _BOMS
+from rendergraph.textfile import UTF8_BOM as _UTF8_BOM
+from rendergraph.textfile import decode_text
 
 __all__ = ["Sniffed", "sniff_mesh", "check_text"]
 
-_UTF8_BOM = b"\xef\xbb\xbf"
-_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"),
-         (b"\xfe\xff", "UTF-16"))
-# Bytes no text file holds: C0 controls other than tab, newline, vertical tab, form feed, return.
-_BINARY = re.compile(rb"[\x00-\x08\x0e-\x1f]")
-_NAMES = {"obj": "OBJ", "off": "OFF", "ply": "PLY", "stl": "STL", "gltf": "glTF", "glb": "GLB"}
+
+def check_text(data: bytes, fmt: str, shown: str, *, offset: int = 0) -> bytes:
+    """``data`` as UTF-8 bytes without a byte-order mark (:func:`rendergraph.textfile.decode_text`
+    for a mesh format named by its suffix), or a :class:`SceneError` saying why it is not text."""
+    return decode_text(data, _NAMES.get(fmt, fmt.upper()), shown, SceneError, suffix=fmt, offset=offset
+                       ).encode("utf-8")
+
+_NAMES = {"obj": "OBJ", "off": "OFF", "ply": "PLY", "stl": "STL", "gltf": "glTF", "glb": "GLB", "mtl": "MTL"}
 _PLY_TYPES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
               "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
 _PLY_HEADER_MAX = 1 << 16  # a PLY header is a few hundred bytes; this bounds the search for end_header
@@ -50,49 +55,6 @@ class Sniffed:
 
 def _fail(shown: str, message: str, hint: str) -> SceneError:
     return SceneError(message, file=shown, hint=hint)
-
-
-def _utf16_without_bom(sample: bytes) -> bool:
-    """ASCII text stored as UTF-16 (no byte-order mark): every other byte is zero."""
-    if len(sample) < 16:
-        return False
-    even, odd = sample[0::2], sample[1::2]
-    zeros_even, zeros_odd = even.count(0) / len(even), odd.count(0) / len(odd)
-    return (zeros_odd > 0.9 and zeros_even < 0.1) or (zeros_even > 0.9 and zeros_odd < 0.1)
-
-
-def check_text(data: bytes, fmt: str, shown: str, *, offset: int = 0) -> bytes:
-    """``data`` as UTF-8 text without a byte-order mark, or a :class:`SceneError` saying why not.
-
-    Args:
-        data: the bytes.
-        fmt: the format's suffix (``"obj"``...), for messages.
-        shown: the file, for messages.
-        offset: where ``data`` starts in the file (for byte positions in messages).
-    """
-    name = _NAMES.get(fmt, fmt.upper())
-    for bom, encoding in _BOMS:
-        if data.startswith(bom):
-            raise _fail(shown, f"{encoding} text (it starts with a {encoding} byte-order mark); {name} files are "
-                        "read as UTF-8", hint="re-save it as UTF-8 (any text editor can)")
-    if data.startswith(_UTF8_BOM):
-        data, offset = data[len(_UTF8_BOM):], offset + len(_UTF8_BOM)
-    binary = _BINARY.search(data)
-    if binary is not None:
-        if _utf16_without_bom(data[:4096]):
-            raise _fail(shown, f"UTF-16 text (every other byte is zero); {name} files are read as UTF-8",
-                        hint="re-save it as UTF-8 (any text editor can)")
-        pos = binary.start()
-        line = data.count(b"\n", 0, pos) + 1
-        raise _fail(shown, f"not a text {name} file: binary data at byte {offset + pos} (0x{data[pos]:02x}, line {line})",
-                    hint=f"check that it really is a .{fmt} file; re-export it")
-    try:
-        data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        raise _fail(shown, f"not UTF-8 text: byte 0x{data[exc.start]:02x} at byte {offset + exc.start} (line {line}) "
-                    "is not valid UTF-8 (Latin-1 or Windows-1252 text?)", hint="re-save it as UTF-8") from None
-    return data
 
 
 def sniff_mesh(data: bytes, fmt: str, shown: str) -> Sniffed:

@@ -619,7 +619,9 @@ def _scene_cases() -> Iterator[Case]:
     yield Case("scene-duplicate-key", {"dup.json": _text(text.replace('"fov_y": 45', '"fov_y": 45, "fov_y": 30'))},
                ERROR, r"key 'fov_y' appears twice")
     yield Case("scene-list", {"list.json": _text("[]")}, ERROR, r"a scene file must hold a JSON object, got a list")
-    yield Case("scene-utf16", {"u16.json": text.encode("utf-16")}, ERROR, r"not UTF-8 text")
+    yield Case("scene-utf16", {"u16.json": text.encode("utf-16")}, ERROR, r"UTF-16 text.*scene files are read as UTF-8")
+    yield Case("scene-utf16-no-bom", {"u16le.json": text.encode("utf-16-le")}, ERROR, r"UTF-16 text \(every other byte")
+    yield Case("scene-utf8-bom", {"bom.json": b"\xef\xbb\xbf" + _text(text)}, RENDERED)
     yield Case("scene-empty", {"empty.json": b""}, ERROR, r"line 1, column 1: invalid JSON")
     wrong_types = [
         ("camera-string", "camera", "front", r"camera: must be a JSON object, got a string"),
@@ -738,8 +740,13 @@ def _graph_cases() -> Iterator[Case]:
     for name, path, value, expect in wrong:
         data = _text(json.dumps(value)) if path is None else graph_json(_set(path, value))
         yield Case(f"graph-{name}", {f"{name}.json": data}, ERROR, expect, kind=g)
-    yield Case("graph-utf16", {"u16.json": text.encode("utf-16")}, ERROR, r"cannot read graph file", kind=g)
-    yield Case("graph-binary", {"bin.json": _random(300, 8)}, ERROR, r"cannot read graph file|invalid JSON", kind=g)
+    yield Case("graph-utf16", {"u16.json": text.encode("utf-16")}, ERROR,
+               r"UTF-16 text \(it starts with a UTF-16 byte-order mark\); graph files are read as UTF-8", kind=g)
+    yield Case("graph-utf8-bom", {"bom.json": b"\xef\xbb\xbf" + _text(text)}, RENDERED, kind=g)
+    yield Case("graph-latin1", {"latin1.json": _text(text.replace('"tiny"', '"caf\u00e9"')).replace(b"\xc3\xa9", b"\xe9")},
+               ERROR, r"not UTF-8 text: byte 0xe9", kind=g)
+    yield Case("graph-binary", {"bin.json": _random(300, 8)}, ERROR, r"not a text graph file: binary data at byte",
+               kind=g)
     yield Case("graph-empty", {"empty.json": b""}, ERROR, r"line 1, column 1: invalid JSON", kind=g)
 
     sets = [
