@@ -217,7 +217,9 @@ def _coerce(t: Any, value: Any) -> tuple[Any, str | None]:
             out.append(cv)
         return tuple(out), None
     if t is bool:
-        return (value, None) if isinstance(value, bool) else (None, f"expected bool, got {type(value).__name__} {_shown(value)}")
+        if isinstance(value, bool):
+            return value, None
+        return None, f"expected bool, got {type(value).__name__} {_shown(value)}"
     if t is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
@@ -232,7 +234,9 @@ def _coerce(t: Any, value: Any) -> tuple[Any, str | None]:
         except OverflowError:  # an int beyond any double
             return None, f"must be finite, got an integer of {len(str(abs(value)))} digits"
     if t is str:
-        return (value, None) if isinstance(value, str) else (None, f"expected str, got {type(value).__name__} {_shown(value)}")
+        if isinstance(value, str):
+            return value, None
+        return None, f"expected str, got {type(value).__name__} {_shown(value)}"
     return None, f"unsupported parameter type {_type_name(t)}"
 
 

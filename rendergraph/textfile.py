@@ -64,7 +64,8 @@ def decode_text(data: bytes, kind: str, source: str | None, error: type[RenderGr
         pos = binary.start()
         line = data.count(b"\n", 0, pos) + 1
         raise error(f"not a text {kind} file: binary data at byte {offset + pos} (0x{data[pos]:02x}, line {line})",
-                    file=source, hint=f"check that it really is a {'.' + suffix if suffix else kind} file; re-export it")
+                    file=source, hint=f"check that it really is a {'.' + suffix if suffix else kind} file; re-export "
+                                      "it")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

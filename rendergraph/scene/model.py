@@ -113,8 +113,9 @@ class Camera:
             _set(self, name, _vec(getattr(self, name), 3, f"camera {name}"))
         for name in ("position", "target", "up"):
             if np.abs(getattr(self, name)).max() > MAX_CAMERA_COORDINATE:
-                raise SceneError(f"camera {name} {getattr(self, name).tolist()} is beyond +-{MAX_CAMERA_COORDINATE:.0e}, "
-                                 "the farthest the renderer handles exactly", hint="keep the scene near the origin")
+                raise SceneError(f"camera {name} {getattr(self, name).tolist()} is beyond "
+                                 f"+-{MAX_CAMERA_COORDINATE:.0e}, the farthest the renderer handles exactly",
+                                 hint="keep the scene near the origin")
         if np.linalg.norm(self.target - self.position) == 0:
             raise SceneError("camera position and target are the same point", hint="move the target")
         if np.linalg.norm(self.up) == 0:

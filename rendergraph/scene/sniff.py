@@ -180,6 +180,6 @@ def _ply(data: bytes, shown: str) -> Sniffed:
     else:
         need = sum(count * sum(fixed + list_count for fixed, list_count in props) for _, count, props in elements)
         if len(body) < need:
-            raise _fail(shown, f"truncated binary PLY: the header's element counts ({described}) take at least {need} bytes "
-                        f"after the header, but the file has {len(body)}", hint="the file was cut short; re-export it")
+            raise _fail(shown, f"truncated binary PLY: the header's element counts ({described}) take at least {need} "
+                        f"bytes after the header, but the file has {len(body)}", hint="the file was cut short; re-export it")
     return Sniffed(data)

@@ -90,7 +90,8 @@ def _obj_cases() -> Iterator[Case]:
     yield Case("obj-utf8-bom", {"bom.obj": b"\xef\xbb\xbf" + _text(TRI_OBJ)}, RENDERED)
     yield Case("obj-relative-indices", {"rel.obj": _text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n")}, RENDERED)
     poly = "".join(f"v {math.cos(k / 10):.6f} {math.sin(k / 10):.6f} 0\n" for k in range(60))
-    yield Case("obj-60-gon", {"poly.obj": _text(poly + "f " + " ".join(str(k + 1) for k in range(60)) + "\n")}, RENDERED)
+    face = "f " + " ".join(str(k + 1) for k in range(60)) + "\n"
+    yield Case("obj-60-gon", {"poly.obj": _text(poly + face)}, RENDERED)
     yield Case("obj-1MB-comment-line", {"long.obj": _text("# " + "x" * (1 << 20) + "\n" + TRI_OBJ)}, RENDERED)
     yield Case("obj-last-line-cut", {"cut.obj": _text(TRI_OBJ + "v 0 0 1\nf 1 2 3\nf 2 3")}, REPAIRED,
                r"the last line \(line 7, 'f 2 3'\) is incomplete, as if the file were cut short: ignored it")
@@ -180,8 +181,8 @@ def _obj_cases() -> Iterator[Case]:
                REPAIRED, r"faces refer to normals \('vn', first on line 4\) but the file has none")
     two = ("mtllib two.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nv 1.5 0 0\nv 2.5 0 0\nv 1.5 1 0\n"
            "usemtl a\nf 1 2 3\nf 1 2 4\nusemtl b\nf 5 6 7\nf 5 6 5\n")
-    yield Case("obj-two-parts-both-repaired-one-warning", {"two.obj": _text(two),
-                                                           "two.mtl": _text("newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n")},
+    mtl = "newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n"
+    yield Case("obj-two-parts-both-repaired-one-warning", {"two.obj": _text(two), "two.mtl": _text(mtl)},
                REPAIRED, r"mesh 'two/a': dropped 1 zero-area triangles; mesh 'two/b': dropped 1 zero-area triangles")
 
 
@@ -239,7 +240,8 @@ def _stl_cases() -> Iterator[Case]:
 
 def _ply(fmt: str, vertices: np.ndarray, faces: np.ndarray, *, n_vertices: int | None = None,
          n_faces: int | None = None, extra_header: str = "") -> bytes:
-    header = (f"ply\nformat {fmt} 1.0\n{extra_header}element vertex {len(vertices) if n_vertices is None else n_vertices}\n"
+    nv = len(vertices) if n_vertices is None else n_vertices
+    header = (f"ply\nformat {fmt} 1.0\n{extra_header}element vertex {nv}\n"
               "property float x\nproperty float y\nproperty float z\n"
               f"element face {len(faces) if n_faces is None else n_faces}\nproperty list uchar int vertex_indices\n"
               "end_header\n")
@@ -432,7 +434,8 @@ def _gltf_index_cases() -> Iterator[Case]:
         ("scene-past-end", "scene", 3, {}, r"scene = 3: not an index into scenes"),
         ("scene-node-past-end", "scenes.0.nodes", [0, 4], {}, r"scenes\[0\]\.nodes\[1\] = 4"),
         ("child-past-end", "nodes.0.children", [8], {}, r"nodes\[0\]\.children\[0\] = 8: not an index into nodes"),
-        ("child-is-self", "nodes.0.children", [0], {}, r"nodes\[0\]\.children\[0\] = 0: a node cannot be its own child"),
+        ("child-is-self", "nodes.0.children", [0], {},
+         r"nodes\[0\]\.children\[0\] = 0: a node cannot be its own child"),
         ("camera-past-end", "nodes.0.camera", 0, {}, r"nodes\[0\]\.camera = 0: not an index into cameras"),
         ("image-bufferview-past-end", "images.0", {"bufferView": 9, "mimeType": "image/png"}, t,
          r"images\[0\]\.bufferView = 9"),
@@ -547,8 +550,8 @@ def _gltf_cases() -> Iterator[Case]:
     text = gltf_file(doc, blob).decode()
     yield Case("gltf-nan-literal", {"nanlit.gltf": _text(text.replace('"count": 3', '"count": NaN', 1))}, ERROR,
                r"line 1, column \d+: NaN is not a JSON number")
-    yield Case("gltf-infinity-literal", {"inflit.gltf": _text(text.replace('"byteOffset": 0', '"byteOffset": Infinity',
-                                                                           1))}, ERROR, r"Infinity is not a JSON number")
+    infinity = text.replace('"byteOffset": 0', '"byteOffset": Infinity', 1)
+    yield Case("gltf-infinity-literal", {"inflit.gltf": _text(infinity)}, ERROR, r"Infinity is not a JSON number")
     yield Case("gltf-1e999", {"e999.gltf": _text(text.replace('"byteOffset": 0', '"byteOffset": 1e999', 1))}, ERROR,
                r"the number 1e999 overflows a double")
     yield Case("gltf-nested-100000", {"deep.gltf": _text('{"asset": {"version": "2.0"}, "extras": ' + "[" * 100_000
@@ -563,7 +566,8 @@ def _gltf_cases() -> Iterator[Case]:
     yield Case("gltf-random-bytes", {"random.gltf": _random(1000, 6)}, ERROR, r"binary data at byte|not UTF-8")
     yield Case("gltf-empty", {"empty.gltf": b""}, ERROR, r"the file is empty")
     glb = glb_file(doc, blob)
-    yield Case("glb-truncated", {"cut.glb": glb[:-10]}, ERROR, r"truncated GLB: its header says \d+ bytes, the file has")
+    yield Case("glb-truncated", {"cut.glb": glb[:-10]}, ERROR,
+               r"truncated GLB: its header says \d+ bytes, the file has")
     yield Case("glb-shorter-than-header", {"short.glb": glb[:8]}, ERROR, r"truncated GLB: 8 bytes")
     yield Case("glb-bad-magic", {"magic.glb": b"gLTF" + glb[4:]}, ERROR, r"not a GLB file: it starts with b'gLTF'")
     yield Case("glb-is-text-gltf", {"text.glb": gltf_file(doc, blob)}, ERROR, r"it looks like a text glTF: rename it")
@@ -743,7 +747,8 @@ def _graph_cases() -> Iterator[Case]:
     yield Case("graph-utf16", {"u16.json": text.encode("utf-16")}, ERROR,
                r"UTF-16 text \(it starts with a UTF-16 byte-order mark\); graph files are read as UTF-8", kind=g)
     yield Case("graph-utf8-bom", {"bom.json": b"\xef\xbb\xbf" + _text(text)}, RENDERED, kind=g)
-    yield Case("graph-latin1", {"latin1.json": _text(text.replace('"tiny"', '"caf\u00e9"')).replace(b"\xc3\xa9", b"\xe9")},
+    latin1 = text.replace('"tiny"', '"caf\u00e9"').encode("latin-1")
+    yield Case("graph-latin1", {"latin1.json": latin1},
                ERROR, r"not UTF-8 text: byte 0xe9", kind=g)
     yield Case("graph-binary", {"bin.json": _random(300, 8)}, ERROR, r"not a text graph file: binary data at byte",
                kind=g)

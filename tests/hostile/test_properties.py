@@ -252,8 +252,8 @@ def test_api_raises_only_rendergraph_errors_for_bad_values(call: tuple[str, Any]
 
 _coords = hnp.arrays(np.float64, st.tuples(st.integers(0, 6), st.sampled_from([2, 3, 4])),
                      elements=st.floats(allow_nan=True, allow_infinity=True, width=64) | st.sampled_from([0.0, 1.0]))
-_faces = hnp.arrays(st.sampled_from([np.int64, np.int32, np.float64]), st.tuples(st.integers(0, 4), st.sampled_from([2, 3])),
-                    elements=st.integers(-3, 8))
+_faces = hnp.arrays(st.sampled_from([np.int64, np.int32, np.float64]),
+                    st.tuples(st.integers(0, 4), st.sampled_from([2, 3])), elements=st.integers(-3, 8))
 
 
 @examples(150)

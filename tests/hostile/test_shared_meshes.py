@@ -38,7 +38,8 @@ def _cases() -> list[Case]:
         Case("bunny-nul-byte", {"bunny.obj": bunny[:5000] + b"\0" + bunny[5000:]}, ERROR,
              r"binary data at byte 5000"),
         Case("bunny-cut-mid-line", {"bunny.obj": bunny[:cut]}, REPAIRED,
-             r"bunny.obj: the last line \(line \d+, 'f \d+/?'\) is incomplete, as if the file were cut short: ignored it"),
+             r"bunny.obj: the last line \(line \d+, 'f \d+/?'\) is incomplete, as if the file were cut short: "
+             r"ignored it"),
         Case("bunny-binary-stl", {"bunny.stl": _stl(triangles)}, RENDERED),
         Case("bunny-binary-stl-truncated", {"bunny.stl": _stl(triangles)[:-1000]}, ERROR,
              rf"its header says {len(triangles)} triangles"),
