@@ -10,8 +10,6 @@ still UTF-8).
 
 from __future__ import annotations
 
-import re
-
 from .errors import RenderGraphError
 
 __all__ = ["BOMS", "UTF8_BOM", "decode_text"]
@@ -21,8 +19,15 @@ UTF8_BOM = b"\xef\xbb\xbf"
 BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"),
         (b"\xfe\xff", "UTF-16"))
 # Bytes no text file holds: C0 controls other than tab, newline, vertical tab, form feed, return.
-_BINARY = re.compile(rb"[\x00-\x08\x0e-\x1f]")
+# Found with bytes.translate + find (memory speed) rather than a regex scan (about 9 ns a byte).
+_BINARY_BYTES = bytes(range(0x00, 0x09)) + bytes(range(0x0E, 0x20))
+_MARK = bytes(0 if b in _BINARY_BYTES else 1 for b in range(256))  # translate table: those bytes -> 0
 _REENCODE = "re-save it as UTF-8 (any text editor can)"
+
+
+def _first_binary(data: bytes) -> int:
+    """The offset of the first byte no text holds, or -1."""
+    return data.translate(_MARK).find(0)
 
 
 def _utf16_without_bom(sample: bytes) -> bool:
@@ -56,12 +61,11 @@ def decode_text(data: bytes, kind: str, source: str | None, error: type[RenderGr
                         "UTF-8", file=source, hint=_REENCODE)
     if data.startswith(UTF8_BOM):
         data, offset = data[len(UTF8_BOM):], offset + len(UTF8_BOM)
-    binary = _BINARY.search(data)
-    if binary is not None:
+    pos = _first_binary(data)
+    if pos >= 0:
         if _utf16_without_bom(data[:4096]):
             raise error(f"UTF-16 text (every other byte is zero); {kind} files are read as UTF-8", file=source,
                         hint=_REENCODE)
-        pos = binary.start()
         line = data.count(b"\n", 0, pos) + 1
         raise error(f"not a text {kind} file: binary data at byte {offset + pos} (0x{data[pos]:02x}, line {line})",
                     file=source, hint=f"check that it really is a {'.' + suffix if suffix else kind} file; re-export "

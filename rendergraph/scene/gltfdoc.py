@@ -88,7 +88,7 @@ def read_gltf_json(path: Path, shown: str | None = None) -> dict[str, Any]:
     if not chunk.strip():
         raise SceneError("the glTF JSON is empty" + (" (0 bytes)" if not chunk else ""), file=shown,
                          hint="re-export it as glTF 2.0 (.gltf with its .bin, or .glb)")
-    text = check_text(chunk, "gltf", shown, offset=20 if glb else 0).decode("utf-8")
+    text = check_text(chunk, "gltf", shown, offset=20 if glb else 0)
     doc = parse_json(text, source=shown, error=SceneError)
     check_document(doc, shown, glb=glb)
     return doc

@@ -134,7 +134,7 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
     materials: dict[str, Material] = {}
     obj_text = None
     if fmt == "obj":
-        obj_text = sniffed.data.decode("utf-8")
+        obj_text = sniffed.text
         for mtl in _mtllibs(obj_text, p, shown):
             files.append(mtl)
             mats, images = read_mtl(mtl, textures=textures)
@@ -254,7 +254,9 @@ def _from_trimesh_material(name: str, mat: Any) -> Material | None:
 
 
 def _mtllibs(text: str, obj: Path, shown: str) -> list[Path]:
-    out = []
+    out: list[Path] = []
+    if "mtllib" not in text:  # a whole-text regex scan costs ~50 ms on a 10 MB file
+        return out
     for match in re.finditer(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
         mtl = obj.parent / match.group(1)
         if not mtl.is_file():
@@ -293,7 +295,7 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
         data = path.read_bytes()
     except OSError as exc:
         raise SceneError(f"cannot read the material library ({exc.strerror or exc})", file=str(path)) from None
-    text = check_text(data, "mtl", str(path)).decode("utf-8")
+    text = check_text(data, "mtl", str(path))
     for lineno, raw in enumerate(text.splitlines(), 1):
         words = raw.split("#", 1)[0].split()
         if not words:
@@ -366,18 +368,54 @@ def _index_error(obj_text: str | None, shown: str, exc: IndexError) -> SceneErro
     return SceneError(f"face index out of range ({exc})", file=shown, hint="re-export the file")
 
 
-# A face corner whose v, vt or vn index is 0 (OBJ counts from 1): trimesh would read it as -1,
-# the last vertex, and draw a wrong triangle.
-_OBJ_ZERO_INDEX = re.compile(r"^[ \t]*f[ \t][^\n#]*?(?<![\d.eE+-])-?0+(?=[/ \t\r]|$)", re.MULTILINE)
-_OBJ_FACE_VT = re.compile(r"^[ \t]*f[ \t]+-?\d+/-?\d", re.MULTILINE)
-_OBJ_FACE_VN = re.compile(r"^[ \t]*f[ \t]+-?\d+/-?\d*/-?\d", re.MULTILINE)
+# A face corner whose v, vt or vn index is 0 (OBJ counts from 1), which trimesh would read as
+# -1, the last vertex.  Searched as a bare token, and only when the text holds such a token at
+# all (str.find runs at memory speed; exporters write coordinates as "0.000000"), then
+# confirmed per hit to lie on a face line.
+_ZERO_TOKEN = re.compile(r"(?<=[ \t/])-?0+(?=[/ \t\r\n]|\Z)")
+_ZERO_HINTS = (" 0 ", " 0\n", " 0\r", " 0/", "/0", "\t0")
+
+
+def _has_statement(text: str, keyword: str) -> bool:
+    """Whether some line starts with ``keyword`` and a space or tab."""
+    return (text.startswith(keyword + " ") or f"\n{keyword} " in text or f"\n{keyword}\t" in text
+            or re.search(rf"^[ \t]+{keyword}[ \t]", text, re.MULTILINE) is not None)
+
+
+def _first_face(text: str) -> tuple[bool, bool, int, int]:
+    """Whether the first face's first corner names a vt and a vn, its line and its offset
+    (``0, -1`` when no line starts with ``f``).
+
+    OBJ files keep one corner form (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``) throughout.
+    """
+    if text.startswith("f "):
+        at = 0
+    else:
+        at = text.find("\nf ") + 1
+        if at == 0:
+            return False, False, 0, -1
+    end = text.find("\n", at)
+    corner = text[at + 2:end if end >= 0 else None].split()[:1]
+    refs = corner[0].split("/") if corner else []
+    return len(refs) > 1 and refs[1] != "", len(refs) > 2 and refs[2] != "", text.count("\n", 0, at) + 1, at
 
 
 def _check_obj_references(text: str, shown: str, repairs: list[str]) -> None:
     """Face indices of 0 are errors; faces naming vt or vn in a file without any are repaired
-    (trimesh ignores them; said once) -- all found with whole-text regexes, no per-line loop."""
-    if _OBJ_ZERO_INDEX.search(text):
-        raise _index_error(text, shown, IndexError("index 0"))
+    (trimesh ignores them; said once); an incomplete last line is repaired -- with whole-text
+    scans, no loop over the lines of a well-formed file."""
+    uses_vt, uses_vn, line, at = _first_face(text)
+    faces = text[at:] if at >= 0 else text  # from the first face on: the vertices are not searched
+    if any(hint in faces for hint in _ZERO_HINTS):
+        for match in _ZERO_TOKEN.finditer(faces):
+            start = faces.rfind("\n", 0, match.start()) + 1
+            head = faces[start:match.start()]
+            if head.lstrip().startswith("f") and "#" not in head:
+                raise _index_error(text, shown, IndexError("index 0"))
+    for refers, kind, what in ((uses_vt, "vt", "texture coordinates"), (uses_vn, "vn", "normals")):
+        if refers and not _has_statement(text, kind):
+            repairs.append(f"faces refer to {what} ('{kind}', first on line {line}) but the file has none: "
+                           f"ignored them")
     # A file cut short mid-line (a failed copy or download) leaves a last statement trimesh
     # skips; an OBJ has no counts to tell otherwise, so say it is probably truncated.
     body = text.rstrip()
@@ -386,12 +424,6 @@ def _check_obj_references(text: str, shown: str, repairs: list[str]) -> None:
         statement = " ".join(body[start:].split())[:40]
         repairs.append(f"the last line (line {body.count(chr(10)) + 1}, '{statement}') is incomplete, as if the file "
                        "were cut short: ignored it")
-    for pattern, kind, what in ((_OBJ_FACE_VT, "vt", "texture coordinates"), (_OBJ_FACE_VN, "vn", "normals")):
-        match = pattern.search(text)
-        if match and re.search(rf"^[ \t]*{kind}[ \t]", text, re.MULTILINE) is None:
-            line = text.count("\n", 0, match.start()) + 1
-            repairs.append(f"faces refer to {what} ('{kind}', first on line {line}) but the file has none: "
-                           f"ignored them")
 
 
 #: OBJ statements whose arguments are numbers: statement -> (fewest numbers, what they are).
@@ -432,6 +464,8 @@ class UndefinedMaterialWarning(SceneWarning):
 def _warn_undefined_materials(text: str, materials: dict[str, Material], libraries: list[Path], shown: str) -> None:
     """One warning naming every ``usemtl`` (with its first line) that no MTL defines."""
     missing: dict[str, int] = {}
+    if "usemtl" not in text:
+        return
     for match in re.finditer(r"^[ \t]*usemtl[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
         name = match.group(1)
         if name not in materials and name not in missing:

@@ -27,11 +27,10 @@ from rendergraph.textfile import decode_text
 __all__ = ["Sniffed", "sniff_mesh", "check_text"]
 
 
-def check_text(data: bytes, fmt: str, shown: str, *, offset: int = 0) -> bytes:
-    """``data`` as UTF-8 bytes without a byte-order mark (:func:`rendergraph.textfile.decode_text`
-    for a mesh format named by its suffix), or a :class:`SceneError` saying why it is not text."""
-    return decode_text(data, _NAMES.get(fmt, fmt.upper()), shown, SceneError, suffix=fmt, offset=offset
-                       ).encode("utf-8")
+def check_text(data: bytes, fmt: str, shown: str, *, offset: int = 0) -> str:
+    """``data`` decoded as UTF-8 (:func:`rendergraph.textfile.decode_text` for a mesh format
+    named by its suffix), or a :class:`SceneError` saying why it is not such text."""
+    return decode_text(data, _NAMES.get(fmt, fmt.upper()), shown, SceneError, suffix=fmt, offset=offset)
 
 _NAMES = {"obj": "OBJ", "off": "OFF", "ply": "PLY", "stl": "STL", "gltf": "glTF", "glb": "GLB", "mtl": "MTL"}
 _PLY_TYPES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
@@ -47,10 +46,12 @@ class Sniffed:
         data: the bytes to hand trimesh (a UTF-8 byte-order mark or bytes past a binary
             STL's triangles removed).
         repairs: what was changed, for the one warning (empty when nothing was).
+        text: the decoded text, for text formats (OBJ, OFF, glTF), else ``None``.
     """
 
     data: bytes
     repairs: list[str] = field(default_factory=list)
+    text: str | None = None
 
 
 def _fail(shown: str, message: str, hint: str) -> SceneError:
@@ -74,22 +75,21 @@ def sniff_mesh(data: bytes, fmt: str, shown: str) -> Sniffed:
         return _ply(data, shown)
     if fmt in ("obj", "off", "gltf"):
         text = check_text(data, fmt, shown)
-        repairs: list[str] = []
         if fmt == "off":
             _off(text, shown)
-        return Sniffed(text, repairs)
+        return Sniffed(data.removeprefix(_UTF8_BOM), [], text)
     return Sniffed(data)
 
 
-def _off(data: bytes, shown: str) -> None:
-    tokens = re.sub(rb"#[^\n]*", b"", data).split()
-    if not tokens or not tokens[0].endswith(b"OFF"):
-        first = tokens[0][:20].decode("utf-8", "replace") if tokens else ""
+def _off(text: str, shown: str) -> None:
+    tokens = re.sub(r"#[^\n]*", "", text).split()
+    if not tokens or not tokens[0].endswith("OFF"):
+        first = tokens[0][:20] if tokens else ""
         raise _fail(shown, f"not an OFF file: it starts with {first!r}, not 'OFF'",
                     hint="check that it really is an OFF file")
     counts = tokens[1:4]
     if len(counts) < 3 or not all(t.isdigit() for t in counts):
-        got = " ".join(t.decode("utf-8", "replace") for t in counts[:3])
+        got = " ".join(counts[:3])
         raise _fail(shown, f"the OFF header's counts are {got!r}, not three non-negative integers (vertices faces "
                     "edges)", hint="re-export the file")
     n_vertices, n_faces = int(counts[0]), int(counts[1])
@@ -111,7 +111,8 @@ def _stl(data: bytes, shown: str) -> Sniffed:
         check_text(data, "stl", shown)  # raises: UTF-16 or UTF-32 text
     head = data[:1024].removeprefix(_UTF8_BOM).lstrip()
     if head[:5].lower() == b"solid" and (b"facet" in head or b"endsolid" in head or n < 84):
-        return Sniffed(check_text(data, "stl", shown))  # ASCII STL
+        check_text(data, "stl", shown)
+        return Sniffed(data.removeprefix(_UTF8_BOM))  # ASCII STL
     if count is None:
         raise _fail(shown, f"truncated binary STL: {n} bytes, less than its 84-byte header",
                     hint="the file was cut short; re-export it")
@@ -136,7 +137,7 @@ def _ply(data: bytes, shown: str) -> Sniffed:
     if end is None:
         raise _fail(shown, f"no 'end_header' line in the first {_PLY_HEADER_MAX} bytes: the header is cut short or "
                     "damaged", hint="re-export the file")
-    header = check_text(data[:end.end()], "ply", shown).decode("utf-8")
+    header = check_text(data[:end.end()], "ply", shown)
     body = data[end.end():]
     fmt = None
     elements: list[tuple[str, int, list[tuple[int, int]]]] = []  # name, count, [(fixed bytes, list count bytes)]
