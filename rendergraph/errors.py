@@ -59,7 +59,10 @@ class RenderGraphError(Exception):
             where.append(f"{self.file}:")
         if self.node:
             pass_name = self.extra.get("pass_name")
-            where.append(f"node '{self.node}'" + (f" ({pass_name})" if pass_name else "") + ":")
+            node = f"node '{self.node}'" + (f" ({pass_name})" if pass_name else "") + ":"
+            # A node added to an error about a data file (a mesh the scene node read) goes
+            # first: "node 'scene' (scene): bunny.obj: ...", not "bunny.obj: node 'scene'".
+            where.insert(0 if self.__dict__.get("_node_outside_file") else len(where), node)
         text = " ".join(where + [self.message])
         if self.hint:
             text = f"{text.rstrip('.')}; {self.hint}"
@@ -90,6 +93,8 @@ class RenderGraphError(Exception):
         new.extra = dict(self.extra)
         new.file = self.file if self.file is not None else file
         new.node = self.node if self.node is not None else node
+        if self.node is None and node is not None and self.file is not None:
+            new._node_outside_file = True
         new.port = self.port if self.port is not None else port
         new.param = self.param if self.param is not None else param
         if pass_name is not None and not new.extra.get("pass_name"):

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import RenderGraphError
+from ..warn import WarningPrinter
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -38,8 +39,26 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="write the run report (with per-node peak memory): .json for the JSON report, .html for a "
                         "self-contained page with the graph, every output's thumbnail and statistics, the warnings "
                         "and the scene")
-    p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for -o PNG of a linear colour")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary")
+    p.add_argument("--exposure", type=_exposure, default=0.0, metavar="STOPS",
+                   help=f"exposure in stops for -o PNG of a linear colour, in [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
+
+
+#: --exposure bounds, the tonemap pass's own: 2**20 brightens a million times, plenty for any
+#: linear image, while 2**1024 overflows and NaN or inf stops make an all-black or all-white PNG.
+_EXPOSURE = (-20.0, 20.0)
+
+
+def _exposure(text: str) -> float:
+    """``--exposure`` as argparse's ``type``: a finite number of stops in :data:`_EXPOSURE`."""
+    try:
+        stops = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of stops") from None
+    if not (_EXPOSURE[0] <= stops <= _EXPOSURE[1]):  # also false for NaN
+        raise argparse.ArgumentTypeError(f"{text} stops is outside [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]; "
+                                         "e.g. --exposure 1 doubles the brightness")
+    return stops
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -97,7 +116,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        return _dispatch(args)
+        from ..cache import CacheWarning  # defined before RenderGraphWarning existed
+
+        with WarningPrinter(quiet=getattr(args, "quiet", False), categories=(CacheWarning,)) as printer:
+            args.warnings = printer
+            return _dispatch(args)
     except RenderGraphError as exc:
         if args.debug:
             traceback.print_exc()
@@ -161,6 +184,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     graph = Graph.load(args.graph)
     ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
+    if dump_nodes is not None and args.dump is None and args.dump_file is None:
+        raise RenderGraphError("--dump-nodes needs --dump DIR or --dump-file FILE.exr", hint="add --dump DIR")
     requested = args.output or [str(r) for r in graph.outputs]
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
     result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
@@ -168,6 +193,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     dump_file=args.dump_file, dump_precision=args.dump_precision,
                     progress=None if args.quiet else terminal_progress(),
                     observers=[html_report] if html_report is not None else ())
+    for msg in result.cache_events:  # each was also issued as a CacheWarning: shown once
+        args.warnings.note(msg)
     if args.out:
         ref = result.plan.requested[0]
         node = result.plan.node(ref.node)
@@ -187,8 +214,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
             counts[n.status] = counts.get(n.status, 0) + 1
         summary = ", ".join(f"{v} {k}" for k, v in counts.items())
         print(f"{graph.source}: {summary} in {result.seconds * 1e3:.1f} ms", file=sys.stderr)
-        for msg in result.cache_events:
-            print(f"rendergraph: warning: {msg}", file=sys.stderr)
         if args.out:
             print(f"wrote {args.out}", file=sys.stderr)
         if result.dumped:

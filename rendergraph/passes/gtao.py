@@ -77,7 +77,9 @@ class GTAOPass(Pass):
                               doc="occluders farther than this do not count, view-space units (scene units)")
         falloff: float = param(DEFAULT_FALLOFF, range=(0.0, 1.0),
                                doc="fraction of the radius over which an occluder's weight fades to 0; 0 = hard cut")
-        thickness: float = param(DEFAULT_THICKNESS, range=(0.0, None), open_range=True,
+        # Bounded both ways: the offset is divided by it, so 1e-300 would overflow to inf, and
+        # beyond 1e3 every occluder counts as infinitely thick (no visible change).
+        thickness: float = param(DEFAULT_THICKNESS, range=(1e-3, 1e3),
                                  doc="divides an occluder's offset along the view before the radius test; 1 = plain "
                                      "distance, > 1 = thick objects, < 1 = XeGTAO's thin-occluder compensation")
         noise_size: int = param(DEFAULT_NOISE_SIZE, range=(1, MAX_NOISE_SIZE),

@@ -15,8 +15,10 @@ texture is an error naming the file and the material, unless the load's
 
 from __future__ import annotations
 
+import io
 import logging
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,10 +28,13 @@ from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.scene.textures import TexturePolicy
-from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json
+from rendergraph.scene.gltfcheck import check_data
+from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json, split_glb
 from rendergraph.scene.model import Material
+from rendergraph.scene.sniff import check_text, sniff_mesh
+from rendergraph.scene.validate import SceneWarning
 
-__all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "read_mesh_file", "read_mtl"]
+__all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "UndefinedMaterialWarning", "read_mesh_file", "read_mtl"]
 
 #: Suffix -> trimesh file type.
 MESH_FORMATS: dict[str, str] = {".obj": "obj", ".gltf": "gltf", ".glb": "glb", ".ply": "ply", ".stl": "stl",
@@ -70,6 +75,9 @@ class MeshFile:
         materials: Phong materials it defines (MTL, glTF), by name.
         files: every file read, the mesh first (for content keys).
         trimesh_scene: trimesh's scene graph (glTF cameras are read from it).
+        gltf_doc: a glTF's checked JSON document, ``None`` for other formats.
+        repairs: what was repaired in the file's bytes (reported by the caller, in the file's
+            one :class:`~rendergraph.scene.validate.MeshRepairWarning`).
     """
 
     path: Path
@@ -77,6 +85,8 @@ class MeshFile:
     materials: dict[str, Material] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
     trimesh_scene: Any = None
+    gltf_doc: dict[str, Any] | None = None
+    repairs: list[str] = field(default_factory=list)
 
 
 def _trimesh() -> Any:
@@ -112,36 +122,37 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
                          hint=f"use one of {', '.join(MESH_FORMATS)} (convert other formats, e.g. with Blender)")
     if not p.is_file():
         raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
+    fmt = MESH_FORMATS[suffix]
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"cannot read the file ({exc.strerror or exc})", file=shown) from None
+    # The bytes are checked first (format, encoding, sizes the header claims) and trimesh is
+    # handed exactly the bytes that were checked.
+    sniffed = sniff_mesh(data, fmt, shown)
     files = [p]
     materials: dict[str, Material] = {}
-    if suffix == ".obj":
-        for mtl in _mtllibs(p, shown):
+    obj_text = None
+    if fmt == "obj":
+        obj_text = sniffed.text
+        for mtl in _mtllibs(obj_text, p, shown):
             files.append(mtl)
             mats, images = read_mtl(mtl, textures=textures)
             materials.update(mats)
             files.extend(images)
     node_order: dict[str, int] = {}
     gltf_doc = None
-    if suffix in (".gltf", ".glb"):
-        files.extend(gltf_dependencies(p, shown))
+    if fmt in ("gltf", "glb"):
         gltf_doc = read_gltf_json(p, shown)
+        files.extend(gltf_dependencies(p, shown, gltf_doc))
+        check_data(gltf_doc, p, shown, split_glb(data, shown)[1] if fmt == "glb" else None)
         nodes = gltf_doc.get("nodes", []) or []
         node_order = {n.get("name"): i for i, n in reversed(list(enumerate(nodes))) if isinstance(n, dict)}
 
-    tm = _trimesh()
-    # trimesh logs (rather than raises) on some malformed input; its messages are not ours.
-    log = logging.getLogger("trimesh")
-    level = log.level
-    log.setLevel(logging.ERROR)
-    try:
-        scene = tm.load_scene(str(p), file_type=MESH_FORMATS[suffix], process=False)
-    except IndexError as exc:
-        raise _index_error(p, shown, exc) from None
-    except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad input
-        raise SceneError(f"cannot parse the file ({type(exc).__name__}: {exc})", file=shown,
-                         hint="check that it really is a valid file of that format; re-export it") from None
-    finally:
-        log.setLevel(level)
+    repairs = list(sniffed.repairs)
+    if obj_text is not None:
+        _check_obj_references(obj_text, shown, repairs)
+    scene = _trimesh_scene(sniffed.data, p, fmt, shown, obj_text)
 
     parts = []
     # File order (glTF node order), not trimesh's graph order, so object order is predictable.
@@ -150,9 +161,13 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         geom = scene.geometry[geom_name]
         if not hasattr(geom, "faces") or len(geom.faces) == 0:
             continue  # points and lines are not rendered
-        parts.append(_part(geom, str(node), np.asarray(transform, dtype=np.float64), materials))
+        part = _part(geom, str(node), np.asarray(transform, dtype=np.float64), materials)
+        if obj_text is not None and part.positions.shape[1:] != (3,):  # trimesh read "v 0 1" as 2-D
+            raise SceneError(f"cannot parse the file: {_obj_syntax_error(obj_text) or 'vertices are not 3-D'}",
+                             file=shown, hint="every 'v' line needs x, y and z; re-export it")
+        parts.append(part)
     if not parts:
-        kinds = sorted({type(g).__name__ for g in scene.geometry.values()})
+        kinds = sorted({_KINDS.get(type(g).__name__, type(g).__name__) for g in scene.geometry.values()})
         what = f"only {', '.join(kinds)}" if kinds else "nothing trimesh could read"
         raise SceneError(f"the mesh is empty: no triangles in the file ({what})", file=shown,
                          hint="check that it holds a triangle mesh, not only points or lines")
@@ -160,7 +175,39 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         parts[0].name = p.stem
     if gltf_doc is not None:
         gltf_materials(gltf_doc, p, shown, materials, textures)
-    return MeshFile(p, parts, materials, files, scene)
+    if obj_text is not None:
+        _warn_undefined_materials(obj_text, materials, [f for f in files[1:] if f.suffix.lower() == ".mtl"], shown)
+    return MeshFile(p, parts, materials, files, scene, gltf_doc, repairs)
+
+
+#: trimesh geometry classes, as a user would say them.
+_KINDS = {"PointCloud": "vertices without faces", "Path3D": "lines", "Path2D": "lines",
+          "Trimesh": "vertices without faces"}
+
+
+def _trimesh_scene(data: bytes, p: Path, fmt: str, shown: str, obj_text: str | None) -> Any:
+    """trimesh's scene of ``data`` (the file's checked bytes); its failures said in our words."""
+    tm = _trimesh()
+    from trimesh.resolvers import FilePathResolver  # part of trimesh, imported with it above
+
+    # trimesh logs (rather than raises) on some malformed input; its messages are not ours.
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        # The resolver finds MTL, .bin and image files next to the file, as a path load would.
+        return tm.load_scene(io.BytesIO(data), file_type=fmt, resolver=FilePathResolver(str(p)), process=False)
+    except IndexError as exc:
+        raise _index_error(obj_text, shown, exc) from None
+    except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad input
+        where = _obj_syntax_error(obj_text) if obj_text is not None else None
+        said = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
+        reason = where or (said if str(exc) else
+                           f"trimesh's {fmt.upper()} reader failed ({type(exc).__name__}) without saying why")
+        raise SceneError(f"cannot parse the file: {reason}", file=shown,
+                         hint="check that it really is a valid file of that format; re-export it") from None
+    finally:
+        log.setLevel(level)
 
 
 def _part(geom: Any, node: str, transform: NDArray[np.float64], materials: dict[str, Material]) -> MeshPart:
@@ -206,9 +253,10 @@ def _from_trimesh_material(name: str, mat: Any) -> Material | None:
     return Material(name, diffuse=rgb * (1.0 - metallic), specular=specular, shininess=shininess)
 
 
-def _mtllibs(obj: Path, shown: str) -> list[Path]:
-    text = obj.read_text(encoding="utf-8", errors="replace")
-    out = []
+def _mtllibs(text: str, obj: Path, shown: str) -> list[Path]:
+    out: list[Path] = []
+    if "mtllib" not in text:  # a whole-text regex scan costs ~50 ms on a 10 MB file
+        return out
     for match in re.finditer(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
         mtl = obj.parent / match.group(1)
         if not mtl.is_file():
@@ -243,7 +291,12 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
             except SceneError as exc:
                 raise SceneError(str(exc), file=str(path), hint="fix the material's values") from None
 
-    for lineno, raw in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"cannot read the material library ({exc.strerror or exc})", file=str(path)) from None
+    text = check_text(data, "mtl", str(path))
+    for lineno, raw in enumerate(text.splitlines(), 1):
         words = raw.split("#", 1)[0].split()
         if not words:
             continue
@@ -287,30 +340,145 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
     return materials, textures
 
 
-def _index_error(p: Path, shown: str, exc: IndexError) -> SceneError:
+def _index_error(obj_text: str | None, shown: str, exc: IndexError) -> SceneError:
     """Locate the OBJ face that trimesh choked on; other formats report trimesh's message."""
-    if p.suffix.lower() == ".obj":
+    if obj_text is not None:
         counts = {"v": 0, "vt": 0, "vn": 0}
         kinds = ("v", "vt", "vn")
-        with open(p, encoding="utf-8", errors="replace") as fh:
-            for lineno, line in enumerate(fh, 1):
-                words = line.split()
-                if not words:
-                    continue
-                if words[0] in counts:
-                    counts[words[0]] += 1
-                elif words[0] == "f":
-                    for corner in words[1:]:
-                        for kind, ref in zip(kinds, corner.split("/")):
-                            if not ref:
-                                continue
-                            try:
-                                i = int(ref)
-                            except ValueError:
-                                continue
-                            if i == 0 or i > counts[kind] or -i > counts[kind]:
-                                return SceneError(
-                                    f"line {lineno}: face index out of range: {kind} index {i}, but only "
-                                    f"{counts[kind]} '{kind}' lines come before it", file=shown,
-                                    hint="OBJ indices start at 1 and may only refer to earlier lines; re-export it")
+        for lineno, line in enumerate(obj_text.splitlines(), 1):
+            words = line.split()
+            if not words:
+                continue
+            if words[0] in counts:
+                counts[words[0]] += 1
+            elif words[0] == "f":
+                for corner in words[1:]:
+                    for kind, ref in zip(kinds, corner.split("/")):
+                        if not ref:
+                            continue
+                        try:
+                            i = int(ref)
+                        except ValueError:
+                            continue
+                        if i == 0 or i > counts[kind] or -i > counts[kind]:
+                            return SceneError(
+                                f"line {lineno}: face index out of range: {kind} index {i}, but only "
+                                f"{counts[kind]} '{kind}' lines come before it", file=shown,
+                                hint="OBJ indices start at 1 and may only refer to earlier lines; re-export it")
     return SceneError(f"face index out of range ({exc})", file=shown, hint="re-export the file")
+
+
+# A face corner whose v, vt or vn index is 0 (OBJ counts from 1), which trimesh would read as
+# -1, the last vertex.  Searched as a bare token, and only when the text holds such a token at
+# all (str.find runs at memory speed; exporters write coordinates as "0.000000"), then
+# confirmed per hit to lie on a face line.
+_ZERO_TOKEN = re.compile(r"(?<=[ \t/])-?0+(?=[/ \t\r\n]|\Z)")
+_ZERO_HINTS = (" 0 ", " 0\n", " 0\r", " 0/", "/0", "\t0")
+
+
+def _has_statement(text: str, keyword: str) -> bool:
+    """Whether some line starts with ``keyword`` and a space or tab."""
+    return (text.startswith(keyword + " ") or f"\n{keyword} " in text or f"\n{keyword}\t" in text
+            or re.search(rf"^[ \t]+{keyword}[ \t]", text, re.MULTILINE) is not None)
+
+
+def _first_face(text: str) -> tuple[bool, bool, int, int]:
+    """Whether the first face's first corner names a vt and a vn, its line and its offset
+    (``0, -1`` when no line starts with ``f``).
+
+    OBJ files keep one corner form (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``) throughout.
+    """
+    if text.startswith("f "):
+        at = 0
+    else:
+        at = text.find("\nf ") + 1
+        if at == 0:
+            return False, False, 0, -1
+    end = text.find("\n", at)
+    corner = text[at + 2:end if end >= 0 else None].split()[:1]
+    refs = corner[0].split("/") if corner else []
+    return len(refs) > 1 and refs[1] != "", len(refs) > 2 and refs[2] != "", text.count("\n", 0, at) + 1, at
+
+
+def _check_obj_references(text: str, shown: str, repairs: list[str]) -> None:
+    """Face indices of 0 are errors; faces naming vt or vn in a file without any are repaired
+    (trimesh ignores them; said once); an incomplete last line is repaired -- with whole-text
+    scans, no loop over the lines of a well-formed file."""
+    uses_vt, uses_vn, line, at = _first_face(text)
+    faces = text[at:] if at >= 0 else text  # from the first face on: the vertices are not searched
+    if any(hint in faces for hint in _ZERO_HINTS):
+        for match in _ZERO_TOKEN.finditer(faces):
+            start = faces.rfind("\n", 0, match.start()) + 1
+            head = faces[start:match.start()]
+            if head.lstrip().startswith("f") and "#" not in head:
+                raise _index_error(text, shown, IndexError("index 0"))
+    for refers, kind, what in ((uses_vt, "vt", "texture coordinates"), (uses_vn, "vn", "normals")):
+        if refers and not _has_statement(text, kind):
+            repairs.append(f"faces refer to {what} ('{kind}', first on line {line}) but the file has none: "
+                           f"ignored them")
+    # A file cut short mid-line (a failed copy or download) leaves a last statement trimesh
+    # skips; an OBJ has no counts to tell otherwise, so say it is probably truncated.
+    body = text.rstrip()
+    start = body.rfind("\n") + 1
+    if _obj_syntax_error(body[start:]) is not None:
+        statement = " ".join(body[start:].split())[:40]
+        repairs.append(f"the last line (line {body.count(chr(10)) + 1}, '{statement}') is incomplete, as if the file "
+                       "were cut short: ignored it")
+
+
+#: OBJ statements whose arguments are numbers: statement -> (fewest numbers, what they are).
+_OBJ_NUMBERS = {"v": (3, "coordinates"), "vn": (3, "normal components"), "vt": (1, "texture coordinates")}
+
+
+def _obj_syntax_error(text: str) -> str | None:
+    """The first OBJ line whose numbers or face corners cannot be read, described; ``None`` if none."""
+    for lineno, line in enumerate(text.splitlines(), 1):
+        words = line.split("#", 1)[0].split()
+        if not words:
+            continue
+        shown = " ".join(words)[:60]
+        if words[0] in _OBJ_NUMBERS:
+            need, what = _OBJ_NUMBERS[words[0]]
+            if len(words) - 1 < need:
+                return f"line {lineno}: '{shown}' has {len(words) - 1} of the {need} {what} it needs"
+            for w in words[1:]:
+                try:
+                    float(w)
+                except ValueError:
+                    return f"line {lineno}: '{shown}': {w!r} is not a number"
+        elif words[0] == "f":
+            if len(words) < 4:
+                corners = f"{len(words) - 1} corner{'s' if len(words) != 2 else ''}"
+                return f"line {lineno}: '{shown}' has {corners}; a face needs at least 3"
+            for corner in words[1:]:
+                refs = corner.split("/")
+                if len(refs) > 3 or not refs[0] or not all(r == "" or r.lstrip("-").isdigit() for r in refs):
+                    return f"line {lineno}: '{shown}': face corner {corner!r} is not v, v/vt, v//vn or v/vt/vn"
+    return None
+
+
+class UndefinedMaterialWarning(SceneWarning):
+    """An OBJ's ``usemtl`` names a material no MTL file defines; those faces get the default material."""
+
+
+def _warn_undefined_materials(text: str, materials: dict[str, Material], libraries: list[Path], shown: str) -> None:
+    """One warning naming every ``usemtl`` (with its first line) that no MTL defines."""
+    missing: dict[str, int] = {}
+    if "usemtl" not in text:
+        return
+    for match in re.finditer(r"^[ \t]*usemtl[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
+        name = match.group(1)
+        if name not in materials and name not in missing:
+            missing[name] = text.count("\n", 0, match.start()) + 1
+    if not missing:
+        return
+    listed = ", ".join(f"'{n}' (line {line})" for n, line in missing.items())
+    if libraries:
+        names = [f"'{n}'" for n in materials]
+        defined = ", ".join(names[:10]) + (f" and {len(names) - 10} more" if len(names) > 10 else "")
+        where = f"in {', '.join(p.name for p in libraries)} (defined: {defined or 'none'})"
+    else:
+        where = "anywhere: the file has no mtllib line"
+    warnings.warn(UndefinedMaterialWarning(
+        f"{shown}: usemtl {listed} names no material {where}; those faces render with the default material"),
+        stacklevel=3)
