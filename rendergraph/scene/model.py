@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from rendergraph.errors import SceneError
 from rendergraph.render import transforms
 from rendergraph.scene.geometry import SceneGeometry, flatten, objects_key
+from rendergraph.scene.limits import MAX_CAMERA_COORDINATE, MIN_LENGTH, coordinate_problem, flattening_problem
 from rendergraph.scene.parts import SceneView
 from rendergraph.scene.parts import part_key as scene_part_key
 from rendergraph.scene.textures import MaterialTextures, Texture, material_textures
@@ -50,12 +51,22 @@ def _vec(value: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
     """A read-only finite float64 vector of length ``n`` (a scalar is broadcast)."""
     try:
         a = np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise SceneError(f"{what} must be {n} numbers, got {value!r}") from None
     if not np.isfinite(a).all():
         raise SceneError(f"{what} must be finite, got {a.tolist()}")
     a.flags.writeable = False
     return a
+
+
+def _number(value: Any, what: str) -> float:
+    """``float(value)``, or a :class:`SceneError` naming ``what`` when it is not a number."""
+    if isinstance(value, bool):
+        raise SceneError(f"{what} must be a number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise SceneError(f"{what} must be a number, got {value!r}") from None
 
 
 def _frozen(a: NDArray[Any]) -> NDArray[Any]:
@@ -102,16 +113,36 @@ class Camera:
     def __post_init__(self) -> None:
         for name in ("position", "target", "up"):
             _set(self, name, _vec(getattr(self, name), 3, f"camera {name}"))
+        for name in ("position", "target", "up"):
+            if np.abs(getattr(self, name)).max() > MAX_CAMERA_COORDINATE:
+                raise SceneError(f"camera {name} {getattr(self, name).tolist()} is beyond "
+                                 f"+-{MAX_CAMERA_COORDINATE:.0e}, the farthest the renderer handles exactly",
+                                 hint="keep the scene near the origin")
         if np.linalg.norm(self.target - self.position) == 0:
             raise SceneError("camera position and target are the same point", hint="move the target")
         if np.linalg.norm(self.up) == 0:
             raise SceneError("camera up is the zero vector", hint="use [0, 1, 0]")
-        fov, near, far = float(self.fov_y_deg), float(self.near), float(self.far)
+        forward = self.target - self.position
+        f, u = forward / np.abs(forward).max(), self.up / np.abs(self.up).max()  # scaled: no overflow
+        if np.linalg.norm(np.cross(f, u)) <= 1e-9 * np.linalg.norm(f) * np.linalg.norm(u):
+            raise SceneError(f"camera up {self.up.tolist()} is parallel to the view direction {forward.tolist()}: the "
+                             "image's rotation is undefined", hint="give an up that is not along the line of sight")
+        try:
+            fov, near, far = float(self.fov_y_deg), float(self.near), float(self.far)
+        except (TypeError, ValueError):
+            raise SceneError(f"camera fov_y, near and far must be numbers, got {self.fov_y_deg!r}, {self.near!r}, "
+                             f"{self.far!r}", hint="e.g. fov_y 45, near 0.1, far 100") from None
         if not 0.0 < fov < 180.0:
             raise SceneError(f"camera fov_y must be in (0, 180) degrees, got {fov:g}", hint="try 45")
         if not (0.0 < near < far and math.isfinite(far)):
             raise SceneError(f"camera needs 0 < near < far < inf, got near={near:g}, far={far:g}",
                              hint="e.g. near 0.1, far 100")
+        if near < MIN_LENGTH:
+            raise SceneError(f"camera near {near:g} is below {MIN_LENGTH:.0e}, the smallest depth the float32 G-buffer "
+                             "holds exactly", hint="move near out (e.g. 0.1); a scene that small needs scaling up")
+        if far > MAX_CAMERA_COORDINATE:
+            raise SceneError(f"camera far {far:g} is beyond {MAX_CAMERA_COORDINATE:.0e}, the farthest the renderer "
+                             "handles exactly", hint="bring far in to just past the scene")
         for name in ("width", "height"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -315,7 +346,7 @@ class Material:
         _set(self, "diffuse", _colour(self.diffuse, f"{label} diffuse"))
         _set(self, "ambient", self.diffuse if self.ambient is None else _colour(self.ambient, f"{label} ambient"))
         _set(self, "specular", _colour(self.specular, f"{label} specular"))
-        shininess = float(self.shininess)
+        shininess = _number(self.shininess, f"{label}: shininess")
         if not (math.isfinite(shininess) and shininess > 0):
             raise SceneError(f"{label}: shininess must be a finite number > 0, got {self.shininess!r}",
                              hint="try 32")
@@ -324,7 +355,7 @@ class Material:
             v = getattr(self, name)
             if v is not None and not isinstance(v, Texture):  # a decoded Texture stays as it is
                 _set(self, name, Path(v))
-        scale = float(self.normal_scale)
+        scale = _number(self.normal_scale, f"{label}: normal_scale")
         if not math.isfinite(scale):
             raise SceneError(f"{label}: normal_scale must be a finite number, got {self.normal_scale!r}")
         _set(self, "normal_scale", scale)
@@ -404,9 +435,15 @@ class MeshObject:
         if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
             raise SceneError(f"{label}: transform must be affine (last row [0, 0, 0, 1]), got {m[3].tolist()}",
                              file=self.source)
-        if abs(np.linalg.det(m[:3, :3])) < 1e-12:
-            raise SceneError(f"{label}: transform is singular (a scale of zero?)", file=self.source,
-                             hint="use non-zero scale factors")
+        flat = flattening_problem(m)
+        if flat:
+            raise SceneError(f"{label}: transform {flat}", file=self.source, hint="use non-zero scale factors")
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(8, 3)
+        far_out = coordinate_problem(corners @ m[:3, :3].T + m[:3, 3])
+        if far_out:
+            raise SceneError(f"{label}: its transform places it too far out: of its bounding box's corners, {far_out}",
+                             file=self.source, hint="scale or translate it less; keep the scene near the origin")
         _set(self, "transform", _frozen(m))
         if isinstance(self.material_index, bool) or not isinstance(self.material_index, (int, np.integer)) \
                 or self.material_index < 0:

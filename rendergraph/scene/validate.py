@@ -25,12 +25,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rendergraph.errors import SceneError
+from rendergraph.scene.limits import MIN_LENGTH, coordinate_problem
+from rendergraph.warn import RenderGraphWarning
 
 __all__ = [
     "SceneWarning",
     "MeshRepairWarning",
     "PreparedMesh",
     "prepare_mesh",
+    "warn_repairs",
     "face_normals",
     "smooth_vertex_normals",
 ]
@@ -42,7 +45,7 @@ DEGENERATE_RTOL = 1e-12
 ZERO_NORMAL = 1e-8
 
 
-class SceneWarning(UserWarning):
+class SceneWarning(RenderGraphWarning):
     """Base of the warnings rendergraph issues while loading scenes."""
 
 
@@ -188,6 +191,18 @@ def prepare_mesh(
         raise _fail(f"{int(bad_pos.sum())} of {n_vertices} vertices have NaN or Inf coordinates "
                     f"(first: vertex {first} = {pos[first].tolist()})", file=file, name=name,
                     hint="fix or remove those vertices in the file")
+    # Before any arithmetic: a coordinate near 1e300 overflows the area test below and would be
+    # reported as "zero area" after numpy's overflow warnings.
+    far_out = coordinate_problem(pos)
+    if far_out:
+        raise _fail(f"vertices: {far_out}", file=file, name=name,
+                    hint="the file's units are off, or the data is damaged; scale the model down in the file")
+    span = pos.max(axis=0) - pos.min(axis=0)
+    largest = float(span.max())
+    extent = largest * float(np.linalg.norm(span / largest)) if largest > 0 else 0.0  # no underflow at 1e-200
+    if 0.0 < extent < MIN_LENGTH:
+        raise _fail(f"is only {extent:.3g} across, smaller than {MIN_LENGTH:.0e}, the smallest length the renderer "
+                    "handles", file=file, name=name, hint="scale the model up in the file")
     out_of_range = (f < 0) | (f >= n_vertices)
     if out_of_range.any():
         bad_face = int(np.argmax(out_of_range.any(axis=1)))
@@ -242,14 +257,24 @@ def prepare_mesh(
         out_normals, f = _repair_normals(nrm, smooth, pos, f, fn, repairs)
 
     if repairs and warn:
-        where = f"{file}: " if file else ""
-        warnings.warn(MeshRepairWarning(f"{where}mesh '{name}': " + "; ".join(repairs)), stacklevel=3)
+        warn_repairs(file, [f"mesh '{name}': " + "; ".join(repairs)], stacklevel=3)
     arrays = [np.ascontiguousarray(pos), f.astype(np.int32), np.ascontiguousarray(out_normals)]
     if tex is not None:
         arrays.append(np.ascontiguousarray(tex))
     for a in arrays:
         a.flags.writeable = False  # lets MeshObject take them without another copy
     return PreparedMesh(arrays[0], arrays[1], arrays[2], arrays[3] if tex is not None else None, tuple(repairs))
+
+
+def warn_repairs(file: str | None, repairs: list[str], *, stacklevel: int = 2) -> None:
+    """Issue the one :class:`MeshRepairWarning` of a file: everything repaired in it, mesh by mesh.
+
+    ``repairs`` holds one entry per mesh (``"mesh 'lid': dropped 2 zero-area triangles"``) or
+    per repair to the file itself; nothing is issued when it is empty.
+    """
+    if repairs:
+        where = f"{file}: " if file else ""
+        warnings.warn(MeshRepairWarning(where + "; ".join(repairs)), stacklevel=stacklevel + 1)
 
 
 def _repair_normals(nrm: NDArray[np.float64], smooth: NDArray[np.float64], pos: NDArray[np.float64],
