@@ -17,7 +17,7 @@ import numpy as np
 
 from .normal_map import tangent_frames
 from .raster import rasterize
-from .raster.gather import gather_per_face, interpolate_fast, shading_normals
+from .raster.gather import gather_per_face, interpolate_fast, shading_normals, view_positions
 from .texture import sample, uv_footprint
 from .transforms import transform_points
 
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 GBUFFER_PORTS = ("position", "normal", "depth", "albedo", "ambient", "specular", "shininess", "object_id",
                  "material_id", "mask", "uv")
 #: Outputs computed only when asked for by name (not part of the default set).
-OPTIONAL_PORTS = ("tangent",)
+OPTIONAL_PORTS = ("tangent", "face_id")
 
 
 def material_table(scene: Scene) -> dict[str, np.ndarray]:
@@ -57,16 +57,18 @@ def _sample_per_pixel(textures: tuple[Texture, ...], face_texture: np.ndarray, f
     return out
 
 
-def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull: str = "back",
+def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull: str = "none",
                    two_sided: bool = True) -> dict[str, np.ndarray]:
     """Rasterize ``scene`` from its camera into the requested G-buffer channels.
 
     Args:
         scene: the scene; its camera sets the view, projection and resolution.
         outputs: which of :data:`GBUFFER_PORTS` to compute.
-        cull: ``"none"``, ``"back"`` or ``"front"`` (see :func:`rendergraph.render.raster.rasterize`).
-        two_sided: where a back face is visible (open meshes, ``cull="none"``), flip its
-            normal to face the camera so it is lit like the front side.
+        cull: ``"none"`` (default: every face is drawn, so an open mesh shows its inside
+            rather than a hole), ``"back"`` or ``"front"`` (see
+            :func:`rendergraph.render.raster.rasterize`).
+        two_sided: where a back face is visible (open meshes), flip its normal to face the
+            camera so it is lit like the front side.
 
     Returns:
         A dict with the requested entries, each ``(H, W, C)``:
@@ -83,6 +85,9 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         * ``tangent`` (only when asked for) float32x4, view space: unit tangent of the
           interpolated (unperturbed) frame, perpendicular to the shading normal, and the
           handedness w = +-1 (MikkTSpace, :mod:`rendergraph.scene.tangents`); 0 where empty.
+        * ``face_id`` (only when asked for) int32x1: the index into ``scene.geometry().faces``
+          of the face seen at the pixel centre; -1 where empty.  The ray-traced passes use it
+          to recompute each surface point in float64 on its triangle.
 
         Where a material has a base-colour texture (and the object has uv), ``albedo`` and
         ``ambient`` are multiplied by its trilinear sample; where it has a normal map,
@@ -96,8 +101,9 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     geo = scene.geometry()
     h, w = cam.height, cam.width
     view = cam.view_matrix()
+    proj = cam.projection_matrix()
     pos_view = transform_points(view, geo.positions)[:, :3]
-    clip = transform_points(cam.projection_matrix(), pos_view)
+    clip = transform_points(proj, pos_view)
     frags = rasterize(clip, geo.faces, w, h, cull=cull)
     fid, bary, faces = frags.face_id, frags.bary, geo.faces
     out: dict[str, np.ndarray] = {}
@@ -116,7 +122,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     if "normal" in want or "tangent" in want:
         # The view matrix is rigid, so normals transform by its rotation (its own inverse
         # transpose).
-        normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view,
+        normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view, proj,
                                            two_sided=two_sided)
         if nmap_on or "tangent" in want:
             kw: dict[str, Any] = {}
@@ -135,7 +141,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         if "normal" in want:
             out["normal"] = normal
     elif want & {"position", "depth"}:
-        position = interpolate_fast(pos_view, faces, fid, bary)
+        position = view_positions(fid, bary, faces, pos_view, proj)
     if "position" in want:
         out["position"] = position
     if "depth" in want:
@@ -169,6 +175,8 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
                                            dtype=np.int32)
     if "mask" in want:
         out["mask"] = (fid >= 0)[..., None].astype(np.float32)
+    if "face_id" in want:
+        out["face_id"] = np.ascontiguousarray(fid[..., None], dtype=np.int32)
     if "uv" in want:
         out["uv"] = interpolate_fast(geo.uv, faces, fid, bary)
     return out

@@ -37,8 +37,10 @@ from ..memo import MEMO
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ENGINES", "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
-           "ray_triangle_reference"]
+__all__ = ["EMBREE_EPSILON", "ENGINES", "FLOAT32_POSITION_ULPS", "OFFSET_ULPS", "RayStarts", "SurfacePoints",
+           "TriangleBVH", "available_engines", "build_bvh", "cast_any_hit", "first_hit_distance",
+           "float32_position_offset", "ray_starts", "ray_starts_reference", "ray_triangle_reference",
+           "self_hit_offset", "surface_points", "terminator_lift"]
 
 ENGINES = ("numba", "embree")
 LEAF_SIZE = 4
@@ -543,3 +545,327 @@ def ray_triangle_reference(triangles: ArrayLike, origins: ArrayLike, directions:
         ok = (det != 0) & (u >= 0) & (v >= 0) & (u + v <= det) & (t > 0) & (t <= tmax[:, None] * det)
         dist = np.where(ok, t / np.where(ok, det, 1.0), np.inf)
     return dist.min(axis=1)
+
+
+# -- ray origins on a surface ----------------------------------------------------------------------
+#
+# A secondary ray leaving a surface point must not meet the surface it leaves.  Moving the
+# origin by a fixed fraction of the scene's size does that, but also skips every occluder
+# nearer than that length, which grows with the scene (a ground plane 2e5 units wide then hides
+# a teapot's contact shadow).  Following Waechter and Binder ("A Fast and Robust Method for
+# Avoiding Self-Intersection", Ray Tracing Gems, ch. 6), the offset here is instead derived
+# from the rounding error that can actually put the origin on the wrong side: a number of
+# float64 ulps of the magnitudes that enter the arithmetic near that point (the point's and
+# its triangle's coordinates, and the triangle's size over the sine of its corner angle, which
+# bounds the rounding of the Moller-Trumbore determinants), applied along the triangle's
+# geometric normal.  The point itself is first recomputed in float64 on the triangle's plane,
+# so the float32 rounding of a G-buffer position does not enter at all.
+
+#: Ray origins move off the recomputed surface point by this many float64 ulps
+#: (``2**-52``) of :attr:`SurfacePoints.scale`.  ``tests/test_raytraced_ao.py`` finds no
+#: self-hit on random flat fans and convex spheres from 1e-5 to 1e5 units (float32-rounded
+#: inputs, rays down to 1e-8 rad from grazing) already at 1 ulp; 256 leaves room for rounding
+#: paths the tests do not take, and is still a relative offset of 6e-14.
+OFFSET_ULPS = 256.0
+#: When only a float32 position is known (no face id), its rounding is up to half an ulp per
+#: component, ``sqrt(3) * 2**-24`` of its largest coordinate in all: the origin moves this many
+#: ``2**-24`` of that coordinate along the normal, enough for a normal up to 77 degrees from
+#: the face's.
+FLOAT32_POSITION_ULPS = 8.0
+_SLIVER_CAP = 1e4  # 1 / sin of the sharpest corner that is still honoured (0.006 degrees)
+#: The ``embree`` engine is float32 in a box scaled to the scene's extent, so its rounding is a
+#: fraction of the whole scene, not of the point: its rays start this fraction of the scene's
+#: bounding-box diagonal farther out (not scale-free; the numba engine needs none of it).
+EMBREE_EPSILON = 1e-4
+
+
+@dataclass(frozen=True)
+class SurfacePoints:
+    """Surface points recomputed in float64 on their triangles (see :func:`surface_points`).
+
+    Attributes:
+        points: ``(N, 3) float64`` the given points moved onto their face's plane.
+        normals: ``(N, 3) float64`` unit geometric normals, ``(b - a) x (c - a)`` (the face's
+            front side); 0 for a degenerate face.
+        scale: ``(N,) float64`` length whose float64 ulps bound the rounding near the point:
+            the largest absolute coordinate of the point and of the face's corners, plus the
+            face's longest edge over the sine of its corner at ``a`` (capped at 1e4).
+        valid: ``(N,) bool``, false for a degenerate face (no plane: point and scale as given).
+    """
+
+    points: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    scale: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+
+
+def surface_points(geometry: Any, face_id: ArrayLike, points: ArrayLike) -> SurfacePoints:
+    """Project each point onto the plane of its face, in float64, with the face's normal.
+
+    Args:
+        geometry: a ``SceneGeometry`` (or a ``Scene``) whose ``faces`` the ids index; world space.
+        face_id: ``(N,)`` integer face indices (the G-buffer's ``face_id``), all valid.
+        points: ``(N, 3)`` points near those faces, same space (e.g. G-buffer positions, whose
+            float32 rounding this removes).
+
+    Returns:
+        :class:`SurfacePoints`.
+
+    Raises:
+        ValueError: a face id is out of range (the buffer belongs to other geometry).
+    """
+    positions, faces = _triangles_of(geometry)
+    fid = np.asarray(face_id, dtype=np.int64).reshape(-1)
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if fid.size and (fid.min() < 0 or fid.max() >= len(faces)):
+        raise ValueError(f"face ids run from {int(fid.min())} to {int(fid.max())} but the geometry has "
+                         f"{len(faces)} faces: pass the face_id buffer of a G-buffer of this scene")
+    tri = positions[faces[fid]]  # (N, 3, 3)
+    a = tri[:, 0]
+    e1, e2 = tri[:, 1] - a, tri[:, 2] - a
+    g = np.cross(e1, e2)
+    gl = np.linalg.norm(g, axis=1)
+    l1, l2 = np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)
+    valid = gl > 0.0
+    n = np.divide(g, gl[:, None], out=np.zeros_like(g), where=valid[:, None])
+    on_plane = p - np.sum((p - a) * n, axis=1, keepdims=True) * n
+    longest = np.maximum(np.maximum(l1, l2), np.linalg.norm(tri[:, 2] - tri[:, 1], axis=1))
+    inv_sin = np.divide(l1 * l2, gl, out=np.full_like(gl, _SLIVER_CAP), where=valid)
+    scale = (np.maximum(np.abs(on_plane).max(axis=1), np.abs(tri).max(axis=(1, 2)))
+             + longest * np.minimum(inv_sin, _SLIVER_CAP))
+    return SurfacePoints(points=np.where(valid[:, None], on_plane, p), normals=n, scale=scale, valid=valid)
+
+
+def self_hit_offset(scale: ArrayLike) -> NDArray[np.float64]:
+    """The origin offset for :attr:`SurfacePoints.scale`: ``OFFSET_ULPS * 2**-52 * scale``."""
+    return OFFSET_ULPS * 2.0 ** -52 * np.asarray(scale, dtype=np.float64)
+
+
+def float32_position_offset(view_points: ArrayLike) -> NDArray[np.float64]:
+    """Offset covering the float32 rounding of ``(N, 3)`` view-space points (no face known):
+    ``FLOAT32_POSITION_ULPS * 2**-24 * max |coordinate|`` per point."""
+    return FLOAT32_POSITION_ULPS * 2.0 ** -24 * np.abs(np.asarray(view_points, dtype=np.float64)).max(axis=1)
+
+
+def terminator_lift(geometry: Any, face_id: ArrayLike, points: ArrayLike, side: ArrayLike) -> NDArray[np.float64]:
+    """Points on flat triangles lifted to the smooth surface their vertex normals describe.
+
+    Shading normals belong to a smooth surface; the triangles are flat.  Near a curved
+    object's terminator the shading normal still faces a light that the triangle's own plane
+    hides, and a ray from the flat triangle meets the triangle (or its neighbour) at once:
+    a dark fringe that neither the shading nor a shadow map shows (the "shadow terminator"
+    problem).  Following Hanika ("Hacking the Shadow Terminator", *Ray Tracing Gems II*,
+    ch. 4), each point is moved, for each corner ``i``, onto the tangent plane of that
+    corner's normal where it lies below it, and the three are blended with the point's
+    barycentrics: ``p' = sum_i b_i (p - min(0, (p - v_i) . n_i) n_i)``.  Where the mesh is
+    convex this lifts the point by about ``edge^2 / (8 radius of curvature)``; where it is
+    flat or concave it moves nothing.  The lift is the mesh's own geometry, so it scales with
+    the object, not the scene.
+
+    Args:
+        geometry: a ``SceneGeometry`` with per-vertex ``normals``; without them (or for a
+            corner with a zero normal) nothing moves.
+        face_id: ``(N,)`` face of each point.
+        points: ``(N, 3) float64`` points on those faces' planes.
+        side: ``(N,)`` +1 or -1: which side of the face is the outside (its front, or the
+            back seen by the camera); the corner normals are turned to it.
+
+    Returns:
+        ``(N, 3) float64``.
+    """
+    geo = geometry.geometry() if hasattr(geometry, "geometry") and callable(geometry.geometry) else geometry  # a Scene
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    normals = getattr(geo, "normals", None)
+    if normals is None or len(p) == 0:
+        return p
+    positions, faces = _triangles_of(geo)
+    f = faces[np.asarray(face_id, dtype=np.int64).reshape(-1)]
+    v = positions[f]  # (N, 3, 3)
+    n = np.asarray(normals, dtype=np.float64)[f] * np.asarray(side, dtype=np.float64).reshape(-1, 1, 1)
+    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    g = np.cross(e1, e2)
+    gg = np.sum(g * g, axis=1)
+    ok = gg > 0.0
+    d = p - v[:, 0]
+    b1 = np.sum(np.cross(d, e2) * g, axis=1) / np.where(ok, gg, 1.0)
+    b2 = np.sum(np.cross(e1, d) * g, axis=1) / np.where(ok, gg, 1.0)
+    b = np.clip(np.stack([1.0 - b1 - b2, b1, b2], axis=1), 0.0, 1.0)
+    b /= np.maximum(b.sum(axis=1, keepdims=True), 1e-300)
+    below = np.minimum(np.sum((p[:, None, :] - v) * n, axis=2), 0.0)  # (N, 3): height under each tangent plane
+    lifted = np.sum(b[:, :, None] * (p[:, None, :] - below[:, :, None] * n), axis=1)
+    return np.where(ok[:, None], lifted, p)
+
+
+@dataclass(frozen=True)
+class RayStarts:
+    """Where the secondary rays of ``N`` G-buffer pixels start (see :func:`ray_starts`).
+
+    Attributes:
+        origins: ``(N, 3) float64`` world-space ray origins, already offset off the surface.
+        shading_normals: ``(N, 3) float64`` the pixels' (G-buffer) normals in world space, unit:
+            what N.L tests and AO hemispheres use.
+        offset_normals: ``(N, 3) float64`` unit direction each origin was moved along: the
+            face's geometric normal on the camera's side where a face id is known, else the
+            shading normal.
+        offsets: ``(N,) float64`` how far it was moved, scene units.
+    """
+
+    origins: NDArray[np.float64]
+    shading_normals: NDArray[np.float64]
+    offset_normals: NDArray[np.float64]
+    offsets: NDArray[np.float64]
+
+
+@njit(cache=True, parallel=True)
+def _starts_kernel(p_view, n_view, rot, shift, pos, faces, normals, fid, use_fid, extra, origins, shading, along,
+                   offsets):  # pragma: no cover - compiled
+    """:func:`ray_starts_reference`'s arithmetic per pixel, in one parallel pass."""
+    u64 = OFFSET_ULPS * 2.0 ** -52
+    u32 = FLOAT32_POSITION_ULPS * 2.0 ** -24
+    ex = -(shift[0] * rot[0, 0] + shift[1] * rot[1, 0] + shift[2] * rot[2, 0])
+    ey = -(shift[0] * rot[0, 1] + shift[1] * rot[1, 1] + shift[2] * rot[2, 1])
+    ez = -(shift[0] * rot[0, 2] + shift[1] * rot[1, 2] + shift[2] * rot[2, 2])
+    lift = normals.shape[0] > 0
+    for k in prange(p_view.shape[0]):
+        px, py, pz = np.float64(p_view[k, 0]), np.float64(p_view[k, 1]), np.float64(p_view[k, 2])
+        nx, ny, nz = np.float64(n_view[k, 0]), np.float64(n_view[k, 1]), np.float64(n_view[k, 2])
+        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / nl, ny / nl, nz / nl
+        dx, dy, dz = px - shift[0], py - shift[1], pz - shift[2]
+        wx = dx * rot[0, 0] + dy * rot[1, 0] + dz * rot[2, 0]
+        wy = dx * rot[0, 1] + dy * rot[1, 1] + dz * rot[2, 1]
+        wz = dx * rot[0, 2] + dy * rot[1, 2] + dz * rot[2, 2]
+        sx = nx * rot[0, 0] + ny * rot[1, 0] + nz * rot[2, 0]
+        sy = nx * rot[0, 1] + ny * rot[1, 1] + nz * rot[2, 1]
+        sz = nx * rot[0, 2] + ny * rot[1, 2] + nz * rot[2, 2]
+        sl = np.sqrt(sx * sx + sy * sy + sz * sz)
+        sx, sy, sz = sx / sl, sy / sl, sz / sl
+        off = u32 * max(abs(px), abs(py), abs(pz)) + u64 * max(abs(wx), abs(wy), abs(wz))
+        gx, gy, gz = sx, sy, sz
+        if use_fid:
+            i0, i1, i2 = faces[fid[k], 0], faces[fid[k], 1], faces[fid[k], 2]
+            ax, ay, az = pos[i0, 0], pos[i0, 1], pos[i0, 2]
+            e1x, e1y, e1z = pos[i1, 0] - ax, pos[i1, 1] - ay, pos[i1, 2] - az
+            e2x, e2y, e2z = pos[i2, 0] - ax, pos[i2, 1] - ay, pos[i2, 2] - az
+            cx, cy, cz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+            gg = cx * cx + cy * cy + cz * cz
+            gl = np.sqrt(gg)
+            if gl > 0.0:
+                ux, uy, uz = cx / gl, cy / gl, cz / gl
+                h = (wx - ax) * ux + (wy - ay) * uy + (wz - az) * uz
+                qx, qy, qz = wx - h * ux, wy - h * uy, wz - h * uz
+                l1 = np.sqrt(e1x * e1x + e1y * e1y + e1z * e1z)
+                l2 = np.sqrt(e2x * e2x + e2y * e2y + e2z * e2z)
+                fx, fy, fz = pos[i2, 0] - pos[i1, 0], pos[i2, 1] - pos[i1, 1], pos[i2, 2] - pos[i1, 2]
+                longest = max(l1, l2, np.sqrt(fx * fx + fy * fy + fz * fz))
+                corners = 0.0
+                for v in (i0, i1, i2):
+                    corners = max(corners, abs(pos[v, 0]), abs(pos[v, 1]), abs(pos[v, 2]))
+                scale = max(max(abs(qx), abs(qy), abs(qz)), corners) + longest * min(l1 * l2 / gl, _SLIVER_CAP)
+                side = np.sign(ux * (ex - qx) + uy * (ey - qy) + uz * (ez - qz))
+                if side == 0.0:
+                    side = np.sign(ux * sx + uy * sy + uz * sz)
+                if side == 0.0:
+                    side = 1.0
+                gx, gy, gz = ux * side, uy * side, uz * side
+                if lift:
+                    rx, ry, rz = qx - ax, qy - ay, qz - az
+                    b1 = ((ry * e2z - rz * e2y) * cx + (rz * e2x - rx * e2z) * cy + (rx * e2y - ry * e2x) * cz) / gg
+                    b2 = ((e1y * rz - e1z * ry) * cx + (e1z * rx - e1x * rz) * cy + (e1x * ry - e1y * rx) * cz) / gg
+                    c0 = min(max(1.0 - b1 - b2, 0.0), 1.0)
+                    c1 = min(max(b1, 0.0), 1.0)
+                    c2 = min(max(b2, 0.0), 1.0)
+                    total = max(c0 + c1 + c2, 1e-300)
+                    lx = ly = lz = 0.0
+                    for v, c in ((i0, c0), (i1, c1), (i2, c2)):
+                        mx, my, mz = normals[v, 0] * side, normals[v, 1] * side, normals[v, 2] * side
+                        below = min((qx - pos[v, 0]) * mx + (qy - pos[v, 1]) * my + (qz - pos[v, 2]) * mz, 0.0)
+                        lx += c / total * (qx - below * mx)
+                        ly += c / total * (qy - below * my)
+                        lz += c / total * (qz - below * mz)
+                    qx, qy, qz = lx, ly, lz
+                wx, wy, wz = qx, qy, qz
+                off = u64 * max(scale, max(abs(qx), abs(qy), abs(qz)))
+        off += extra
+        origins[k, 0] = wx + off * gx
+        origins[k, 1] = wy + off * gy
+        origins[k, 2] = wz + off * gz
+        shading[k, 0], shading[k, 1], shading[k, 2] = sx, sy, sz
+        along[k, 0], along[k, 1], along[k, 2] = gx, gy, gz
+        offsets[k] = off
+
+
+def ray_starts(geometry: Any, view: ArrayLike, position: ArrayLike, normal: ArrayLike,
+               face_id: ArrayLike | None = None, *, bias: float = 0.0, engine: str = "numba") -> RayStarts:
+    """Ray origins for secondary rays from G-buffer pixels, off their surface by a scale-free amount.
+
+    Args:
+        geometry: the scene's ``SceneGeometry`` (world space), which ``face_id`` indexes.
+        view: ``(4, 4)`` rigid world-to-view matrix of the camera that made the buffers.
+        position: ``(N, 3)`` view-space positions of the pixels (float32 G-buffer values).
+        normal: ``(N, 3)`` their view-space shading normals (non-zero).
+        face_id: ``(N,)`` their faces (the G-buffer's ``face_id``), or ``None``.
+        bias: extra offset along the offset normal, scene units, ``>= 0``.
+        engine: the engine the rays go to (``"embree"`` adds :data:`EMBREE_EPSILON`).
+
+    With ``face_id``, each point is recomputed in float64 on its face's plane
+    (:func:`surface_points`), lifted to the smooth surface of the face's vertex normals where
+    the mesh is convex (:func:`terminator_lift`), and moved :func:`self_hit_offset`
+    (``OFFSET_ULPS`` float64 ulps of its scale) along the face's geometric normal, turned to
+    the camera's side (the side the pixel sees).  Without it, the point is moved along the shading normal by
+    :func:`float32_position_offset` (the float32 rounding of a view-space position) plus the
+    same float64 term.  Neither depends on the scene's extent.
+    """
+    v = np.asarray(view, dtype=np.float64)
+    rot, shift = v[:3, :3], v[:3, 3]
+    p_view = np.ascontiguousarray(np.asarray(position).reshape(-1, 3), dtype=np.float32)
+    n_view = np.ascontiguousarray(np.asarray(normal).reshape(-1, 3), dtype=np.float32)
+    positions, faces = _triangles_of(geometry)
+    use_fid = face_id is not None
+    fid = np.ascontiguousarray(np.asarray(face_id, dtype=np.int64).reshape(-1) if use_fid else np.zeros(0, np.int64))
+    geo = geometry.geometry() if hasattr(geometry, "geometry") and callable(geometry.geometry) else geometry
+    normals = getattr(geo, "normals", None)
+    normals = np.ascontiguousarray(normals if normals is not None and use_fid else np.zeros((0, 3)), np.float64)
+    extra = float(bias)
+    if engine == "embree":
+        diagonal = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) if len(positions) else 0.0
+        extra += EMBREE_EPSILON * diagonal
+    n = len(p_view)
+    origins, shading, along, offsets = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    _starts_kernel(p_view, n_view, np.ascontiguousarray(rot), np.ascontiguousarray(shift), np.ascontiguousarray(positions),
+                   np.ascontiguousarray(faces), normals, fid, use_fid, extra, origins, shading, along, offsets)
+    return RayStarts(origins=origins, shading_normals=shading, offset_normals=along, offsets=offsets)
+
+
+def ray_starts_reference(geometry: Any, view: ArrayLike, position: ArrayLike, normal: ArrayLike,
+               face_id: ArrayLike | None = None, *, bias: float = 0.0, engine: str = "numba") -> RayStarts:
+    """numpy twin of :func:`ray_starts`, built from :func:`surface_points` and :func:`terminator_lift`
+    (agrees to a few ulps: numpy and LLVM sum some products in another order)."""
+    v = np.asarray(view, dtype=np.float64)
+    rot, shift = v[:3, :3], v[:3, 3]
+    p_view = np.asarray(position, dtype=np.float64).reshape(-1, 3)
+    n_view = np.asarray(normal, dtype=np.float64).reshape(-1, 3)
+    n_view = n_view / np.linalg.norm(n_view, axis=1, keepdims=True)
+    # The view matrix is rigid: its inverse is the transpose of the rotation.
+    points = (p_view - shift) @ rot
+    shading = n_view @ rot
+    shading /= np.linalg.norm(shading, axis=1, keepdims=True)
+    offsets = float32_position_offset(p_view) + self_hit_offset(np.abs(points).max(axis=1, initial=0.0))
+    along = shading
+    if face_id is not None:
+        fid = np.asarray(face_id, dtype=np.int64).reshape(-1)
+        sp = surface_points(geometry, fid, points)
+        eye = -(shift @ rot)
+        side = np.sign(np.sum(sp.normals * (eye - sp.points), axis=1))
+        side = np.where(side == 0.0, np.sign(np.sum(sp.normals * shading, axis=1)), side)  # seen edge-on
+        side = np.where(side == 0.0, 1.0, side)
+        along = np.where(sp.valid[:, None], sp.normals * side[:, None], shading)
+        points = np.where(sp.valid[:, None], terminator_lift(geometry, fid, sp.points, side), sp.points)
+        offsets = np.where(sp.valid, self_hit_offset(np.maximum(sp.scale, np.abs(points).max(axis=1))), offsets)
+    if engine == "embree":
+        pos = _triangles_of(geometry)[0]
+        diagonal = float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0))) if len(pos) else 0.0
+        offsets = offsets + EMBREE_EPSILON * diagonal
+    offsets = offsets + float(bias)
+    return RayStarts(origins=points + offsets[:, None] * along, shading_normals=shading, offset_normals=along,
+                     offsets=offsets)
