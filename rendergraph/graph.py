@@ -49,6 +49,7 @@ from .drawing import graph_drawing, render_svg
 from .errors import GraphError, GraphSyntaxError
 from .jsonfile import parse_json
 from .registry import get_pass
+from .textfile import decode_text
 
 FORMAT = "rendergraph.graph"
 VERSION = 1
@@ -267,13 +268,13 @@ class Graph:
         """
         p = Path(path)
         try:
-            text = p.read_text(encoding="utf-8")
+            data = p.read_bytes()
         except FileNotFoundError:
             raise GraphFileNotFound("graph file not found", file=str(path),
                                     hint="check the path; the shipped graphs live in graphs/") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise GraphError(f"cannot read graph file: {exc}", file=str(path)) from None
-        return cls.loads(text, source=str(path))
+        except OSError as exc:
+            raise GraphError(f"cannot read graph file: {exc.strerror or exc}", file=str(path)) from None
+        return cls.loads(decode_text(data, "graph", str(path), GraphSyntaxError, suffix="json"), source=str(path))
 
     @classmethod
     def loads(cls, text: str, *, source: str | None = None) -> Graph:

@@ -11,11 +11,12 @@ import argparse
 import contextlib
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..errors import RenderGraphError
+from ..warn import WarningPrinter
 from .errors import USER_ERRORS, report_error
 
 if TYPE_CHECKING:
@@ -43,10 +44,28 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="write the run report (with per-node peak memory): .json for the JSON report, .html for a "
                         "self-contained page with the graph, every output's thumbnail and statistics, the warnings "
                         "and the scene")
-    p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for -o PNG of a linear colour")
+    p.add_argument("--exposure", type=_exposure, default=0.0, metavar="STOPS",
+                   help=f"exposure in stops for -o PNG of a linear colour, in [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]")
     p.add_argument("--watch", action="store_true",
                    help="run again whenever the graph, the scene or any file they read changes (Ctrl-C stops)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
+
+
+#: --exposure bounds, the tonemap pass's own: 2**20 brightens a million times, plenty for any
+#: linear image, while 2**1024 overflows and NaN or inf stops make an all-black or all-white PNG.
+_EXPOSURE = (-20.0, 20.0)
+
+
+def _exposure(text: str) -> float:
+    """``--exposure`` as argparse's ``type``: a finite number of stops in :data:`_EXPOSURE`."""
+    try:
+        stops = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of stops") from None
+    if not (_EXPOSURE[0] <= stops <= _EXPOSURE[1]):  # also false for NaN
+        raise argparse.ArgumentTypeError(f"{text} stops is outside [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]; "
+                                         "e.g. --exposure 1 doubles the brightness")
+    return stops
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -116,7 +135,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        return _dispatch(args)
+        from ..cache import CacheWarning  # defined before RenderGraphWarning existed
+
+        with WarningPrinter(quiet=getattr(args, "quiet", False), categories=(CacheWarning,)) as printer:
+            args.warnings = printer
+            return _dispatch(args)
     except USER_ERRORS as exc:
         return report_error(exc, debug=args.debug)
     except KeyboardInterrupt:
@@ -168,7 +191,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 0
     from .watch import watch
 
-    return watch(lambda files: _run_graph(args, ex, files),
+    def once(files: set[str]) -> None:
+        if getattr(args, "warnings", None) is not None:
+            args.warnings.forget()  # each run says its own warnings again
+        _run_graph(args, ex, files)
+
+    return watch(once,
                  always=[args.graph] + ([args.scene] if args.scene and not args.scene.startswith("builtin:") else []),
                  on_error=lambda exc: report_error(exc, debug=args.debug), say=None if args.quiet else _to_stderr)
 
@@ -185,13 +213,18 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
     html_report = _report_observer(args.report)
     graph = Graph.load(args.graph)
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
+    if dump_nodes is not None and args.dump is None and args.dump_file is None:
+        raise RenderGraphError("--dump-nodes needs --dump DIR or --dump-file FILE.exr", hint="add --dump DIR")
     requested = args.output or [str(r) for r in graph.outputs]
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
-    result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
-                    overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
-                    dump_file=args.dump_file, dump_precision=args.dump_precision,
-                    progress=None if args.quiet else terminal_progress(),
-                    observers=[FilesObserver(files)] + ([html_report] if html_report is not None else []))
+    progress = None if args.quiet else terminal_progress()
+    with _warnings_above(args, progress.line if progress is not None else None):
+        result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
+                        overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
+                        dump_file=args.dump_file, dump_precision=args.dump_precision, progress=progress,
+                        observers=[FilesObserver(files)] + ([html_report] if html_report is not None else []))
+    for msg in result.cache_events:  # each was also issued as a CacheWarning: shown once
+        args.warnings.note(msg)
     if args.out:
         ref = result.plan.requested[0]
         node = result.plan.node(ref.node)
@@ -211,13 +244,26 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
             counts[n.status] = counts.get(n.status, 0) + 1
         summary = ", ".join(f"{v} {k}" for k, v in counts.items())
         print(f"{graph.source}: {summary} in {result.seconds * 1e3:.1f} ms", file=sys.stderr)
-        for msg in result.cache_events:
-            print(f"rendergraph: warning: {msg}", file=sys.stderr)
         if args.out:
             print(f"wrote {args.out}", file=sys.stderr)
         if result.dumped:
             print(f"dumped to {args.dump_file}" if args.dump_file else
                   f"dumped {len(result.dumped)} file(s) to {args.dump}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _warnings_above(args: argparse.Namespace, line: Any) -> Iterator[None]:
+    """While ``line`` (a progress :class:`~rendergraph.progress.StatusLine`, or ``None``) is on
+    the terminal, print warnings above it rather than into it."""
+    printer = getattr(args, "warnings", None)
+    if line is None or printer is None:
+        yield
+        return
+    printer.stream = line.messages
+    try:
+        yield
+    finally:
+        printer.stream = None
 
 
 def _report_observer(path: str | None):  # noqa: ANN202 - HtmlReport | None, imported lazily
@@ -368,7 +414,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from ..progress import status_line
 
     line = None if args.quiet else status_line()
-    with line if line is not None else contextlib.nullcontext():
+    with line if line is not None else contextlib.nullcontext(), _warnings_above(args, line):
         result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
                        reference_port=args.reference_port, mask=args.mask, overrides=args.overrides,
                        repeat=args.repeat, status=line, log=None if args.quiet else _to_stderr)

@@ -30,6 +30,7 @@ from ..compile import parse_override
 from ..errors import RenderGraphError
 from ..executor import Executor
 from ..graph import Graph, PortRef
+from ..jsonfile import JsonValueError, parse_json_value
 from ..observers import TerminalProgress
 from ..progress import StatusLine, Steps, format_seconds
 from ..render.metrics import compare_buffers
@@ -50,9 +51,10 @@ def parse_vary(text: str) -> tuple[str, str, list[Any]]:
     values = []
     for part in str(raw).split(","):
         try:
-            values.append(json.loads(part))
-        except json.JSONDecodeError:
-            values.append(part)
+            is_json, value = parse_json_value(part, what=f"--vary {text if len(text) <= 60 else text[:50] + '...'}")
+        except JsonValueError as exc:
+            raise RenderGraphError(str(exc)) from None
+        values.append(value if is_json else part)
     if not values or values == [""]:
         raise RenderGraphError(f"--vary {text!r} lists no values", hint="e.g. --vary ao.samples=4,8,16")
     return node, name, values

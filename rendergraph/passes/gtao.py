@@ -39,7 +39,9 @@ class GTAOPass(Pass):
     (``size`` = ``noise_size``), whose box averages all ``noise_size^2`` slice rotations.
 
     The defaults sit on the time/error front of ``benchmarks/gtao_study.py`` (teapot and
-    bunny at 512 x 512 against 256-ray ``raytraced_ao``, after the default box blur):
+    bunny at 512 x 512 against 256-ray ``raytraced_ao``, after the then default box blur; the
+    figures below predate issue 11's reference and edge-aware blur, with which the same study
+    gives teapot 0.0425 / 0.0396 / 0.0395 at 4 / 6 / 8 steps, 2 x 4 0.0401: the same choices):
 
     * ``slices`` 1: the blur already averages the 16 slice rotations of the 4 x 4 noise tile,
       and a second slice costs as much as three or four steps for the same gain (teapot:
@@ -77,7 +79,9 @@ class GTAOPass(Pass):
                               doc="occluders farther than this do not count, view-space units (scene units)")
         falloff: float = param(DEFAULT_FALLOFF, range=(0.0, 1.0),
                                doc="fraction of the radius over which an occluder's weight fades to 0; 0 = hard cut")
-        thickness: float = param(DEFAULT_THICKNESS, range=(0.0, None), open_range=True,
+        # Bounded both ways: the offset is divided by it, so 1e-300 would overflow to inf, and
+        # beyond 1e3 every occluder counts as infinitely thick (no visible change).
+        thickness: float = param(DEFAULT_THICKNESS, range=(1e-3, 1e3),
                                  doc="divides an occluder's offset along the view before the radius test; 1 = plain "
                                      "distance, > 1 = thick objects, < 1 = XeGTAO's thin-occluder compensation")
         noise_size: int = param(DEFAULT_NOISE_SIZE, range=(1, MAX_NOISE_SIZE),

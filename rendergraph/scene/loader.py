@@ -22,6 +22,7 @@ import numpy as np
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
 from rendergraph.jsonfile import parse_json
+from rendergraph.textfile import decode_text
 from rendergraph.scene.textures import MISSING_TEXTURE_MODES, TexturePolicy
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
 from rendergraph.scene.framing import default_lights, frame_bounds
@@ -37,9 +38,10 @@ from rendergraph.scene.model import (
     Scene,
     file_sha256,
 )
+from rendergraph.scene.limits import MAX_COORDINATE, coordinate_problem, flattening_problem
 from rendergraph.scene.placement import compose
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
-from rendergraph.scene.validate import prepare_mesh
+from rendergraph.scene.validate import prepare_mesh, warn_repairs
 
 __all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_json"]
 
@@ -81,6 +83,18 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
         SceneError: anything else wrong with the input (the message says where and how to fix).
     """
     text = str(source)
+    try:
+        scene = _load(text, missing_textures)
+    except SceneError as exc:
+        if exc.file is None:  # e.g. the framing camera's complaint: say which scene it is about
+            raise type(exc)(str(exc), file=text) from None
+        raise
+    if resolution is not None:
+        scene = scene.with_resolution(*resolution)
+    return scene
+
+
+def _load(text: str, missing_textures: str | None) -> Scene:
     if text.startswith(BUILTIN_PREFIX):
         scene = builtin_scene(text)
     else:
@@ -98,8 +112,6 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
             raise SceneError(f"unsupported scene format '{path.suffix or path.name}'", file=text,
                              hint="use a rendergraph scene .json, a .gltf/.glb file, a mesh file (.obj, .ply, "
                                   ".stl, .off) or builtin:teapot")
-    if resolution is not None:
-        scene = scene.with_resolution(*resolution)
     return scene
 
 
@@ -131,10 +143,7 @@ def load_scene_file(path: str | Path, *, missing_textures: str | None = None) ->
         raise SceneFileNotFoundError("scene file not found", file=shown, hint="check the path") from None
     except OSError as exc:
         raise SceneError(f"cannot read the scene file: {exc}", file=shown) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise SceneError(f"not UTF-8 text ({exc})", file=shown, hint="save the scene file as UTF-8") from None
+    text = decode_text(raw, "scene", shown, SceneError, suffix="json")
     data = parse_json(text, source=shown, error=SceneError)
     return scene_from_json(data, base_dir=p.parent, source=shown, source_sha256=file_sha256(p),
                            missing_textures=missing_textures)
@@ -457,8 +466,9 @@ class _Builder:
             else:
                 scale = self.number(scale_value, f"{where}.scale")
             m = compose(translate, rotate, scale)
-        if abs(np.linalg.det(m[:3, :3])) < 1e-12:
-            raise self.error(where, "is singular (a zero scale?)", hint="use non-zero scale factors")
+        flat = flattening_problem(m)
+        if flat:
+            raise self.error(where, flat, hint="use non-zero scale factors")
         return m
 
     def objects(self, items: Any, materials: list[Material], by_name: dict[str, int]) -> list[MeshObject]:
@@ -552,6 +562,7 @@ class _Builder:
             mesh_file = read_mesh_file(path, display=shown, textures=self.textures)
             self.record(mesh_file.files)
             multi = len(mesh_file.parts) > 1
+            repairs = list(mesh_file.repairs)
             for part in mesh_file.parts:
                 part_name = f"{name}/{part.name}" if multi else name
                 if material_index is not None:
@@ -565,10 +576,14 @@ class _Builder:
                     index = by_name[key]
                 else:
                     index = default()
-                m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=part_name, file=shown)
+                m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=part_name, file=shown,
+                                 warn=False)
+                if m.repairs:
+                    repairs.append(f"mesh '{part_name}': " + "; ".join(m.repairs))
                 out.append(MeshObject(part_name, m.positions, m.faces, m.normals, m.uv, transform @ part.transform,
                                       index, shown))
                 taken.add(part_name)
+            warn_repairs(shown, repairs, stacklevel=3)  # one warning per file, however many parts
         return out
 
     def gltf(self, value: Any, objects: list[MeshObject], materials: list[Material]) -> Any:
