@@ -17,6 +17,9 @@ sys.path.insert(0, str(ROOT))
 # shared/ sits next to the repository; a git worktree under wt/ has it one level further up.
 SHARED_MESHES = next((p / "shared" / "data" / "meshes" for p in (ROOT.parent, ROOT.parent.parent)
                       if (p / "shared" / "data" / "meshes").is_dir()), ROOT.parent / "shared" / "data" / "meshes")
+# scenes/bunny.json and scenes/seed_teapot.json name their meshes bare; the scene loader also
+# looks in $RENDERGRAPH_MESH_PATH (set here for the benchmark and its subprocesses).
+os.environ.setdefault("RENDERGRAPH_MESH_PATH", str(SHARED_MESHES))
 
 
 def scene_path(name: str) -> str:

@@ -21,9 +21,8 @@ times, and the median of the per-pair time ratios is reported.  Errors are over 
 ``rendergraph.metrics.compare_buffers``.  ``front`` marks the settings no other setting
 beats in both time and RMSE on that scene.
 
-The bunny scene is ``scenes/bunny.json``; its mesh path assumes ``shared/`` sits next to the
-repository, so from a worktree elsewhere the mesh is looked for in ``--shared`` and in the
-repository's parent folders.
+The bunny scene is ``scenes/bunny.json``; its mesh (``bunny.obj``, not shipped) is looked for
+beside it, in ``--shared``, and in ``shared/data/meshes`` in the repository's parent folders.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ import math
 import sys
 
 import numpy as np
-from common import machine, median_ms
+from common import SHARED_MESHES, machine, median_ms
 
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.render.metrics import visibility_confusion
@@ -164,7 +164,7 @@ def fit_scenes():
 
     out = [("teapot", teapot(512))]
     bunny = Path(__file__).resolve().parents[1] / "scenes" / "bunny.json"
-    if (bunny.parents[2] / "shared" / "data" / "meshes" / "bunny.obj").exists():
+    if (SHARED_MESHES / "bunny.obj").exists():  # common puts it on $RENDERGRAPH_MESH_PATH
         out.append(("bunny", load_scene(str(bunny)).with_resolution(512, 512)))
     lift = np.eye(4)
     lift[1, 3] = 0.5

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -27,7 +28,12 @@ IMG = ROOT / "docs" / "img"
 def scenes() -> list[tuple[str, str | None]]:
     out = [("teapot", None)]
     bunny = ROOT / "scenes" / "bunny.json"
-    if (ROOT.parent / "shared" / "data" / "meshes" / "bunny.obj").exists():
+    # scenes/bunny.json names bunny.obj (not shipped): the workplace's shared meshes, next to
+    # the repository or one level further up (a worktree), go on the loader's mesh path.
+    shared = next((p / "shared" / "data" / "meshes" for p in (ROOT.parent, ROOT.parent.parent)
+                   if (p / "shared" / "data" / "meshes" / "bunny.obj").exists()), None)
+    if shared is not None:
+        os.environ.setdefault("RENDERGRAPH_MESH_PATH", str(shared))
         out.append(("bunny", str(bunny)))
     return out
 

@@ -54,7 +54,7 @@ CASES = [
     ("transposed_matrix.json", SceneError, ["must be affine", "is the matrix transposed?"]),
     ("zero_scale.json", SceneError, ["transform: is singular"]),
     ("missing_mesh.json", SceneFileNotFoundError, ["objects[0] ('pot').mesh: mesh file 'meshes/no_such_teapot.obj' "
-                                                   "not found", "relative to the scene file"]),
+                                                   "not found", "looked for next to the scene file"]),
     ("missing_texture.json", SceneFileNotFoundError, ["materials[0] ('wood').diffuse_texture: texture "
                                                       "'textures/wood.png' not found"]),
     ("missing_gltf.json", SceneFileNotFoundError, ["gltf: glTF file 'nowhere.glb' not found"]),

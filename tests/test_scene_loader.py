@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import warnings
@@ -14,6 +15,7 @@ from PIL import Image
 
 from rendergraph.errors import SceneFileNotFoundError
 from rendergraph.scene import load_scene, scene_from_json
+from rendergraph.scene.loader import MESH_PATH_ENV
 from rendergraph.scene.placement import (
     compose,
     rotation_x,
@@ -270,21 +272,62 @@ def test_shipped_example_scenes_load() -> None:
     assert [m.describe() for m in teapot.materials] == [m.describe() for m in builtin.materials]
 
 
-def test_bunny_example_scene() -> None:
-    bunny_obj = Path(__file__).parents[1].parent / "shared" / "data" / "meshes" / "bunny.obj"
-    if not bunny_obj.is_file():
-        pytest.skip(f"{bunny_obj} is not here (it is not shipped with rendergraph)")
-    scene = load_scene(Path(__file__).parents[1] / "scenes" / "bunny.json")
+ROOT = Path(__file__).parents[1]
+#: The workplace's shared test meshes: next to the repository, or (from a worktree) one level further up.
+SHARED_MESHES = next((p / "shared" / "data" / "meshes" for p in (ROOT.parent, ROOT.parent.parent)
+                      if (p / "shared" / "data" / "meshes").is_dir()), None)
+
+
+def shared_mesh(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Point $RENDERGRAPH_MESH_PATH at the shared meshes, or skip: they are not shipped."""
+    if SHARED_MESHES is None or not (SHARED_MESHES / name).is_file():
+        pytest.skip(f"{name} is not here (the shared test meshes are not shipped with rendergraph)")
+    monkeypatch.setenv(MESH_PATH_ENV, str(SHARED_MESHES))
+
+
+def test_bunny_example_scene(monkeypatch) -> None:
+    shared_mesh("bunny.obj", monkeypatch)
+    scene = load_scene(ROOT / "scenes" / "bunny.json")
     bunny = scene.objects[0]
     assert len(bunny.faces) == 3674
+    assert scene.source_files[1][0] == str(SHARED_MESHES / "bunny.obj")  # the file found is the one keyed
     lo, hi = scene.geometry().bounds()
     assert lo[1] == pytest.approx(0.0, abs=0.01) and 3.0 < hi[1] < 3.3  # stands on the ground, teapot-sized
 
 
-def test_seed_teapot_example_scene() -> None:
-    mesh = Path(__file__).parents[1].parent / "shared" / "data" / "meshes" / "teapot.obj"
-    if not mesh.is_file():
-        pytest.skip(f"{mesh} is not here (it is not shipped with rendergraph)")
+def test_a_scene_whose_mesh_is_not_shipped_says_where_it_is_expected_and_how_to_point_at_it(monkeypatch):
+    monkeypatch.delenv(MESH_PATH_ENV, raising=False)
+    with pytest.raises(SceneFileNotFoundError) as info:
+        load_scene(ROOT / "scenes" / "bunny.json")
+    text = str(info.value)
+    assert f"mesh file 'bunny.obj' not found (looked for {ROOT / 'scenes' / 'bunny.obj'})" in text
+    assert "set RENDERGRAPH_MESH_PATH to the folder that holds it" in text
+    monkeypatch.setenv(MESH_PATH_ENV, "/nowhere" + os.pathsep + "/nor/here")
+    with pytest.raises(SceneFileNotFoundError, match="looked for .*bunny.obj, /nowhere/bunny.obj, /nor/here/bunny.obj"):
+        load_scene(ROOT / "scenes" / "bunny.json")
+
+
+def test_relative_mesh_paths_are_looked_for_next_to_the_scene_then_along_the_mesh_path(tmp_path, monkeypatch):
+    # Rule: the scene file's folder first, then each folder of $RENDERGRAPH_MESH_PATH in order;
+    # absolute paths are taken as they are.
+    tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+    quad = tri + "v 1 1 0\nf 2 4 3\n"
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "a" / "m.obj").write_text(tri)
+    (tmp_path / "b" / "m.obj").write_text(quad)
+    scene_file = tmp_path / "scenes" / "s.json"
+    scene_file.write_text(json.dumps({"format": "rendergraph.scene", "version": 1,
+                                      "objects": [{"name": "m", "mesh": "m.obj"}]}))
+    monkeypatch.setenv(MESH_PATH_ENV, os.pathsep.join(["", str(tmp_path / "b"), str(tmp_path / "a")]))
+    assert len(load_scene(scene_file).objects[0].faces) == 2  # b before a
+    (tmp_path / "scenes" / "m.obj").write_text(tri)
+    assert len(load_scene(scene_file).objects[0].faces) == 1  # beside the scene file wins
+
+
+def test_seed_teapot_example_scene(monkeypatch) -> None:
+    shared_mesh("teapot.obj", monkeypatch)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # its known normal repairs (see its README) warn once
         scene = load_scene(Path(__file__).parents[1] / "scenes" / "seed_teapot.json")

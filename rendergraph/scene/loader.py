@@ -14,6 +14,7 @@ import dataclasses
 import difflib
 import json
 import math
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,10 @@ __all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_jso
 
 FORMAT = "rendergraph.scene"
 VERSION = 1
+#: Folders (separated by ``os.pathsep``) where a scene file's relative mesh and glTF paths are
+#: also looked for, after the scene file's own folder: a library of meshes kept outside the
+#: scene files' folders (``scenes/bunny.json`` names ``bunny.obj``, which is not shipped).
+MESH_PATH_ENV = "RENDERGRAPH_MESH_PATH"
 
 _TOP_KEYS = ("format", "version", "name", "description", "camera", "lights", "materials", "objects", "gltf",
              "missing_textures")
@@ -171,6 +176,12 @@ def _type_name(value: Any) -> str:
             int: "a number", float: "a number"}.get(type(value), type(value).__name__)
 
 
+def mesh_search_path() -> list[Path]:
+    """The folders of ``$RENDERGRAPH_MESH_PATH`` (:data:`MESH_PATH_ENV`), in order; empty
+    entries are skipped."""
+    return [Path(p).expanduser() for p in os.environ.get(MESH_PATH_ENV, "").split(os.pathsep) if p]
+
+
 class _Builder:
     def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None,
                  missing_textures: str | None = None) -> None:
@@ -246,14 +257,28 @@ class _Builder:
         return value
 
     def file(self, value: Any, where: str, what: str) -> Path:
+        """A mesh or glTF file: absolute, else next to the scene file, else in the folders of
+        ``$RENDERGRAPH_MESH_PATH`` (:func:`mesh_search_path`), the first that exists."""
         rel = self.string(value, where)
         path = Path(rel).expanduser()
-        path = path if path.is_absolute() else self.base_dir / path
-        if not path.is_file():
-            raise SceneFileNotFoundError(f"{where}: {what} '{rel}' not found (looked for {path})", file=self.source,
-                                         hint="check the path; relative paths are relative to the scene file's folder",
-                                         where=where)
-        return path
+        if path.is_absolute():
+            candidates = [path]
+        else:
+            candidates = [self.base_dir / path] + [folder / path for folder in mesh_search_path()]
+        for candidate in candidates:
+            if candidate.is_file():
+                return candidate
+        looked = ", ".join(str(c) for c in candidates)
+        if path.is_absolute():
+            hint = "check the path"
+        elif len(candidates) > 1:
+            hint = (f"put it in one of those folders, or add the folder that holds it to ${MESH_PATH_ENV} (relative "
+                    "paths are looked for next to the scene file, then in each folder it lists)")
+        else:
+            hint = (f"put it there, or set {MESH_PATH_ENV} to the folder that holds it (relative paths are looked "
+                    f"for next to the scene file, then in each folder ${MESH_PATH_ENV} lists)")
+        raise SceneFileNotFoundError(f"{where}: {what} '{rel}' not found (looked for {looked})", file=self.source,
+                                     hint=hint, where=where)
 
     def record(self, paths: Iterable[Path]) -> None:
         seen = {p for p, _ in self.files}
