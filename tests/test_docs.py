@@ -1,17 +1,27 @@
 """Code in the docs runs.
 
-* docs/writing-a-pass.md and docs/testing.md: every ```python block, in order, in one
-  namespace; then every ``test_*`` function those blocks define is called.
-* docs/graph-format.md: every ```python block, in order, in a temporary directory (the
-  Python API section builds and runs a graph, then a custom run observer on it).
-* docs/testing.md also shows a user's project: a ```python block whose first line is a
-  comment naming a file (``# tests/test_x.py``) is written there, and its ```sh blocks are
-  run line by line in that project (``rendergraph ...`` through the CLI, ``pytest ...``
-  through pytester), so the dump-and-golden walk-through is true end to end.
+* **Every fenced ``python`` block** of ``README.md`` and of every page in ``docs/`` runs, in
+  order, in one namespace per page, in a scratch directory that has the repository's
+  ``graphs/`` and ``scenes/``; then every ``test_*`` function the page defines is called, and
+  the passes it registered are unregistered.  Exceptions:
+
+  - a block marked as a **fragment** -- the line ``<!-- fragment -->`` just before its opening
+    fence -- is not run (a signature, a shape to fill in: docs/testing.md says when to use it);
+  - a block whose first line is a comment naming a file (``# tests/test_x.py``) is that file of
+    a user's project: docs/testing.md's walk-through below writes it there and runs pytest on it;
+  - docs/cache-and-dumps.md's blocks read what its ``sh`` commands write: tests/test_docs_dumps.py
+    runs both, in order.
+
+  docs/writing-a-pass.md, docs/testing.md and docs/graph-format.md have tests of their own below,
+  which check what their code builds as well.
+* docs/testing.md also shows a user's project: its ``sh`` blocks are run line by line in that
+  project (``rendergraph ...`` through the CLI, ``pytest ...`` through pytester), so the
+  dump-and-golden walk-through is true end to end.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import shutil
@@ -21,50 +31,93 @@ import types
 from pathlib import Path
 
 import pytest
+from docblocks import FRAGMENT, Block, fenced_blocks
 
-from rendergraph.registry import unregister_pass
+from rendergraph.registry import _registry, unregister_pass
 
 ROOT = Path(__file__).parent.parent
 DOCS = ROOT / "docs"
 FILE_BLOCK = re.compile(r"# (\S+\.py)\n")
+#: Pages whose Python blocks another test runs, with what it needs besides.
+DEDICATED = {"cache-and-dumps.md": "tests/test_docs_dumps.py: its blocks read the files its sh commands write"}
 
 
 def blocks(doc: str) -> list[tuple[str, str]]:
-    """``(language, code)`` of every fenced block of ``docs/<doc>``, in order."""
-    return re.findall(r"```(\w+)\n(.*?)```", (DOCS / doc).read_text(), flags=re.S)
+    """``(language, code)`` of every fenced block of ``docs/<doc>`` that is not a fragment."""
+    return [(b.lang, b.code) for b in fenced_blocks((DOCS / doc).read_text()) if not b.fragment]
 
 
-def run_python_blocks(doc: str, codes: list[str]) -> None:
-    module = types.ModuleType(f"docs_{Path(doc).stem.replace('-', '_')}")  # dataclasses look it up
+def runnable(path: Path) -> list[Block]:
+    """The Python blocks of a page that the docs tests run: not fragments, not files."""
+    return [b for b in fenced_blocks(path.read_text())
+            if b.lang == "python" and not b.fragment and not FILE_BLOCK.match(b.code)]
+
+
+def pages() -> list[Path]:
+    return [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
+
+
+def run_page(path: Path, workdir: Path, monkeypatch: pytest.MonkeyPatch) -> dict:
+    """Run a page's runnable blocks as the module docstring says; returns the namespace."""
+    for name in ("graphs", "scenes"):
+        if not (workdir / name).exists():
+            os.symlink(ROOT / name, workdir / name)
+    monkeypatch.chdir(workdir)
+    module = types.ModuleType(f"docs_{path.stem.replace('-', '_').lower()}")  # dataclasses look it up
     sys.modules[module.__name__] = module
     namespace = module.__dict__
+    passes_before = set(_registry)
+    where = path.relative_to(ROOT)
     try:
-        for code in codes:
-            exec(compile(code, f"docs/{doc}", "exec"), namespace)  # noqa: S102 - our own docs
-        tests = [f for name, f in namespace.items() if name.startswith("test_") and callable(f)]
-        for test in tests:
-            test()
+        for block in runnable(path):
+            # Line numbers in a traceback are the page's own.
+            code = "\n" * block.line + block.code
+            exec(compile(code, str(where), "exec"), namespace)  # noqa: S102 - our own docs
+        for name, f in list(namespace.items()):
+            if name.startswith("test_") and callable(f):
+                f()
     finally:
         del sys.modules[module.__name__]
+        for name in set(_registry) - passes_before:  # the page's own, not built-ins it loaded
+            if _registry[name].__module__ == module.__name__:
+                unregister_pass(name)
+    return namespace
 
 
-def test_writing_a_pass_examples_run():
-    codes = [code for lang, code in blocks("writing-a-pass.md") if lang == "python"]
-    assert len(codes) >= 5
-    try:
-        run_python_blocks("writing-a-pass.md", codes)
-    finally:
-        unregister_pass("docs_fog")
-        unregister_pass("docs_sky")
+OWN_TESTS = {"writing-a-pass.md", "testing.md", "graph-format.md"}
+GENERIC = [p for p in pages() if runnable(p) and p.name not in OWN_TESTS | set(DEDICATED)]
 
 
-def test_testing_examples_run():
-    codes = [code for lang, code in blocks("testing.md") if lang == "python" and not FILE_BLOCK.match(code)]
-    assert len(codes) >= 2
-    try:
-        run_python_blocks("testing.md", codes)
-    finally:
-        unregister_pass("docs_rim")
+@pytest.mark.parametrize("page", GENERIC, ids=[str(p.relative_to(ROOT)) for p in GENERIC])
+def test_every_python_block_of_the_page_runs(page, tmp_path, monkeypatch):
+    run_page(page, tmp_path, monkeypatch)
+
+
+def test_every_page_with_python_is_run_by_some_test():
+    with_code = {p.name for p in pages() if runnable(p)}
+    assert {"README.md", "rasterizer.md", "scenes.md"} <= {p.name for p in GENERIC}
+    assert OWN_TESTS | set(DEDICATED) <= with_code  # the special cases still have code to run
+    assert with_code == {p.name for p in GENERIC} | OWN_TESTS | set(DEDICATED)
+
+
+def test_fragments_and_fences_are_read_as_written():
+    text = ("Intro.\n\n```python\nx = 1\n```\n\n" + FRAGMENT + "\n\n```python\ndef f(a, b): ...\n```\n"
+            "```sh\nrendergraph passes\n```\n")
+    assert fenced_blocks(text) == [Block("python", "x = 1\n", 3, False), Block("python", "def f(a, b): ...\n", 9, True),
+                                   Block("sh", "rendergraph passes\n", 12, False)]
+
+
+def test_writing_a_pass_examples_run(tmp_path, monkeypatch):
+    assert len(runnable(DOCS / "writing-a-pass.md")) >= 5
+    namespace = run_page(DOCS / "writing-a-pass.md", tmp_path, monkeypatch)
+    assert "docs_fog" not in _registry and "docs_sky" not in _registry  # registered by the page, then removed
+    assert any(name.startswith("test_") for name in namespace)
+
+
+def test_testing_examples_run(tmp_path, monkeypatch):
+    assert len(runnable(DOCS / "testing.md")) >= 2
+    namespace = run_page(DOCS / "testing.md", tmp_path, monkeypatch)
+    assert sum(name.startswith("test_") for name in namespace) >= 3 and "docs_rim" not in _registry
 
 
 def test_testing_walkthrough_runs_in_a_users_project(pytester, monkeypatch):
@@ -109,11 +162,8 @@ def test_testing_walkthrough_runs_in_a_users_project(pytester, monkeypatch):
 
 
 def test_graph_format_examples_run(tmp_path, monkeypatch):
-    codes = [code for lang, code in blocks("graph-format.md") if lang == "python"]
-    assert len(codes) >= 2 and any("RunObserver" in code for code in codes)
-    monkeypatch.chdir(tmp_path)  # the first block saves my_graph.json
-    namespace: dict = {"__name__": "docs_graph_format"}
-    for code in codes:
-        exec(compile(code, "docs/graph-format.md", "exec"), namespace)  # noqa: S102 - our own docs
+    codes = runnable(DOCS / "graph-format.md")
+    assert len(codes) >= 2 and any("RunObserver" in b.code for b in codes)
+    namespace = run_page(DOCS / "graph-format.md", tmp_path, monkeypatch)  # the first block saves my_graph.json
     assert (tmp_path / "my_graph.json").is_file()
     assert set(namespace["timings"].seconds) == {"scene", "gb", "lit", "tm"}

@@ -1,12 +1,14 @@
 """The worked examples of docs/cache-and-dumps.md run: every ```sh line that calls
-``rendergraph`` and every ```python block, in order, in one scratch directory."""
+``rendergraph`` and every ```python block (but fragments, tests/docblocks.py), in order, in one
+scratch directory."""
 
 from __future__ import annotations
 
 import os
-import re
 import shlex
 from pathlib import Path
+
+from docblocks import fenced_blocks
 
 from rendergraph.cli.main import main
 
@@ -15,8 +17,7 @@ DOC = ROOT / "docs" / "cache-and-dumps.md"
 
 
 def test_cache_and_dumps_examples_run(tmp_path, capsys, monkeypatch):
-    text = DOC.read_text()
-    blocks = re.findall(r"```(sh|python)\n(.*?)```", text, flags=re.S)
+    blocks = [(b.lang, b.code) for b in fenced_blocks(DOC.read_text()) if b.lang in ("sh", "python") and not b.fragment]
     assert sum(kind == "sh" for kind, _ in blocks) >= 3 and sum(kind == "python" for kind, _ in blocks) >= 2
     monkeypatch.chdir(tmp_path)
     os.symlink(ROOT / "graphs", tmp_path / "graphs")
