@@ -167,3 +167,59 @@ def test_graph_format_examples_run(tmp_path, monkeypatch):
     namespace = run_page(DOCS / "graph-format.md", tmp_path, monkeypatch)  # the first block saves my_graph.json
     assert (tmp_path / "my_graph.json").is_file()
     assert set(namespace["timings"].seconds) == {"scene", "gb", "lit", "tm"}
+
+
+def _readme_commands() -> list[list[str]]:
+    """The ``rendergraph ...`` lines of README.md's ``sh`` blocks, as argument lists."""
+    out = []
+    for block in fenced_blocks((ROOT / "README.md").read_text()):
+        if block.lang != "sh" or block.fragment:
+            continue
+        for line in block.code.replace("\\\n", " ").splitlines():
+            words = shlex.split(line.split("&&")[-1], comments=True)
+            if words and words[0] == "rendergraph":
+                out.append(words[1:])
+    return out
+
+
+def test_the_readmes_commands_read_only_files_the_repository_has_or_an_earlier_command_writes():
+    """Each README command parses, and every file it reads is in the repository or written by
+    a command above it (``compare a.exr b.exr`` named files nobody had)."""
+    from rendergraph import Graph, compile_graph
+    from rendergraph.cli.main import _build_parser
+
+    parser = _build_parser()
+    written: set[Path] = set()
+    commands = _readme_commands()
+    assert len(commands) >= 10
+
+    def need(path: str, what: str, argv: list[str]) -> None:
+        p = Path(path)
+        assert (ROOT / p).exists() or p in written, f"rendergraph {' '.join(argv)}: {what} {path} exists nowhere"
+
+    for argv in commands:
+        args = parser.parse_args(argv)
+        if args.command in ("run", "validate", "show", "sweep"):
+            need(args.graph, "graph", argv)
+        if args.command == "run":
+            if args.scene and not args.scene.startswith("builtin:"):
+                need(args.scene, "scene", argv)
+            plan = compile_graph(Graph.load(ROOT / args.graph), outputs=args.output or None)
+            nodes = args.dump_nodes.split(",") if args.dump_nodes else [n.id for n in plan.order]
+            if args.dump:
+                written |= {Path(args.dump) / f"{n}.exr" for n in nodes}
+            written |= {Path(p) for p in (args.out, args.dump_file, args.report) if p}
+        elif args.command == "sweep":
+            need(args.reference, "reference graph", argv)
+            written |= {Path(args.out) / name for name in ("sweep.csv", "sweep.md", "sweep.png")}
+        elif args.command == "inspect":
+            need(args.file, "EXR", argv)
+            if args.png:
+                written.add(Path(args.png))
+        elif args.command == "compare":
+            need(args.test, "EXR", argv)
+            need(args.reference, "EXR", argv)
+            if args.mask:
+                need(args.mask.rpartition(":")[0], "mask EXR", argv)
+        elif args.command == "show" and args.out:
+            written.add(Path(args.out))
