@@ -216,7 +216,7 @@ class StatusLine:
         for seg in self.segments:  # the outermost estimate covers the most
             if seg.fraction is not None:
                 left = seg.eta.remaining(now) if seg.fraction < 1.0 else None
-                if left is not None:
+                if left is not None and left >= 0.5:  # "about 0.1 s left" says nothing
                     body += f" | about {format_seconds(left)} left"
                 break
         return body
