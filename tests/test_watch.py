@@ -293,3 +293,27 @@ def test_run_watch_rewrites_an_html_report_each_run(tmp_path, monkeypatch):
     assert main(["run", str(graph), "--set", "scene.width=32", "--set", "scene.height=32", "--watch", "-q",
                  "--report", str(report)]) == 0
     assert len(seen) == 2 and report.read_text().lstrip().lower().startswith("<!doctype html")
+
+
+def test_sources_list_the_files_they_read_for_the_watch(tmp_path):
+    # The scene node lists the scene file and its meshes; an exr source its dump.
+    from toypasses import chain_graph
+
+    from rendergraph import Executor, Graph
+
+    (tmp_path / "pyramid.obj").write_text(CUBE)
+    (tmp_path / "scene.json").write_text(json.dumps({"format": "rendergraph.scene", "version": 1,
+                                                     "objects": [{"name": "p", "mesh": "pyramid.obj"}]}))
+    g = Graph()
+    g.add("scene", "scene", path=str(tmp_path / "scene.json"), width=8, height=8)
+    g.add("gb", "gbuffer", {"scene": "scene.scene"})
+    g.request("gb.mask")
+    result = Executor().run(g)
+    assert [Path(f).name for f in result.files_read()] == ["scene.json", "pyramid.obj"]
+    Executor().run(chain_graph(1), dump_dir=tmp_path / "d")
+    replay = Graph()
+    replay.add("rec", "exr", path=str(tmp_path / "d" / "src.exr"))
+    replay.request("rec.out")
+    again = Executor().run(replay)
+    assert again.files_read() == [str(tmp_path / "d" / "src.exr")]
+    assert next(n for n in again.report()["nodes"] if n["node"] == "rec")["files"] == again.files_read()
