@@ -394,7 +394,7 @@ def test_eta_leaves_out_the_time_before_the_first_report():
     assert eta.remaining(14.0) == 0.0  # done: nothing left, whatever the smoothing
 
 
-@register_pass("toy_warns")
+@register_pass("toy_warns_midway")
 class WarnsMidway(Pass):
     """Reports half its work, then warns, then finishes."""
 
@@ -419,7 +419,7 @@ def test_the_cli_prints_a_warning_above_the_progress_line_not_into_it(tmp_path, 
 
     g = Graph()
     g.add("src", "toy_source")
-    g.add("w", "toy_warns", {"src": "src.out"})
+    g.add("w", "toy_warns_midway", {"src": "src.out"})
     g.request("w.out")
     g.save(tmp_path / "g.json")
     term = FakeTerminal()
@@ -427,7 +427,7 @@ def test_the_cli_prints_a_warning_above_the_progress_line_not_into_it(tmp_path, 
     assert main(["run", str(tmp_path / "g.json")]) == 0
     out = term.getvalue()
     # The warning has a line of its own, and the status line is drawn again below it.
-    assert CLEAR + "rendergraph: warning: toy: something was repaired\n" + CLEAR + "[2/2] w (toy_warns)" in out
+    assert CLEAR + "rendergraph: warning: toy: something was repaired\n" + CLEAR + "[2/2] w (toy_warns_midway)" in out
     assert out.count("something was repaired") == 1
     last = out.split(CLEAR)[-1]  # after the line was erased: the summary, on a line of its own
     assert last.startswith(f"{tmp_path / 'g.json'}: 2 ran in ") and last.count("\n") == 1

@@ -128,8 +128,9 @@ class ScenePass(Pass):
             out.append(f"supersample={factor} renders {factor}x{factor} samples per pixel, and no resolve node turns "
                        f"them back into pixels before requested output{'s' if len(unresolved) > 1 else ''} {names}: "
                        f"{'they' if len(unresolved) > 1 else 'it'} will be {factor} times as wide and as tall as the "
-                       f"camera's resolution; add a resolve node with factor {factor} between the shading and the "
-                       "tonemap (graphs/cryptomatte.json has one, 'aa'), or leave supersample at 1")
+                       f"camera's resolution; add a resolve node with factor {factor} where the samples should "
+                       "become pixels (graphs/cryptomatte.json has one, 'aa', between the shading and the tonemap), "
+                       "or leave supersample at 1")
         return out
 
     def _load(self) -> Scene:
