@@ -81,3 +81,8 @@ def flattening_problem(matrix: ArrayLike) -> str | None:
         return (f"is singular: it flattens the object (its scale ranges from {s[0]:.3g} down to {s[-1]:.3g}, more "
                 f"than {MAX_CONDITION:.0e} times smaller; a zero scale on one axis?)")
     return None
+
+#: Largest radiance component (light colour x intensity). Shading sums lights times albedo
+#: times AO in float64 and stores float32: 1e30 leaves eight orders of magnitude of headroom
+#: below float32's 3.4e38 for many lights and an exposure of +20 stops.
+MAX_RADIANCE = 1e30

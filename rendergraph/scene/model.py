@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from rendergraph.errors import SceneError
 from rendergraph.render import transforms
 from rendergraph.scene.geometry import SceneGeometry, flatten, objects_key
-from rendergraph.scene.limits import MAX_CAMERA_COORDINATE, MIN_LENGTH, coordinate_problem, flattening_problem
+from rendergraph.scene.limits import MAX_CAMERA_COORDINATE, MAX_RADIANCE, MIN_LENGTH, coordinate_problem, flattening_problem
 from rendergraph.scene.parts import SceneView
 from rendergraph.scene.parts import part_key as scene_part_key
 from rendergraph.scene.textures import MaterialTextures, Texture, material_textures
@@ -237,14 +237,22 @@ class Light:
         if not (math.isfinite(intensity) and intensity >= 0):
             raise SceneError(f"{label}: intensity must be a finite number >= 0, got {self.intensity!r}")
         _set(self, "intensity", intensity)
+        peak = float(np.max(self.color)) * intensity
+        if not peak <= MAX_RADIANCE:
+            raise SceneError(f"{label}: radiance (color x intensity) reaches {peak:.3g}, beyond {MAX_RADIANCE:g}, "
+                             "where shaded colours would overflow float32 buffers",
+                             hint="lower the intensity (scene units are relative: 1 is a bright sun)")
         if self.kind in ("directional", "spot"):
             if self.direction is None:
                 raise SceneError(f"{label}: a {self.kind} light needs a direction", hint="e.g. [-1, -2, -1]")
             d = _vec(self.direction, 3, f"{label} direction")
-            n = float(np.linalg.norm(d))
-            if n == 0:
+            # Scale by the largest component first: np.linalg.norm squares, so a direction
+            # of 1e154 would overflow to inf (and 1e-160 underflow to 0) although it is fine.
+            big = float(np.max(np.abs(d)))
+            if big == 0:
                 raise SceneError(f"{label}: direction is the zero vector", hint="give the way the light travels")
-            d = d / n
+            d = d / big
+            d = d / float(np.linalg.norm(d))
             d.flags.writeable = False
             _set(self, "direction", d)
         elif self.direction is not None:

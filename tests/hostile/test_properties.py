@@ -137,24 +137,28 @@ def test_hostile_set_values_through_the_api(overrides: list[str]) -> None:
 
 # -- scene files -----------------------------------------------------------------------------
 
-#: Light parsing is being reworked (spot lights) on another branch: extreme light values are
-#: covered by the strict xfail below instead, so these tests leave "lights" as they are.
-KEEP_LIGHTS = ("lights",)
+#: Lights are mutated like everything else.
+KEEP_LIGHTS: tuple[str, ...] = ()
 
 
-@pytest.mark.xfail(strict=True, reason="Light normalizes its direction with np.linalg.norm, which overflows past "
-                                       "1e154 (a zero direction, or a RuntimeWarning), and accepts an intensity "
-                                       "whose radiance overflows float32; left to the Light rework")
-@pytest.mark.parametrize("light", [{"type": "directional", "direction": [1.34e154, -2, -1]},
-                                   {"type": "directional", "direction": [-1, -2, -1], "intensity": 1e308}])
-def test_extreme_light_values_are_refused_on_load(tmp_path: Path, light: dict[str, Any]) -> None:
+def test_a_huge_light_direction_is_only_a_direction(tmp_path: Path) -> None:
+    """Rule: a direction is normalised without overflow (1e154 squared is inf)."""
     path = tmp_path / "light.json"
-    path.write_bytes(dumps({**SCENE_WITH_EVERYTHING, "lights": [light]}))
-    with pytest.raises(RenderGraphError):
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", RuntimeWarning)
-            load_scene(path)
-            EXECUTOR.run(Graph.from_json(TINY_GRAPH), scene=str(path))
+    path.write_bytes(dumps({**SCENE_WITH_EVERYTHING, "lights": [{"type": "directional",
+                                                                "direction": [1.34e154, -2, -1]}]}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        scene = load_scene(path)
+        EXECUTOR.run(Graph.from_json(TINY_GRAPH), scene=str(path))
+    assert np.allclose(scene.lights[0].direction, [1.0, 0.0, 0.0])
+
+
+def test_a_radiance_that_overflows_float32_is_refused_on_load(tmp_path: Path) -> None:
+    path = tmp_path / "light.json"
+    path.write_bytes(dumps({**SCENE_WITH_EVERYTHING, "lights": [{"type": "directional", "direction": [-1, -2, -1],
+                                                                "intensity": 1e308}]}))
+    with pytest.raises(RenderGraphError, match="radiance"):
+        load_scene(path)
 
 
 @examples(150)
