@@ -583,3 +583,32 @@ def test_result_does_not_depend_on_thread_count():
     many = rasterize(clip, faces, 40, 40, cull="none", overdraw=True)
     for name in ("face_id", "bary", "ndc_z", "overdraw"):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name))
+
+
+def test_huge_triangles_crossing_the_near_plane_cover_what_their_subdivision_covers():
+    """Rule: clipping is exact, so a quad drawn as two huge triangles -- crossing the near
+    plane, reaching behind the camera, far beyond the guard band -- covers exactly the pixels
+    the same quad covers split into 64 x 64 small ones, from any camera."""
+    from rendergraph.render.gbuffer import render_gbuffer
+    from rendergraph.scene import Camera, Material, MeshObject, Scene
+    from rendergraph.scene.primitives import plane
+
+    rng = np.random.default_rng(7)
+    checked = 0
+    while checked < 60:
+        size = 10 ** rng.uniform(1, 5)
+        eye = np.array([rng.uniform(-3, 3), rng.uniform(0.01, 5), rng.uniform(-3, 3)])
+        target = np.array([rng.uniform(-10, 10), rng.uniform(-5, 1), rng.uniform(-10, 10)])
+        near = 10 ** rng.uniform(-3, 0)
+        cam = Camera(position=eye, target=target, fov_y_deg=rng.uniform(20, 90), near=near,
+                     far=near * 10 ** rng.uniform(2, 6), width=32, height=24)
+        masks = []
+        for sub in (1, 64):
+            m = plane(size, sub)
+            obj = MeshObject.from_arrays("floor", m.positions, m.faces, m.normals)
+            masks.append(render_gbuffer(Scene(camera=cam, objects=(obj,), materials=(Material("m"),)),
+                                        outputs=("mask",))["mask"])
+        # Shared edges between the small triangles follow the same top-left rule, so at most
+        # a pixel whose centre lies exactly on a diagonal may go either way.
+        assert np.count_nonzero(masks[0] != masks[1]) <= 1, (size, eye, target, near)
+        checked += 1

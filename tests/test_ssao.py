@@ -29,8 +29,9 @@ def plane_scene(angle_deg: float, n: int = 48, *, scale: float = 1.0) -> Scene:
     """A 400 x 400 floor (y = 0, facing +y) seen from 5 units away, the view axis at
     ``angle_deg`` from the floor's normal.
 
-    The floor is subdivided into 10 x 10 quads: two huge triangles crossing the near plane
-    sometimes rasterize to nothing at all (a raster-core bug reported separately).
+    The floor is subdivided into 40 x 40 quads, so the tangent-plane lookup sees the plane's
+    own vertices in every neighbourhood (two huge triangles cover the same pixels:
+    ``tests/test_raster.py::test_huge_triangles_crossing_the_near_plane_cover_what_their_subdivision_covers``).
     """
     m = plane(400.0, 40)
     obj = MeshObject.from_arrays("floor", m.positions * scale, m.faces, m.normals)
