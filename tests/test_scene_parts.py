@@ -27,7 +27,7 @@ from rendergraph.scene.parts import UndeclaredSceneRead, shadow_channel
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFERRED = ROOT / "graphs" / "deferred.json"
-SMALL = ["sun_map.resolution=128", "ao.samples=4"]
+SMALL = ["sun_map.resolution=128", "ao.steps=2"]
 
 BASE_SCENE = {
     "format": "rendergraph.scene", "version": 1, "name": "parts",
@@ -183,7 +183,7 @@ def test_a_scene_without_shadow_casters_prunes_the_shadow_nodes_and_renders_lit(
     assert reasons["sun_map"] == "the scene has no shadow-casting light"
     assert "'sun_map'" in reasons["sun"] and "shadow_map" in reasons["sun"]
     assert st["lit"] == "ran"
-    plain = Executor().run(unshadowed(deferred), scene=scene, overrides=["ao.samples=4"])
+    plain = Executor().run(unshadowed(deferred), scene=scene, overrides=["ao.steps=2"])
     np.testing.assert_array_equal(result["tm.image"], plain["tm.image"])
 
 
@@ -250,7 +250,7 @@ def two_light_graph(address: str) -> Graph:
     stack = {"id": "vis", "pass": "stack_visibility", "params": {"count": 2},
              "inputs": {"v0": "sun.visibility", "v1": "rim.visibility"}}
     nodes["lit"]["inputs"]["visibility"] = "vis.visibility"
-    nodes["ao"]["params"] = {"samples": 4}
+    nodes["ao"]["params"] = {"steps": 2}
     data["nodes"] = [*data["nodes"][:-2], rim_map, rim_vis, stack, *data["nodes"][-2:]]
     return Graph.from_json(data)
 
@@ -260,7 +260,7 @@ def one_light_graph(light: str) -> Graph:
     g = Graph.load(DEFERRED)
     g.set_param("sun_map", "light", light)
     g.set_param("sun_map", "resolution", 128)
-    g.set_param("ao", "samples", 4)
+    g.set_param("ao", "steps", 2)
     return g
 
 

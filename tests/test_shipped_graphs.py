@@ -88,7 +88,7 @@ def test_every_shipped_graph_has_a_stated_tolerance():
     assert set(TOLERANCES) == {p.stem for p in GRAPHS}
 
 
-@pytest.mark.parametrize("name, change", [("deferred", "gb.cull=back"), ("deferred", "ao.samples=15"),
+@pytest.mark.parametrize("name, change", [("deferred", "gb.cull=back"), ("deferred", "ao.steps=5"),
                                           ("ssao", "ao_blur.mode=bilateral")])
 def test_golden_comparison_catches_a_changed_default(name, change, golden, tmp_path):
     """The tolerances are tight enough to notice the changes regeneration exists for."""
