@@ -1,9 +1,11 @@
 """Measure every quality knob against its reference and write docs/accuracy.md (+ plots in docs/img/).
 
-    python docs/make_accuracy.py [--size 256] [--repeat 3] [--quick]
+    python docs/make_accuracy.py [--size 256] [--ao-size 512] [--repeat 3] [--quick]
 
 Runs `rendergraph.cli.sweep` (the machinery behind `rendergraph sweep`) for
-  * SSAO samples {4, 8, 16, 32, 64} x blur {none, box, edge, bilateral} vs ray-traced AO (256 rays),
+  * SSAO samples {4, 8, 16, 32, 64} x blur {none, box, edge, bilateral}, GTAO steps {2, 4, 6, 8, 12}
+    x slices {1, 2, 4}, and ray-traced AO with {4, 16, 64} rays, all vs ray-traced AO (256 rays), the
+    three methods on one time-vs-error plot per scene (at --ao-size),
   * shadow-map resolution {256 ... 4096} x PCF {1, 3, 5} x bias vs ray-traced shadows,
 on the built-in teapot and the bunny scene (skipped when ../shared is absent), and the
 supersampling benchmark. Times are medians on this machine, of the nodes that depend on the
