@@ -8,14 +8,19 @@ traceback).  An unexpected exception exits with status 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
-import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..errors import RenderGraphError
 from ..warn import WarningPrinter
+from .errors import USER_ERRORS, report_error
+
+if TYPE_CHECKING:
+    from ..executor import Executor
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -41,6 +46,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                         "and the scene")
     p.add_argument("--exposure", type=_exposure, default=0.0, metavar="STOPS",
                    help=f"exposure in stops for -o PNG of a linear colour, in [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]")
+    p.add_argument("--watch", action="store_true",
+                   help="run again whenever the graph, the scene or any file they read changes (Ctrl-C stops)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
 
 
@@ -100,6 +107,7 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="fixed override for both graphs")
     p.add_argument("--repeat", type=int, default=3, help="timed runs per setting (median)")
     p.add_argument("-o", "--out", default="sweep", metavar="DIR", help="where sweep.csv/.md/.png go")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, per-setting lines or warnings")
     p = sub.add_parser("bake-normals", help="bake a normal-map PNG of a scene or mesh from its depth (seed method)")
     p.add_argument("scene", help="scene .json, mesh file, .gltf/.glb or builtin:NAME")
     p.add_argument("-o", "--out", required=True, metavar="OUT.png")
@@ -109,7 +117,18 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schema", help="print or write the JSON Schema of graph files")
     p.add_argument("-o", "--out", metavar="FILE")
     p.add_argument("--builtin", action="store_true", help="only the built-in passes (as in docs/graph.schema.json)")
+    _debug_after_the_command(parser)
     return parser
+
+
+def _debug_after_the_command(parser: argparse.ArgumentParser) -> None:
+    """``--debug`` after the subcommand too (``rendergraph run g.json --debug``): every
+    subcommand gets the flag, defaulting to "not given" so it never undoes one given before."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in {id(p): p for p in action.choices.values()}.values():
+                sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                                 help="show tracebacks")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -121,16 +140,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         with WarningPrinter(quiet=getattr(args, "quiet", False), categories=(CacheWarning,)) as printer:
             args.warnings = printer
             return _dispatch(args)
-    except RenderGraphError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: error: {exc}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as exc:
+        return report_error(exc, debug=args.debug)
     except KeyboardInterrupt:
         print("rendergraph: interrupted", file=sys.stderr)
         return 130
@@ -142,11 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception as exc:  # noqa: BLE001 - last-resort report for bugs
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback; "
-              "please report it)", file=sys.stderr)
-        return 1
+        return report_error(exc, debug=args.debug)
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -176,23 +183,46 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ..executor import Executor, terminal_progress, write_report
+    from ..executor import Executor
+
+    ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
+    if not args.watch:
+        _run_graph(args, ex, set())
+        return 0
+    from .watch import watch
+
+    def once(files: set[str]) -> None:
+        if getattr(args, "warnings", None) is not None:
+            args.warnings.forget()  # each run says its own warnings again
+        _run_graph(args, ex, files)
+
+    return watch(once,
+                 always=[args.graph] + ([args.scene] if args.scene and not args.scene.startswith("builtin:") else []),
+                 on_error=lambda exc: report_error(exc, debug=args.debug), say=None if args.quiet else _to_stderr)
+
+
+def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
+    """One ``run``: load the graph, run it on ``ex``, write ``-o``, the report and the summary;
+    every file read goes into ``files`` as it is known (for ``--watch``)."""
+    from ..executor import terminal_progress, write_report
     from ..graph import Graph
     from .output import exr_companions, save_output
+    from .watch import FilesObserver
 
+    files.add(args.graph)
     html_report = _report_observer(args.report)
     graph = Graph.load(args.graph)
-    ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
     if dump_nodes is not None and args.dump is None and args.dump_file is None:
         raise RenderGraphError("--dump-nodes needs --dump DIR or --dump-file FILE.exr", hint="add --dump DIR")
     requested = args.output or [str(r) for r in graph.outputs]
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
-    result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
-                    overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
-                    dump_file=args.dump_file, dump_precision=args.dump_precision,
-                    progress=None if args.quiet else terminal_progress(),
-                    observers=[html_report] if html_report is not None else ())
+    progress = None if args.quiet else terminal_progress()
+    with _warnings_above(args, progress.line if progress is not None else None):
+        result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
+                        overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
+                        dump_file=args.dump_file, dump_precision=args.dump_precision, progress=progress,
+                        observers=[FilesObserver(files)] + ([html_report] if html_report is not None else []))
     for msg in result.cache_events:  # each was also issued as a CacheWarning: shown once
         args.warnings.note(msg)
     if args.out:
@@ -219,7 +249,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if result.dumped:
             print(f"dumped to {args.dump_file}" if args.dump_file else
                   f"dumped {len(result.dumped)} file(s) to {args.dump}", file=sys.stderr)
-    return 0
+
+
+@contextlib.contextmanager
+def _warnings_above(args: argparse.Namespace, line: Any) -> Iterator[None]:
+    """While ``line`` (a progress :class:`~rendergraph.progress.StatusLine`, or ``None``) is on
+    the terminal, print warnings above it rather than into it."""
+    printer = getattr(args, "warnings", None)
+    if line is None or printer is None:
+        yield
+        return
+    printer.stream = line.messages
+    try:
+        yield
+    finally:
+        printer.stream = None
 
 
 def _report_observer(path: str | None):  # noqa: ANN202 - HtmlReport | None, imported lazily
@@ -367,12 +411,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from ..graph import Graph
     from .sweep import sweep, write_outputs
 
-    result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
-                   reference_port=args.reference_port, mask=args.mask, overrides=args.overrides, repeat=args.repeat)
+    from ..progress import status_line
+
+    line = None if args.quiet else status_line()
+    with line if line is not None else contextlib.nullcontext(), _warnings_above(args, line):
+        result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
+                       reference_port=args.reference_port, mask=args.mask, overrides=args.overrides,
+                       repeat=args.repeat, status=line, log=None if args.quiet else _to_stderr)
     sys.stdout.write(result.to_markdown())
     for path in write_outputs(result, args.out):
         print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:

@@ -27,7 +27,8 @@ class RaytracedAOPass(Pass):
     on its triangle and moved off it along the triangle's geometric normal by a few float64
     ulps of its own magnitude (docs/ao.md); the hemisphere is the shading normal's.
     Cost: ``H * W * samples`` rays; about 2-3 Mrays/s with the numba BVH and 6-7 Mrays/s with
-    Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).
+    Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).  Reports its progress after
+    every chunk of about a million rays.
     """
 
     scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry to cast rays against, and the camera")
@@ -55,4 +56,4 @@ class RaytracedAOPass(Pass):
         p = self.params
         return {"ao": raytraced_ao(position, normal, scene.camera.view_matrix(), scene.geometry(),
                                    samples=p.samples, radius=p.radius, bias=p.bias, seed=p.seed, engine=p.engine,
-                                   depth=depth, face_id=face_id)}
+                                   depth=depth, face_id=face_id, progress=self.report_progress)}

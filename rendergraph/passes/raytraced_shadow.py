@@ -71,4 +71,5 @@ class RaytracedShadowPass(Pass):
                                  hint="set \"casts_shadows\": true on the light (fed by a scene node, this node "
                                       "is pruned instead)")
         return {"visibility": raytraced_visibility(scene, position, normal, channel, mask=mask, face_id=face_id,
-                                                   extra_offset=p.extra_offset, engine=p.engine)}
+                                                   extra_offset=p.extra_offset, engine=p.engine,
+                                                   progress=self.report_progress)}

@@ -36,6 +36,7 @@ extent and adds :data:`~rendergraph.render.raytrace.EMBREE_EPSILON` of the scene
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
@@ -151,7 +152,8 @@ def ao_rays_reference(points, normals, shifts, samples, offset=0.0, offset_norma
 def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], view: NDArray[np.float64],
                  geometry: Any, *, samples: int = 64, radius: float = DEFAULT_RADIUS, bias: float = 0.0,
                  seed: int = 0, engine: str = "numba", depth: NDArray[np.float32] | None = None,
-                 face_id: NDArray[np.int32] | None = None) -> NDArray[np.float32]:
+                 face_id: NDArray[np.int32] | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> NDArray[np.float32]:
     """Ambient occlusion by ray casting from the G-buffer's surface points.
 
     Args:
@@ -170,6 +172,9 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
         face_id: optional ``(H, W, 1) int32`` the G-buffer's face ids (indices into
             ``geometry.faces``): ray origins are then recomputed on the faces in float64 and
             offset along their geometric normals (module docstring).
+        progress: called as ``progress(done, total)`` with the covered pixels traced so far,
+            after each chunk of about a million rays (a pass forwards it to
+            :meth:`Pass.report_progress <rendergraph.passdef.Pass.report_progress>`).
 
     Returns:
         ``(H, W, 1) float32`` AO in ``[0, 1]``, a multiple of ``1 / samples``; 1 on empty
@@ -201,6 +206,8 @@ def raytraced_ao(position: NDArray[np.float32], normal: NDArray[np.float32], vie
         origins, dirs = ao_rays(starts.origins[s:e], starts.shading_normals[s:e], shifts[s:e], samples)
         hit = raytrace.cast_any_hit(geometry, origins, dirs, radius, engine=engine)
         visible[s:e] = samples - hit.reshape(e - s, samples).sum(axis=1)
+        if progress is not None:
+            progress(e, len(ii))
     out[ii, jj, 0] = visible / samples
     return out
 

@@ -25,6 +25,8 @@ needs the optional ``embreex`` package, and adds
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..errors import ParameterError
@@ -37,9 +39,15 @@ if TYPE_CHECKING:
     from ..scene.model import Scene
 
 
+#: Shadow rays cast per call of the caster: a chunk is ~0.1 s, the step :func:`raytraced_visibility`
+#: reports its progress by.
+RAYS_PER_CHUNK = 1 << 18
+
+
 def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray, light: int = 0, *,
                          mask: np.ndarray | None = None, face_id: np.ndarray | None = None, extra_offset: float = 0.0,
-                         engine: str = "numba") -> np.ndarray:
+                         engine: str = "numba",
+                         progress: Callable[[int, int], None] | None = None) -> np.ndarray:
     """Ray-traced visibility of the ``light``-th shadow-casting light at every G-buffer pixel.
 
     Args:
@@ -52,6 +60,9 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
             the faces' geometric normals (module docstring).
         extra_offset: extra ray origin offset off the surface, scene units, ``>= 0``.
         engine: a :data:`rendergraph.render.raytrace.ENGINES` name, ``"numba"`` or ``"embree"``.
+        progress: called as ``progress(done, total)`` with the shadow rays cast so far, after
+            each chunk of :data:`RAYS_PER_CHUNK` (the rays are independent: chunking changes
+            no result).
 
     Returns:
         ``(H, W, 1) float32`` of 0 and 1; 1 where empty, 0 where ``N.L <= 0``.
@@ -85,6 +96,11 @@ def raytraced_visibility(scene: Scene, position: np.ndarray, normal: np.ndarray,
         to_light = np.divide(to_light, dist[:, None], out=np.zeros_like(to_light), where=~lit_anyway[:, None])
     facing = (np.sum(n_w * to_light, axis=1) > 0.0) & ~lit_anyway
     blocked = np.zeros(len(o), dtype=bool)
-    blocked[facing] = cast_any_hit(geo, o[facing], to_light[facing], dist[facing], engine=engine)
+    cast = np.flatnonzero(facing)
+    for s in range(0, len(cast), RAYS_PER_CHUNK):
+        k = cast[s:s + RAYS_PER_CHUNK]
+        blocked[k] = cast_any_hit(geo, o[k], to_light[k], dist[k], engine=engine)
+        if progress is not None:
+            progress(s + len(k), len(cast))
     vis[ii, jj] = np.where(lit_anyway, 1.0, np.where(facing & ~blocked, 1.0, 0.0))
     return vis[..., None]
