@@ -316,11 +316,11 @@ class Executor:
     @staticmethod
     def _prune_reason(n: PlannedNode, inst: Any, reads: dict[str, frozenset[str]], early: dict[PortRef, Any],
                       pruned: dict[str, str], origin: dict[str, tuple[str, str]]) -> str | None:
-        """Why the data prunes ``n``: an input it needs comes from a pruned node (a required
-        one, or every one it has), or its own :meth:`Pass.prune_reason` says so."""
+        """Why the data prunes ``n``: an input it needs comes from a pruned node (a required or
+        essential one, or every one it has), or its own :meth:`Pass.prune_reason` says so."""
         gone = [port for port, ref in n.inputs.items() if ref.node in pruned]
         if gone:
-            required = [p for p in gone if not n.pass_cls.inputs[p].optional]
+            required = [p for p in gone if not n.pass_cls.inputs[p].optional or n.pass_cls.inputs[p].essential]
             if required or len(gone) == len(n.inputs):
                 port = (required or gone)[0]
                 src = n.inputs[port].node

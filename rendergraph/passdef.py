@@ -52,12 +52,17 @@ class Input:
             receives a view of the value on which reading any other part raises.  ``None``
             (the default) reads all of it.  Part names are checked when the class is defined;
             :meth:`Pass.parts_read` may narrow them by parameter.
+        essential: for an optional input, that the node has nothing to do without it once it
+            is connected: when the scene's data prunes its producer (a shadow map for a light
+            that casts none), this node is pruned too instead of running on ``None``.  A blur
+            of a pruned visibility is pruned, and its consumer sees no visibility (lit).
     """
 
     def __init__(self, spec: TypeSpec, *, optional: bool = False, default: str = "", doc: str = "",
-                 reads: Sequence[str] | None = None) -> None:
+                 reads: Sequence[str] | None = None, essential: bool = False) -> None:
         self.spec = spec
         self.optional = optional
+        self.essential = essential
         self.default = default
         self.doc = doc
         self.reads: tuple[str, ...] | None = None if reads is None else (

@@ -187,6 +187,29 @@ def test_a_scene_without_shadow_casters_prunes_the_shadow_nodes_and_renders_lit(
     np.testing.assert_array_equal(result["tm.image"], plain["tm.image"])
 
 
+def test_a_blurred_visibility_of_a_pruned_shadow_is_pruned_and_renders_lit(tmp_path, deferred) -> None:
+    """Rule: a blur has nothing to do once the visibility it blurs is pruned (its
+    ``visibility_in`` is essential), so it is pruned too and phong sees no visibility."""
+    data = deferred.to_json()
+    data["nodes"].append({"id": "sun_blur", "pass": "blur",
+                          "inputs": {"visibility_in": "sun.visibility", "position": "gb.position",
+                                     "normal": "gb.normal", "depth": "gb.depth"}})
+    for n in data["nodes"]:
+        if n["id"] == "lit":
+            n["inputs"]["visibility"] = "sun_blur.visibility"
+    blurred = Graph.from_json(data)
+    scene = write_scene(tmp_path, "dark", no_shadows)
+    result = Executor().run(blurred, scene=scene, overrides=SMALL)
+    st = statuses(result)
+    assert st["sun_blur"] == "pruned" and st["lit"] == "ran"
+    assert "'visibility_in' comes from 'sun'" in {n.node: n.reason for n in result.nodes}["sun_blur"]
+    plain = Executor().run(unshadowed(deferred), scene=scene, overrides=["ao.steps=2"])
+    np.testing.assert_array_equal(result["tm.image"], plain["tm.image"])
+    # With a shadow-casting light the blur runs as usual.
+    lit = Executor().run(blurred, scene=write_scene(tmp_path, "sunny"), overrides=SMALL)
+    assert statuses(lit)["sun_blur"] == "ran"
+
+
 def test_a_named_light_that_casts_no_shadows_prunes_its_shadow_map(tmp_path, deferred) -> None:
     scene = write_scene(tmp_path, "dark", no_shadows)
     result = Executor().run(deferred, scene=scene, overrides=[*SMALL, "sun_map.light=sun"])

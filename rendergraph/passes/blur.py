@@ -27,8 +27,8 @@ class BlurPass(Pass):
     box and edge, 2 x (size + 1) taps per pixel (edge's taps weigh); bilateral, (size + 1)^2.
     """
 
-    ao_in = Input(AO, optional=True, default="not blurred", doc="AO to blur (gives output ao)")
-    visibility_in = Input(VISIBILITY, optional=True, default="not blurred",
+    ao_in = Input(AO, optional=True, essential=True, default="not blurred", doc="AO to blur (gives output ao)")
+    visibility_in = Input(VISIBILITY, optional=True, essential=True, default="not blurred",
                           doc="visibility to blur (gives output visibility)")
     position = Input(POSITION_VIEW, optional=True, default="none (box only)", doc="view positions, for edge and bilateral")
     normal = Input(NORMAL_VIEW, optional=True, default="none (box only)", doc="view normals, for edge and bilateral")
