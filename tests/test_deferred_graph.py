@@ -103,3 +103,17 @@ def test_scene_is_reloaded_only_when_a_file_changes(tmp_path):
     mesh.write_text("v 0 0 0\nv 2 0 0\nv 0 1 0\nf 1 2 3\n")  # same size, new content
     os.utime(mesh, ns=(time.time_ns(), time.time_ns() + 10_000_000))
     assert ex.run(g, scene=str(mesh), overrides=small("phong")).ran() == ["scene", "gb", "lit", "tm"]
+
+
+def test_tonemap_counts_thresholds_exactly_at_every_boundary():
+    # The look-up table must give exactly the number of thresholds <= x, also for x on a
+    # threshold, one ulp either side of it, and on the edges of the look-up buckets.
+    from rendergraph.render.tonemap import SRGB8_BUCKET_COUNT, SRGB8_THRESHOLDS
+
+    t = SRGB8_THRESHOLDS
+    edges = np.arange(SRGB8_BUCKET_COUNT + 1) / SRGB8_BUCKET_COUNT
+    x = np.concatenate([t, np.nextafter(t, -np.inf), np.nextafter(t, np.inf), edges, np.nextafter(edges, -np.inf),
+                        np.nextafter(edges, np.inf), [0.0, -0.0, 5e-324, -1.0, 1.0, 2.0, 1e300, np.inf]])
+    expected = np.searchsorted(t, x, side="right")
+    got = tonemap(x.reshape(1, -1, 1).astype(np.float64))[0, :, 0]
+    np.testing.assert_array_equal(got, expected)
