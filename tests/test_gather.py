@@ -10,6 +10,7 @@ from rendergraph.render.raster.gather import (
     gather_per_face,
     interpolate_fast,
     shading_normals,
+    surface_buffers,
     view_positions,
 )
 from rendergraph.render.transforms import perspective
@@ -123,3 +124,29 @@ def test_view_positions_match_reference(frags):
                                       _ref_positions(face_id, bary, faces, pos, proj))
     n, p = shading_normals(face_id, bary, faces, np.tile([0.0, 0.0, 1.0], (v, 1)), pos, PROJ)
     np.testing.assert_array_equal(p, _ref_positions(face_id, bary, faces, pos, PROJ))
+
+
+@pytest.mark.parametrize("want", [
+    {"normal", "position", "depth", "mask", "albedo", "specular", "shininess", "ambient"},
+    {"position", "depth"}, {"depth"}, {"mask", "shininess"}, {"normal"}, set()])
+def test_surface_buffers_equal_the_separate_gathers(frags, want):
+    # Rule: the one-sweep kernel writes exactly what each channel's own gather writes.
+    face_id, bary, faces, v = frags
+    rng = np.random.default_rng(2)
+    pos = rng.normal(size=(v, 3)) - [0.0, 0.0, 4.0]
+    nrm = rng.normal(size=(v, 3))
+    nrm[faces[1]] = [[0, 0, 1.0], [0, 0, -1.0], [0, 0, 0.0]]  # normals that cancel
+    mats = rng.integers(0, 3, len(faces))
+    table = rng.random((3, 10))
+    got = surface_buffers(face_id, bary, faces, nrm, pos, PROJ, mats, table, want)
+    assert set(got) == want
+    n, p = shading_normals(face_id, bary, faces, nrm, pos, PROJ)
+    covered = (face_id >= 0)[..., None]
+    expected = {"normal": n, "position": p, "mask": covered.astype(np.float32),
+                "depth": np.where(covered, np.maximum(-p[..., 2:3], np.finfo(np.float32).tiny),
+                                  np.inf).astype(np.float32)}
+    for name, lo, hi in (("albedo", 0, 3), ("specular", 3, 6), ("shininess", 6, 7), ("ambient", 7, 10)):
+        expected[name] = gather_per_face(face_id, mats, table[:, lo:hi])
+    for name in want:
+        assert got[name].dtype == np.float32 and got[name].flags.c_contiguous
+        np.testing.assert_array_equal(got[name], expected[name], err_msg=name)

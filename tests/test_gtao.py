@@ -151,7 +151,7 @@ def test_tangent_planes_kernel_matches_numpy(errstate):
     nrm[0, 0] = 0.0  # no normal
     cov = rng.random((6, 5)) < 0.8
     planes = np.empty((6, 5, 4))
-    G._tangent_planes_kernel(pos, nrm, cov, planes)
+    G._tangent_planes_kernel(0, 6, pos, nrm, cov, planes)
     ref = G.tangent_planes(pos, nrm, cov)
     np.testing.assert_array_equal(planes, ref)
     assert (ref[~cov] == 0).all() and (ref[0, 0] == 0).all()

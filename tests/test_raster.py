@@ -19,7 +19,7 @@ import pytest
 import trimesh
 
 from rendergraph.errors import ParameterError, RenderGraphError
-from rendergraph.render.raster import Fragments, interpolate, rasterize
+from rendergraph.render.raster import Fragments, interpolate, kernels, rasterize, rasterize_depth
 from rendergraph.render.transforms import (
     look_at,
     orthographic,
@@ -583,6 +583,37 @@ def test_result_does_not_depend_on_thread_count():
     many = rasterize(clip, faces, 40, 40, cull="none", overdraw=True)
     for name in ("face_id", "bary", "ndc_z", "overdraw"):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name))
+
+
+@pytest.mark.parametrize("kind", ["persp", "ortho"])
+@pytest.mark.parametrize("block_rows", [None, 1, 3, 64])
+def test_depth_only_raster_equals_the_converted_ndc_depth(kind, block_rows, monkeypatch):
+    # Rule: rasterize_depth keeps exactly the nearest fragment of rasterize and converts its
+    # NDC z with the projection's z row, whatever the blocking (the camera sits among the
+    # triangles, so some cross the near plane and are clipped).
+    from rendergraph.render.shadow_map import linear_depth_from_ndc
+
+    verts, faces = soup_scene(5)
+    cam = persp_camera((0.3, 0.4, 2.2), (0, 0, 0), near=0.2, far=6) if kind == "persp" else \
+        ortho_camera((0.3, 4.0, 1.0), (0, 0, 0), half=2.5, near=0.5, far=6.0)
+    clip = cam.clip(verts)
+    if block_rows is not None:
+        binning = kernels.bin_triangles
+        monkeypatch.setattr(kernels, "bin_triangles", lambda rows, h, t, b=None: binning(rows, h, t, block_rows))
+    got = rasterize_depth(clip, faces, 37, 29, cam.proj, cull="none")
+    frags = rasterize(clip, faces, 37, 29, cull="none")
+    np.testing.assert_array_equal(got, linear_depth_from_ndc(frags.ndc_z, cam.proj))
+    assert np.isinf(got).any() and np.isfinite(got).mean() > 0.3
+
+
+def test_tall_triangles_get_taller_blocks():
+    # Binning lists a triangle once per block it touches: thousands of full-height slivers
+    # would list each in every 8-row block, so the blocks grow instead (at most 4 per thread).
+    rows = np.tile(np.array([[0, 4095]], np.int32), (5000, 1))
+    assert kernels.bin_triangles(rows, 4096, 2)[0] == 512
+    assert kernels.bin_triangles(np.array([[0, 7], [8, 30]], np.int32), 4096, 2)[0] == kernels.BLOCK_ROWS
+    b, start, items = kernels.bin_triangles(np.array([[0, 7], [5, 20], [30, 30]], np.int32), 32, 2)
+    assert b == 8 and start.tolist() == [0, 2, 3, 4, 5] and items.tolist() == [0, 1, 1, 1, 2]
 
 
 def test_huge_triangles_crossing_the_near_plane_cover_what_their_subdivision_covers():

@@ -311,7 +311,7 @@ def test_tangent_plane_prepass_kernel_matches_numpy():
     nrm = rng.normal(size=(6, 5, 3)).astype(np.float32)
     nrm[0, 0] = 0.0  # empty pixel: zero unit normal
     unit, offset = np.empty((6, 5, 3)), np.empty((6, 5))
-    _tangent_planes_kernel(pos, nrm, unit, offset)
+    _tangent_planes_kernel(0, 6, pos, nrm, unit, offset)
     ref_unit, ref_offset = tangent_planes(pos, nrm)
     np.testing.assert_array_equal(unit, ref_unit)
     np.testing.assert_array_equal(offset, ref_offset)

@@ -43,8 +43,9 @@ some noise unblurred there but never mixes in another surface.  Integer
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
+from .parallel import for_blocks
 from .ssao import covered_pixels
 from typing import TYPE_CHECKING
 
@@ -54,6 +55,7 @@ if TYPE_CHECKING:
 MODES = ("edge", "box", "bilateral", "none")
 DEFAULT_MODE = "edge"
 _CUTOFF = 3.0  # plane-distance weights beyond 3 sigma are exactly 0
+_ROWS = 8  # smallest block of rows handed to a thread
 
 
 def box_taps(size: int) -> NDArray[np.float64]:
@@ -93,12 +95,12 @@ def _convolve_axis(a: NDArray[np.float64], taps: NDArray[np.float64], axis: int)
     return out
 
 
-@njit(cache=True, parallel=True)
-def _correlate_rows(a, taps, out):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _correlate_rows(r0, r1, a, taps, out):  # pragma: no cover - compiled
     """Along axis 0 (zero-padded), tap by tap in order: the same sums as :func:`_convolve_axis`."""
     h, w = a.shape
     r = (taps.shape[0] - 1) // 2
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             acc = 0.0
             for t in range(taps.shape[0]):
@@ -107,11 +109,11 @@ def _correlate_rows(a, taps, out):  # pragma: no cover - compiled
             out[i, j] = acc
 
 
-@njit(cache=True, parallel=True)
-def _correlate_cols(a, taps, out):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _correlate_cols(r0, r1, a, taps, out):  # pragma: no cover - compiled
     h, w = a.shape
     r = (taps.shape[0] - 1) // 2
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             acc = 0.0
             for t in range(taps.shape[0]):
@@ -121,11 +123,11 @@ def _correlate_cols(a, taps, out):  # pragma: no cover - compiled
 
 
 def _separable(a: NDArray[np.float64], taps: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``_convolve_axis(_convolve_axis(a, taps, 0), taps, 1)`` as two parallel kernels."""
+    """``_convolve_axis(_convolve_axis(a, taps, 0), taps, 1)`` as two kernels over blocks of rows."""
     tmp = np.empty_like(a)
     out = np.empty_like(a)
-    _correlate_rows(a, taps, tmp)
-    _correlate_cols(tmp, taps, out)
+    for_blocks(_correlate_rows, a.shape[0], a, taps, tmp, block=_ROWS)
+    for_blocks(_correlate_cols, a.shape[0], tmp, taps, out, block=_ROWS)
     return out
 
 
@@ -200,11 +202,12 @@ def bilateral_blur_reference(values, position, normal, *, size=4, depth=None, de
     return out[..., None].astype(np.float32)
 
 
-@njit(cache=True, parallel=True)
-def _bilateral_kernel(values, position, normal, cov, taps, depth_sigma, normal_power, cutoff, out):  # pragma: no cover
+@njit(cache=True, nogil=True, error_model="numpy")
+def _bilateral_kernel(r0, r1, values, position, normal, cov, taps, depth_sigma, normal_power, cutoff,
+                      out):  # pragma: no cover - compiled
     h, w = values.shape[0], values.shape[1]
     r = (taps.shape[0] - 1) // 2
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             if not cov[i, j]:
                 out[i, j, 0] = values[i, j, 0]
@@ -263,8 +266,9 @@ def bilateral_blur(values: NDArray[np.float32], position: NDArray[np.float32], n
     taps = box_taps(size)
     cov = np.ascontiguousarray(_coverage(values, normal, depth))
     out = np.empty(values.shape, dtype=np.float32)
-    _bilateral_kernel(np.ascontiguousarray(values), np.ascontiguousarray(position), np.ascontiguousarray(normal), cov,
-                      taps, float(depth_sigma), float(normal_power), _CUTOFF, out)
+    for_blocks(_bilateral_kernel, values.shape[0], np.ascontiguousarray(values), np.ascontiguousarray(position),
+               np.ascontiguousarray(normal), cov, taps, float(depth_sigma), float(normal_power), _CUTOFF, out,
+               block=_ROWS)
     return out
 
 
@@ -300,11 +304,11 @@ def _powi(c, k):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True, parallel=True)
-def _edge_prepare(values, normal, cov, depth_sigma, position, unit, scale, num, den):  # pragma: no cover
+@njit(cache=True, nogil=True, error_model="numpy")
+def _edge_prepare(r0, r1, values, normal, cov, depth_sigma, position, unit, scale, num, den):  # pragma: no cover
     """Unit normals, plane tolerances and the first pass's inputs (``v m``, ``m``), in one sweep."""
     h, w = cov.shape
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
             nl = np.sqrt(nx * nx + ny * ny + nz * nz)
@@ -322,14 +326,14 @@ def _edge_prepare(values, normal, cov, depth_sigma, position, unit, scale, num, 
                 den[i, j] = 0.0
 
 
-@njit(cache=True, parallel=True)
-def _edge_pass(num_in, den_in, position, normal, cov, scale, taps, normal_power, power_int, cutoff, along_rows,
+@njit(cache=True, nogil=True, error_model="numpy")
+def _edge_pass(r0, r1, num_in, den_in, position, normal, cov, scale, taps, normal_power, power_int, cutoff, along_rows,
                num_out, den_out):  # pragma: no cover - compiled
     h, w = cov.shape
     r = (taps.shape[0] - 1) // 2
     sy = 0 if along_rows else 1
     sx = 1 - sy
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             if not cov[i, j]:
                 num_out[i, j] = 0.0
@@ -358,10 +362,10 @@ def _edge_pass(num_in, den_in, position, normal, cov, scale, taps, normal_power,
             den_out[i, j] = acc_d
 
 
-@njit(cache=True, parallel=True)
-def _edge_finish(values, cov, num, den, out):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _edge_finish(r0, r1, values, cov, num, den, out):  # pragma: no cover - compiled
     h, w = cov.shape
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             if cov[i, j] and den[i, j] > 0.0:
                 out[i, j, 0] = num[i, j] / den[i, j]
@@ -388,13 +392,15 @@ def edge_blur(values: NDArray[np.float32], position: NDArray[np.float32], normal
     h, w = cov.shape
     unit = np.empty((h, w, 3))
     scale, n0, d0, n1, d1 = (np.empty((h, w)) for _ in range(5))
-    _edge_prepare(vals, np.ascontiguousarray(normal, dtype=np.float32), cov, float(depth_sigma), pos, unit, scale,
-                  n0, d0)
+    for_blocks(_edge_prepare, h, vals, np.ascontiguousarray(normal, dtype=np.float32), cov, float(depth_sigma), pos,
+               unit, scale, n0, d0, block=_ROWS)
     k = _integer_power(normal_power)
-    _edge_pass(n0, d0, pos, unit, cov, scale, taps, float(normal_power), k, _CUTOFF, True, n1, d1)
-    _edge_pass(n1, d1, pos, unit, cov, scale, taps, float(normal_power), k, _CUTOFF, False, n0, d0)
+    for_blocks(_edge_pass, h, n0, d0, pos, unit, cov, scale, taps, float(normal_power), k, _CUTOFF, True, n1, d1,
+               block=_ROWS)
+    for_blocks(_edge_pass, h, n1, d1, pos, unit, cov, scale, taps, float(normal_power), k, _CUTOFF, False, n0, d0,
+               block=_ROWS)
     out = np.empty(vals.shape, dtype=np.float32)
-    _edge_finish(vals, cov, n0, d0, out)
+    for_blocks(_edge_finish, h, vals, cov, n0, d0, out, block=_ROWS)
     return out
 
 

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
+
+from .parallel import for_blocks
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -91,10 +93,10 @@ def composite_reference(a: np.ndarray | Sequence[float], b: np.ndarray, *, mask:
 _OVER, _MULTIPLY, _SCREEN, _MIX = range(4)
 
 
-@njit(cache=True, parallel=True)
-def _composite_kernel(a, b, mask, mode, opacity, const_a, has_mask, out):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _composite_kernel(r0, r1, a, b, mask, mode, opacity, const_a, has_mask, out):  # pragma: no cover - compiled
     h, w = b.shape[0], b.shape[1]
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             alpha = opacity
             if has_mask:
@@ -120,6 +122,6 @@ def composite(a: np.ndarray | Sequence[float], b: np.ndarray, *, mask: np.ndarra
     """Same contract as :func:`composite_reference`, one fused parallel pass (numba)."""
     fa, constant = _prepare(a, b, mask, mode, opacity)
     out = np.empty(b.shape[:2] + (3,), dtype=np.float32)
-    _composite_kernel(fa, b, np.zeros((1, 1, 1), np.float32) if mask is None else mask, MODES.index(mode),
-                      float(opacity), constant, mask is not None, out)
+    for_blocks(_composite_kernel, b.shape[0], fa, b, np.zeros((1, 1, 1), np.float32) if mask is None else mask,
+               MODES.index(mode), float(opacity), constant, mask is not None, out, block=8)
     return out

@@ -27,9 +27,10 @@ from __future__ import annotations
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..errors import ParameterError
+from .parallel import for_blocks
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -201,10 +202,10 @@ def _sobel(pos, covered, i, j, di, dj, out):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, parallel=True)
-def _normals_kernel(pos, covered, mode, out):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _normals_kernel(r0, r1, pos, covered, mode, out):  # pragma: no cover - compiled
     h, w = covered.shape
-    for i in prange(h):
+    for i in range(r0, r1):
         dx = np.zeros(3)
         dy = np.zeros(3)
         for j in range(w):
@@ -257,5 +258,6 @@ def depth_to_normal(depth: NDArray, projection: NDArray, *, mode: str = "one_sid
         raise ParameterError(f"mode must be one of {', '.join(MODES)}, got {mode!r}", param="mode")
     pos, covered = unproject_depth(depth, projection)
     out = np.empty(pos.shape, dtype=np.float32)
-    _normals_kernel(np.ascontiguousarray(pos), np.ascontiguousarray(covered), MODES.index(mode), out)
+    for_blocks(_normals_kernel, pos.shape[0], np.ascontiguousarray(pos), np.ascontiguousarray(covered),
+               MODES.index(mode), out, block=8)
     return out

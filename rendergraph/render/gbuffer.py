@@ -17,7 +17,7 @@ import numpy as np
 
 from .normal_map import tangent_frames
 from .raster import rasterize
-from .raster.gather import gather_per_face, interpolate_fast, shading_normals, view_positions
+from .raster.gather import gather_per_face, interpolate_fast, surface_buffers
 from .texture import sample, uv_footprint
 from .transforms import transform_points
 
@@ -118,63 +118,55 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
         textured = geo.face_has_uv & ((tex.base >= 0) | (tex.normal >= 0))[geo.face_material]
         uvp, duv = uv_footprint(fid, bary, faces, geo.uv, clip, w, h, face_select=textured)
 
-    position = None
-    if "normal" in want or "tangent" in want:
-        # The view matrix is rigid, so normals transform by its rotation (its own inverse
-        # transpose).
-        normal, position = shading_normals(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view, proj,
-                                           two_sided=two_sided)
-        if nmap_on or "tangent" in want:
-            kw: dict[str, Any] = {}
-            if nmap_on:
-                face_nmap = np.where(geo.face_has_uv, tex.normal[geo.face_material], -1)
-                kw = {"normal_map": _sample_per_pixel(tex.textures, face_nmap, fid, uvp, duv, 0.5),
-                      "face_normal_map": face_nmap >= 0, "face_scale": tex.normal_scale[geo.face_material]}
-            corner = geo.corner_tangents
-            corner_view = np.concatenate([corner[..., :3] @ view[:3, :3].T, corner[..., 3:]], axis=-1)
-            frames = tangent_frames(fid, bary, faces, corner_view, pos_view, normal, two_sided=two_sided,
-                                    outputs=tuple(k for k in ("normal", "tangent") if k in want and
-                                                  (k == "tangent" or nmap_on)), **kw)
-            normal = frames.get("normal", normal)
-            if "tangent" in want:
-                out["tangent"] = frames["tangent"]
-        if "normal" in want:
-            out["normal"] = normal
-    elif want & {"position", "depth"}:
-        position = view_positions(fid, bary, faces, pos_view, proj)
-    if "position" in want:
-        out["position"] = position
-    if "depth" in want:
-        # -z > 0 for every covered pixel (the near plane clips the rest); the floor guards
-        # the last float32 ulp of triangles lying on the near plane.
-        z = -position[..., 2:3]
-        out["depth"] = np.where(fid[..., None] >= 0, np.maximum(z, np.finfo(np.float32).tiny),
-                                np.float32(np.inf)).astype(np.float32)
-    if want & {"albedo", "ambient", "specular", "shininess"}:
-        table = material_table(scene)
-        # When no material sets its own ambient colour, the ambient buffer *is* the albedo:
-        # hand out the same read-only array instead of writing 12 more bytes per pixel.
-        alias_ambient = "ambient" in want and "albedo" in want and np.array_equal(table["ambient"], table["diffuse"])
-        for port, column in (("albedo", "diffuse"), ("ambient", "ambient"), ("specular", "specular"),
-                             ("shininess", "shininess")):
-            if port in want and not (port == "ambient" and alias_ambient):
-                out[port] = gather_per_face(fid, geo.face_material, table[column])
-        if base_on:
-            face_base = np.where(geo.face_has_uv, tex.base[geo.face_material], -1)
-            factor = _sample_per_pixel(tex.textures, face_base, fid, uvp, duv, 1.0)
-            for port in ("albedo", "ambient"):
-                if port in out:
-                    out[port] *= factor
-        if alias_ambient:
-            out["ambient"] = out["albedo"]
+    # Geometry, coverage and material channels in one sweep (raster/gather.surface_buffers); a
+    # normal map or the tangent output then needs the unperturbed normal and the positions.
+    frames_on = nmap_on or "tangent" in want
+    table = material_table(scene)
+    # When no material sets its own ambient colour, the ambient buffer *is* the albedo: hand
+    # out the same read-only array instead of writing 12 more bytes per pixel.
+    alias_ambient = "ambient" in want and "albedo" in want and np.array_equal(table["ambient"], table["diffuse"])
+    swept = want & {"normal", "position", "depth", "mask", "albedo", "specular", "shininess", "ambient"}
+    if alias_ambient:
+        swept.discard("ambient")
+    if frames_on:
+        swept |= {"normal", "position"}
+    columns = np.concatenate([table["diffuse"], table["specular"], table["shininess"][:, None], table["ambient"]],
+                             axis=1)
+    # The view matrix is rigid, so normals transform by its rotation (its own inverse transpose).
+    buffers = surface_buffers(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view, proj, geo.face_material,
+                              columns, swept, two_sided=two_sided)
+    if frames_on:
+        normal, position = buffers["normal"], buffers["position"]
+        kw: dict[str, Any] = {}
+        if nmap_on:
+            face_nmap = np.where(geo.face_has_uv, tex.normal[geo.face_material], -1)
+            kw = {"normal_map": _sample_per_pixel(tex.textures, face_nmap, fid, uvp, duv, 0.5),
+                  "face_normal_map": face_nmap >= 0, "face_scale": tex.normal_scale[geo.face_material]}
+        corner = geo.corner_tangents
+        corner_view = np.concatenate([corner[..., :3] @ view[:3, :3].T, corner[..., 3:]], axis=-1)
+        frames = tangent_frames(fid, bary, faces, corner_view, pos_view, normal, two_sided=two_sided,
+                                outputs=tuple(k for k in ("normal", "tangent") if k in want and
+                                              (k == "tangent" or nmap_on)), **kw)
+        buffers["normal"] = frames.get("normal", normal)
+        if "tangent" in want:
+            out["tangent"] = frames["tangent"]
+    for port in ("position", "normal", "depth", "albedo", "ambient", "specular", "shininess", "mask"):
+        if port in want and port in buffers:
+            out[port] = buffers[port]
+    if base_on:
+        face_base = np.where(geo.face_has_uv, tex.base[geo.face_material], -1)
+        factor = _sample_per_pixel(tex.textures, face_base, fid, uvp, duv, 1.0)
+        for port in ("albedo", "ambient"):
+            if port in out:
+                out[port] *= factor
+    if alias_ambient:
+        out["ambient"] = out["albedo"]
     if "material_id" in want:
         out["material_id"] = gather_per_face(fid, geo.face_material, np.arange(len(scene.materials)), fill=-1,
                                              dtype=np.int32)
     if "object_id" in want:
         out["object_id"] = gather_per_face(fid, geo.face_object, np.arange(len(scene.objects)), fill=-1,
                                            dtype=np.int32)
-    if "mask" in want:
-        out["mask"] = (fid >= 0)[..., None].astype(np.float32)
     if "face_id" in want:
         out["face_id"] = np.ascontiguousarray(fid[..., None], dtype=np.int32)
     if "uv" in want:

@@ -58,9 +58,10 @@ tables and tangent planes, and use only ``+ - * /``, ``sqrt`` and a polynomial `
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import NDArray
 
+from .parallel import for_blocks
 # The radius default has the same meaning and value as ``ssao``'s and ``raytraced_ao``'s
 # (rays of this length); the coverage rule is the G-buffer's, shared by every AO method.
 from .ssao import DEFAULT_RADIUS, covered_pixels
@@ -184,11 +185,11 @@ def tangent_planes(position: NDArray[np.floating], normal: NDArray[np.floating],
     return np.ascontiguousarray(np.concatenate([unit, np.where(use, offset[..., None], 0.0)], axis=-1))
 
 
-@njit(cache=True, parallel=True)
-def _tangent_planes_kernel(position, normal, covered, planes):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _tangent_planes_kernel(r0, r1, position, normal, covered, planes):  # pragma: no cover - compiled
     """numba twin of :func:`tangent_planes` (same operations, same order, same bits)."""
     h, w = normal.shape[0], normal.shape[1]
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
             length = np.sqrt(nx * nx + ny * ny + nz * nz)
@@ -253,8 +254,8 @@ def _falloff_terms(radius: float, falloff: float, thickness: float) -> tuple[flo
 
 
 def _row_order(h: int) -> NDArray[np.int64]:
-    """Even rows, then odd ones: numba splits ``prange`` into contiguous blocks, one per thread, and
-    an image's covered pixels are rarely spread evenly between its top and bottom halves."""
+    """Even rows, then odd ones: the kernel's blocks of rows then each hold rows from all over the
+    image, whose covered pixels are rarely spread evenly between its top and bottom."""
     return np.concatenate([np.arange(0, h, 2), np.arange(1, h, 2)]).astype(np.int64)
 
 
@@ -415,8 +416,8 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
     return out[..., None].astype(np.float32)
 
 
-@njit(cache=True, parallel=True)
-def _gtao_kernel(position, planes, rows, jac, directions, spacing, radius, inv_fall, thick_k, ortho,
+@njit(cache=True, nogil=True, error_model="numpy")
+def _gtao_kernel(r0, r1, position, planes, rows, jac, directions, spacing, radius, inv_fall, thick_k, ortho,
                  out):  # pragma: no cover - compiled
     """The per-pixel loop of :func:`gtao_reference`, same operations in the same order.
 
@@ -431,7 +432,7 @@ def _gtao_kernel(position, planes, rows, jac, directions, spacing, radius, inv_f
     j00, j01, j10, j11 = jac[0, 0], jac[0, 1], jac[1, 0], jac[1, 1]
     g2 = _GRAZING * _GRAZING
     r2 = radius * radius
-    for b in prange(h):
+    for b in range(r0, r1):
         i = rows[b]
         for j in range(w):
             out[i, j, 0] = 1.0
@@ -559,7 +560,7 @@ def gtao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
          falloff: float = DEFAULT_FALLOFF, thickness: float = DEFAULT_THICKNESS, noise_size: int = DEFAULT_NOISE_SIZE,
          seed: int = 0,
          depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
-    """Same contract as :func:`gtao_reference`; one parallel pass over the rows (numba).
+    """Same contract as :func:`gtao_reference`; one pass over the rows (numba, blocks of rows on threads).
 
     Cost: ``H * W * slices * 2 * steps`` buffer reads and tangent-plane intersections, plus
     two ``acos`` per pixel and slice, and a tangent-plane prepass.
@@ -568,11 +569,11 @@ def gtao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
     h, w = position.shape[:2]
     position = np.ascontiguousarray(position)
     planes = np.empty((h, w, 4))
-    _tangent_planes_kernel(position, np.ascontiguousarray(normal), np.ascontiguousarray(covered_pixels(normal, depth)),
-                           planes)
+    for_blocks(_tangent_planes_kernel, h, position, np.ascontiguousarray(normal),
+               np.ascontiguousarray(covered_pixels(normal, depth)), planes, block=8)
     directions, spacing = slice_tables(slices, steps, noise_size, seed)
     inv_fall, thick_k = _falloff_terms(radius, falloff, thickness)
     out = np.empty((h, w, 1), dtype=np.float32)
-    _gtao_kernel(position, planes, _row_order(h), screen_jacobian(projection, w, h), directions, spacing,
-                 float(radius), float(inv_fall), float(thick_k), ortho, out)
+    for_blocks(_gtao_kernel, h, position, planes, _row_order(h), screen_jacobian(projection, w, h), directions,
+               spacing, float(radius), float(inv_fall), float(thick_k), ortho, out, block=4)
     return out

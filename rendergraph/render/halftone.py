@@ -67,6 +67,7 @@ from .lighting import (
     halftone_kernel,
     pack_lights,
 )
+from .parallel import for_blocks
 from .toon import (
     DEFAULT_SHADES,
     DEFAULT_THRESHOLDS,
@@ -313,11 +314,11 @@ def halftone(position, normal, albedo, lights, view, *, mask=None, ao=None, visi
     radii = dot_radius_table(float(cell), float(angle), bool(antialias))
     dummy = np.zeros((1, 1, 1), np.float32)
     out = np.empty((h, w, 3), dtype=np.float32)
-    halftone_kernel(position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
-                    dummy if visibility is None else visibility, packed, float(_luminance(packed.ambient)),
-                    np.ascontiguousarray(_luminance(packed.radiance)),
-                    np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
-                    float(white), float(cell), ca, sa, radii, bool(antialias),
-                    np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
-                    visibility is not None, out)
+    for_blocks(halftone_kernel, h, position, normal, albedo, dummy if mask is None else mask,
+               dummy if ao is None else ao, dummy if visibility is None else visibility, packed,
+               float(_luminance(packed.ambient)), np.ascontiguousarray(_luminance(packed.radiance)),
+               np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
+               float(white), float(cell), ca, sa, radii, bool(antialias),
+               np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
+               visibility is not None, out, block=8)
     return out

@@ -12,6 +12,9 @@ module holds that light twice and nowhere else:
   :func:`halftone_kernel` (a spot's cone is a call out of line, which keeps the hot loop as
   fast as it was without spot lights).
 
+The shading kernels work on rows ``r0 .. r1 - 1`` (``nogil``; the methods' modules run them on
+threads with :func:`rendergraph.render.parallel.for_blocks`).
+
 **Why the kernels live here.**  numba's on-disk cache of a kernel is invalidated only by
 edits to the kernel's own file, not to the ``@njit`` helpers it calls from other modules.  So
 the kernels that inline :func:`direct_light` sit beside it, and use :data:`DIRECTIONAL`,
@@ -48,7 +51,7 @@ import math
 from typing import NamedTuple, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 if TYPE_CHECKING:
     from ..scene.model import Light
@@ -83,7 +86,7 @@ class PackedLights(NamedTuple):
     A kernel takes the whole tuple (numba passes a named tuple of arrays as one argument) and
     unpacks it before its parallel loop; a light's numbers are one row of :attr:`params`, so
     a new light parameter is a new column and nothing changes in the kernels.  (Measured:
-    one table, unpacked outside ``prange``, keeps the kernels as fast as with separate array
+    one table, unpacked outside the parallel loop, keeps the kernels as fast as with separate array
     arguments; reading the tuple's fields inside the loop cost 8 %.)
 
     Attributes:
@@ -300,15 +303,16 @@ def direct_light(kinds, params, shadow_channel, li, i, j, nx, ny, nz, px, py, pz
 # -- the shading kernels that inline it -------------------------------------------------------
 # Each is called by its method's module, which documents the contract and holds the reference.
 
-@njit(cache=True, parallel=True)
-def phong_kernel(position, normal, albedo, specular, shininess, ambient_albedo, mask, ao, visibility, lights,
+@njit(cache=True, nogil=True, error_model="numpy")
+def phong_kernel(r0, r1, position, normal, albedo, specular, shininess, ambient_albedo, mask, ao, visibility, lights,
                  blinn, ao_all, background, has_mask, has_ao, has_vis, out):  # pragma: no cover - compiled
     """:func:`rendergraph.render.phong.shade_phong`'s fused pass."""
     h, w = normal.shape[0], normal.shape[1]
-    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel  # outside prange: see PackedLights
+    # Unpacked outside the row loop: see PackedLights.
+    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel
     radiance, ambient = lights.radiance, lights.ambient
     n_lights = kinds.shape[0]
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             if has_mask and not mask[i, j, 0] > 0.0:
                 for k in range(3):
@@ -356,16 +360,17 @@ def phong_kernel(position, normal, albedo, specular, shininess, ambient_albedo, 
             out[i, j, 2] = min(cb, _F32_MAX)
 
 
-@njit(cache=True, parallel=True)
-def toon_kernel(position, normal, albedo, mask, ao, visibility, lights, thresholds, shades, quantize_ao,
+@njit(cache=True, nogil=True, error_model="numpy")
+def toon_kernel(r0, r1, position, normal, albedo, mask, ao, visibility, lights, thresholds, shades, quantize_ao,
                 background, has_mask, has_ao, has_vis, out):  # pragma: no cover - compiled
     """:func:`rendergraph.render.toon.shade_toon`'s fused pass."""
     h, w = normal.shape[0], normal.shape[1]
-    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel  # outside prange: see PackedLights
+    # Unpacked outside the row loop: see PackedLights.
+    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel
     radiance, ambient = lights.radiance, lights.ambient
     n_lights = kinds.shape[0]
     n_edges = thresholds.shape[0]
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             if has_mask and not mask[i, j, 0] > 0.0:
                 for c in range(3):
@@ -398,17 +403,18 @@ def toon_kernel(position, normal, albedo, mask, ao, visibility, lights, threshol
             out[i, j, 2] = min(albedo[i, j, 2] * (ambient[2] * a + db), _F32_MAX)
 
 
-@njit(cache=True, parallel=True)
-def halftone_kernel(position, normal, albedo, mask, ao, visibility, lights, ambient_lum, lum, thresholds, shades,
-                    white, cell, ca, sa, radii, antialias, paper, has_mask, has_ao, has_vis,
+@njit(cache=True, nogil=True, error_model="numpy")
+def halftone_kernel(r0, r1, position, normal, albedo, mask, ao, visibility, lights, ambient_lum, lum, thresholds,
+                    shades, white, cell, ca, sa, radii, antialias, paper, has_mask, has_ao, has_vis,
                     out):  # pragma: no cover - compiled
     """:func:`rendergraph.render.halftone.halftone`'s fused pass (``lum``: each light's luminance)."""
     h, w = normal.shape[0], normal.shape[1]
-    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel  # outside prange: see PackedLights
+    # Unpacked outside the row loop: see PackedLights.
+    kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel
     n_lights = kinds.shape[0]
     n_edges = thresholds.shape[0]
     n_tab = radii.shape[0]
-    for i in prange(h):
+    for i in range(r0, r1):
         y = i + 0.5
         for j in range(w):
             if has_mask and not mask[i, j, 0] > 0.0:

@@ -37,10 +37,11 @@ from __future__ import annotations
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..errors import ParameterError
 from ..memo import MEMO
+from .parallel import for_blocks
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -378,9 +379,9 @@ def scene_topology(scene: Any) -> dict[str, NDArray[np.int64]]:
 # ---------------------------------------------------------------------------- projection
 
 
-@njit(cache=True, parallel=True)
-def _to_clip_kernel(points, view, proj, clip, depth):  # pragma: no cover - compiled
-    for v in prange(points.shape[0]):
+@njit(cache=True, nogil=True, error_model="numpy")
+def _to_clip_kernel(r0, r1, points, view, proj, clip, depth):  # pragma: no cover - compiled
+    for v in range(r0, r1):
         x, y, z = points[v, 0], points[v, 1], points[v, 2]
         vx = view[0, 0] * x + view[0, 1] * y + view[0, 2] * z + view[0, 3]
         vy = view[1, 0] * x + view[1, 1] * y + view[1, 2] * z + view[1, 3]
@@ -409,8 +410,8 @@ def to_clip(points: ArrayLike, view: ArrayLike, proj: ArrayLike) -> tuple[NDArra
     p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
     clip = np.empty((p.shape[0], 4))
     depth = np.empty(p.shape[0])
-    _to_clip_kernel(p, np.ascontiguousarray(view, dtype=np.float64), np.ascontiguousarray(proj, dtype=np.float64),
-                    clip, depth)
+    for_blocks(_to_clip_kernel, p.shape[0], p, np.ascontiguousarray(view, dtype=np.float64),
+               np.ascontiguousarray(proj, dtype=np.float64), clip, depth, block=1 << 14)
     return clip, depth
 
 
@@ -500,10 +501,10 @@ def _project_point(x, y, w, z, width, height):  # pragma: no cover - compiled
             q, z * q)
 
 
-@njit(cache=True, parallel=True)
-def _vertex_kernel(clip, z, planes, width, height, code, seg, attr):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _vertex_kernel(r0, r1, clip, z, planes, width, height, code, seg, attr):  # pragma: no cover - compiled
     # Per vertex: which planes it is outside of, and (when inside all) its projection.
-    for v in prange(clip.shape[0]):
+    for v in range(r0, r1):
         c = 0
         for p in range(planes.shape[0]):
             d = clip[v, 0] * planes[p, 0] + clip[v, 1] * planes[p, 1] + clip[v, 2] * planes[p, 2] \
@@ -518,11 +519,11 @@ def _vertex_kernel(clip, z, planes, width, height, code, seg, attr):  # pragma: 
                                                                            width, height)
 
 
-@njit(cache=True, parallel=True)
-def _edge_kernel(clip, z, edges, planes, width, height, code, vseg, vattr, seg, attr, keep):  # pragma: no cover
+@njit(cache=True, nogil=True, error_model="numpy")
+def _edge_kernel(r0, r1, clip, z, edges, planes, width, height, code, vseg, vattr, seg, attr, keep):  # pragma: no cover
     # project_segments_reference per edge, the same operations in the same order; edges
     # with both ends inside every plane (most of them) copy the vertex stage's projections.
-    for e in prange(edges.shape[0]):
+    for e in range(r0, r1):
         i, j = edges[e, 0], edges[e, 1]
         ci, cj = code[i], code[j]
         if ci & cj:
@@ -590,11 +591,12 @@ def project_edges(clip: ArrayLike, view_depth: ArrayLike, edges: ArrayLike, widt
     code = np.empty(c.shape[0], dtype=np.int64)
     vseg = np.empty((c.shape[0], 2), dtype=np.int64)
     vattr = np.empty((c.shape[0], 2))
-    _vertex_kernel(c, z, planes, width, height, code, vseg, vattr)
+    for_blocks(_vertex_kernel, c.shape[0], c, z, planes, width, height, code, vseg, vattr, block=1 << 14)
     seg = np.empty((e.shape[0], 4), dtype=np.int64)
     attr = np.empty((e.shape[0], 4))
     keep = np.empty(e.shape[0], dtype=np.bool_)
-    _edge_kernel(c, z, e, planes, width, height, code, vseg, vattr, seg, attr, keep)
+    for_blocks(_edge_kernel, e.shape[0], c, z, e, planes, width, height, code, vseg, vattr, seg, attr, keep,
+               block=1 << 14)
     return seg, attr, keep
 
 

@@ -15,7 +15,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
+
+from .parallel import for_blocks
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -23,11 +25,11 @@ if TYPE_CHECKING:
 __all__ = ["perturb_normals_reference", "tangent_frames"]
 
 
-@njit(cache=True, parallel=True)
-def _frame_kernel(face_id, bary, faces, corner_t, positions, normal, nmap, face_nmap, face_scale, two_sided,
+@njit(cache=True, nogil=True, error_model="numpy")
+def _frame_kernel(r0, r1, face_id, bary, faces, corner_t, positions, normal, nmap, face_nmap, face_scale, two_sided,
                   do_normal, do_tangent, out_n, out_t):  # pragma: no cover - compiled
     h, w = face_id.shape
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             f = face_id[i, j]
             if f < 0:
@@ -153,10 +155,10 @@ def tangent_frames(face_id: NDArray, bary: NDArray, faces: NDArray, corner_tange
     fmap = np.zeros(n_faces, dtype=np.bool_) if face_normal_map is None or normal_map is None else \
         np.ascontiguousarray(face_normal_map, dtype=np.bool_)
     fscale = np.ones(n_faces) if face_scale is None else np.ascontiguousarray(face_scale, dtype=np.float64)
-    _frame_kernel(fid, np.ascontiguousarray(bary, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.int64),
-                  np.ascontiguousarray(corner_tangents, dtype=np.float64), np.ascontiguousarray(positions, np.float64),
-                  np.ascontiguousarray(normal, dtype=np.float32), nmap, fmap, fscale, bool(two_sided), do_n, do_t,
-                  out_n, out_t)
+    for_blocks(_frame_kernel, fid.shape[0], fid, np.ascontiguousarray(bary, dtype=np.float32),
+               np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(corner_tangents, dtype=np.float64),
+               np.ascontiguousarray(positions, np.float64), np.ascontiguousarray(normal, dtype=np.float32), nmap, fmap,
+               fscale, bool(two_sided), do_n, do_t, out_n, out_t, block=8)
     out = {}
     if do_n:
         out["normal"] = out_n

@@ -31,12 +31,13 @@ from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..errors import ParameterError
 from ..memo import MEMO
 from ..passdef import param
 from .lines import object_positions, scene_topology, to_clip
+from .parallel import for_blocks
 from .raster import rasterize
 from .raster.gather import interpolate_fast
 
@@ -66,9 +67,9 @@ def _fade(t):  # pragma: no cover - compiled
     return 6 * math.pow(t, 5.0) - 15 * math.pow(t, 4.0) + 10 * math.pow(t, 3.0)
 
 
-@njit(cache=True, parallel=True)
-def _perlin_kernel(q, base, corners, corner_of, grad, out):  # pragma: no cover - compiled
-    for i in prange(q.shape[0]):
+@njit(cache=True, nogil=True, error_model="numpy")
+def _perlin_kernel(r0, r1, q, base, corners, corner_of, grad, out):  # pragma: no cover - compiled
+    for i in range(r0, r1):
         # Per axis the 8 corners take only two distances (to floor and floor + 1), so the
         # package's 24 fades per point reduce to these 6, with the same values.
         fx0 = _fade(1.0 - abs(q[i, 0] - base[i, 0]))
@@ -165,7 +166,7 @@ def perlin_noise(points: ArrayLike, *, seed: int, octaves: float = 1.0) -> NDArr
     s = int(seed)
     grad = np.array([RandVec(tuple(c), s * hasher(tuple(c))).vec for c in coords], dtype=np.float64).reshape(-1, 3)
     corner_of = np.ascontiguousarray(corner_of.reshape(-1, 8)[cell_of])  # (N, 8) gradient row per point, corner
-    _perlin_kernel(np.ascontiguousarray(q), base, _CORNERS, corner_of, grad, out)
+    for_blocks(_perlin_kernel, q.shape[0], np.ascontiguousarray(q), base, _CORNERS, corner_of, grad, out, block=4096)
     return out
 
 

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .lighting import light_reference, pack_lights, phong_kernel
+from .parallel import for_blocks
 
 if TYPE_CHECKING:
     from ..scene.model import Light
@@ -108,14 +109,14 @@ def shade_phong_reference(
 
 def shade_phong(position, normal, albedo, specular, shininess, lights, view, *, ambient_albedo=None, mask=None,
                 ao=None, visibility=None, model="blinn", ao_mode="ambient", background=(0.0, 0.0, 0.0)):
-    """Same contract as :func:`shade_phong_reference`, one fused parallel pass (numba)."""
+    """Same contract as :func:`shade_phong_reference`, one fused pass (numba, blocks of rows on threads)."""
     h, w = normal.shape[:2]
     packed = pack_lights(lights, view)
     dummy = np.zeros((1, 1, 1), np.float32)
     out = np.empty((h, w, 3), dtype=np.float32)
-    phong_kernel(position, normal, albedo, specular, shininess, albedo if ambient_albedo is None else ambient_albedo,
-                 dummy if mask is None else mask, dummy if ao is None else ao,
-                 dummy if visibility is None else visibility, packed, model == "blinn", ao_mode == "all",
-                 np.asarray(background, dtype=np.float64), mask is not None, ao is not None, visibility is not None,
-                 out)
+    for_blocks(phong_kernel, h, position, normal, albedo, specular, shininess,
+               albedo if ambient_albedo is None else ambient_albedo, dummy if mask is None else mask,
+               dummy if ao is None else ao, dummy if visibility is None else visibility, packed, model == "blinn",
+               ao_mode == "all", np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
+               visibility is not None, out, block=8)
     return out

@@ -30,9 +30,10 @@ from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..memo import MEMO
+from .parallel import for_blocks
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -344,11 +345,11 @@ def _trace(lo, hi, first, count, tri, stack, ox, oy, oz, dx, dy, dz, tmax, any_h
     return best
 
 
-@njit(cache=True, parallel=True)
-def _trace_kernel(lo, hi, first, count, tri, depth, origins, dirs, tmax, any_hit, out):  # pragma: no cover
+@njit(cache=True, nogil=True, error_model="numpy")
+def _trace_kernel(r0, r1, lo, hi, first, count, tri, depth, origins, dirs, tmax, any_hit, out):  # pragma: no cover
     n = origins.shape[0]
     n_chunks = (n + _CHUNK - 1) // _CHUNK
-    for c in prange(n_chunks):
+    for c in range(r0, r1):
         stack = np.empty(depth + 2, np.int64)
         for r in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
             out[r] = _trace(lo, hi, first, count, tri, stack, origins[r, 0], origins[r, 1], origins[r, 2],
@@ -483,8 +484,8 @@ def first_hit_distance(scene_geometry: Any, origins: ArrayLike, directions: Arra
     bvh = bvh_for(scene_geometry)
     out = np.full(len(o), np.inf)
     if bvh.n_nodes and len(o):
-        _trace_kernel(bvh.node_lo, bvh.node_hi, bvh.node_first, bvh.node_count, bvh.triangles, bvh.depth,
-                      o, d, t, False, out)
+        for_blocks(_trace_kernel, -(-len(o) // _CHUNK), bvh.node_lo, bvh.node_hi, bvh.node_first, bvh.node_count,
+                   bvh.triangles, bvh.depth, o, d, t, False, out)
     return out
 
 
@@ -502,8 +503,8 @@ def cast_any_hit(scene_geometry: Any, origins: ArrayLike, directions: ArrayLike,
     bvh = bvh_for(scene_geometry)
     out = np.full(len(o), np.inf)
     if bvh.n_nodes and len(o):
-        _trace_kernel(bvh.node_lo, bvh.node_hi, bvh.node_first, bvh.node_count, bvh.triangles, bvh.depth,
-                      o, d, t, True, out)
+        for_blocks(_trace_kernel, -(-len(o) // _CHUNK), bvh.node_lo, bvh.node_hi, bvh.node_first, bvh.node_count,
+                   bvh.triangles, bvh.depth, o, d, t, True, out)
     return out < np.inf
 
 
@@ -716,9 +717,9 @@ class RayStarts:
     offsets: NDArray[np.float64]
 
 
-@njit(cache=True, parallel=True)
-def _starts_kernel(p_view, n_view, rot, shift, pos, faces, normals, fid, use_fid, extra, origins, shading, along,
-                   offsets):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _starts_kernel(r0, r1, p_view, n_view, rot, shift, pos, faces, normals, fid, use_fid, extra, origins, shading,
+                   along, offsets):  # pragma: no cover - compiled
     """:func:`ray_starts_reference`'s arithmetic per pixel, in one parallel pass."""
     u64 = OFFSET_ULPS * 2.0 ** -52
     u32 = FLOAT32_POSITION_ULPS * 2.0 ** -24
@@ -726,7 +727,7 @@ def _starts_kernel(p_view, n_view, rot, shift, pos, faces, normals, fid, use_fid
     ey = -(shift[0] * rot[0, 1] + shift[1] * rot[1, 1] + shift[2] * rot[2, 1])
     ez = -(shift[0] * rot[0, 2] + shift[1] * rot[1, 2] + shift[2] * rot[2, 2])
     lift = normals.shape[0] > 0
-    for k in prange(p_view.shape[0]):
+    for k in range(r0, r1):
         px, py, pz = np.float64(p_view[k, 0]), np.float64(p_view[k, 1]), np.float64(p_view[k, 2])
         nx, ny, nz = np.float64(n_view[k, 0]), np.float64(n_view[k, 1]), np.float64(n_view[k, 2])
         nl = np.sqrt(nx * nx + ny * ny + nz * nz)
@@ -832,8 +833,9 @@ def ray_starts(geometry: Any, view: ArrayLike, position: ArrayLike, normal: Arra
         extra += EMBREE_EPSILON * diagonal
     n = len(p_view)
     origins, shading, along, offsets = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
-    _starts_kernel(p_view, n_view, np.ascontiguousarray(rot), np.ascontiguousarray(shift), np.ascontiguousarray(positions),
-                   np.ascontiguousarray(faces), normals, fid, use_fid, extra, origins, shading, along, offsets)
+    for_blocks(_starts_kernel, n, p_view, n_view, np.ascontiguousarray(rot), np.ascontiguousarray(shift),
+               np.ascontiguousarray(positions), np.ascontiguousarray(faces), normals, fid, use_fid, extra, origins,
+               shading, along, offsets, block=1 << 14)
     return RayStarts(origins=origins, shading_normals=shading, offset_normals=along, offsets=offsets)
 
 

@@ -40,10 +40,11 @@ from collections.abc import Callable
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..errors import ConnectionError_
 from . import raytrace
+from .parallel import for_blocks
 from .ssao import DEFAULT_RADIUS, covered_pixels
 
 if TYPE_CHECKING:
@@ -70,11 +71,11 @@ def pixel_shifts(height: int, width: int, seed: int) -> NDArray[np.float64]:
     return np.random.default_rng([int(seed), 2]).random((height, width, 2))
 
 
-@njit(cache=True, parallel=True)
-def _make_rays(starts, normals, shifts, pattern, origins, dirs):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _make_rays(r0, r1, starts, normals, shifts, pattern, origins, dirs):  # pragma: no cover - compiled
     n_pix = starts.shape[0]
     n = pattern.shape[0]
-    for p in prange(n_pix):
+    for p in range(r0, r1):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
         # Branchless orthonormal basis (Duff et al. 2017): exact at n = -z as well.
         sign = 1.0 if nz >= 0.0 else -1.0
@@ -123,7 +124,8 @@ def ao_rays(points: NDArray[np.float64], normals: NDArray[np.float64], shifts: N
     n_pix = pts.shape[0]
     origins = np.empty((n_pix * samples, 3))
     dirs = np.empty((n_pix * samples, 3))
-    _make_rays(starts, nrm, np.ascontiguousarray(shifts, dtype=np.float64), hammersley(samples), origins, dirs)
+    for_blocks(_make_rays, n_pix, starts, nrm, np.ascontiguousarray(shifts, dtype=np.float64), hammersley(samples),
+               origins, dirs, block=4096)
     return origins, dirs
 
 

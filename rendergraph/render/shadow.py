@@ -25,8 +25,9 @@ the same arithmetic as whole-buffer numpy in float64, which the tests compare it
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
+from .parallel import for_blocks
 from .shadow_map import ShadowMap
 
 #: Largest PCF kernel side, in texels (the directional fit pads the map for it).
@@ -45,14 +46,14 @@ def _setup(shadow_map: ShadowMap, camera_view: np.ndarray) -> tuple[np.ndarray, 
     return np.ascontiguousarray(a), np.ascontiguousarray(shadow_map.projection, dtype=np.float64)
 
 
-@njit(cache=True, parallel=True)
-def _shadow_kernel(position, normal, mask, has_mask, a, proj, depth, kind, bias, slope_bias, normal_offset,
+@njit(cache=True, nogil=True, error_model="numpy")
+def _shadow_kernel(r0, r1, position, normal, mask, has_mask, a, proj, depth, kind, bias, slope_bias, normal_offset,
                    radius, receiver_plane, max_slope, out):  # pragma: no cover - compiled
     h, w = normal.shape[0], normal.shape[1]
     res = depth.shape[0]
     tan_half = 1.0 / proj[0, 0]
     k2 = (2 * radius + 1) * (2 * radius + 1)
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             out[i, j, 0] = 1.0
             if has_mask and not mask[i, j, 0] > 0.0:
@@ -166,9 +167,9 @@ def shadow_visibility(position: np.ndarray, normal: np.ndarray, shadow_map: Shad
     h, w = normal.shape[:2]
     out = np.empty((h, w, 1), dtype=np.float32)
     dummy = np.zeros((1, 1, 1), np.float32)
-    _shadow_kernel(position, normal, dummy if mask is None else mask, mask is not None, a, proj, shadow_map.depth,
-                   _DIRECTIONAL if shadow_map.kind == "directional" else _POINT, float(bias), float(slope_bias),
-                   float(normal_offset), (pcf - 1) // 2, bool(receiver_plane), MAX_SLOPE, out)
+    for_blocks(_shadow_kernel, h, position, normal, dummy if mask is None else mask, mask is not None, a, proj,
+               shadow_map.depth, _DIRECTIONAL if shadow_map.kind == "directional" else _POINT, float(bias),
+               float(slope_bias), float(normal_offset), (pcf - 1) // 2, bool(receiver_plane), MAX_SLOPE, out, block=8)
     return out
 
 

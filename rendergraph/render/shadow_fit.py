@@ -27,8 +27,9 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
+from .parallel import for_blocks
 from .transforms import look_at, orthographic, perspective
 
 if TYPE_CHECKING:
@@ -54,7 +55,7 @@ AUTO_MIN, AUTO_MAX = 256, 8192
 #: of map time against misclassification on the teapot and the bunny at 256^2 and 512^2
 #: (docs/shadows.md); 1 costs about twice the error of 2048, 2 about 1.3x at a fifth of the time.
 AUTO_TEXELS_PER_PIXEL = 2.0
-_CHUNK = 4096  # faces per parallel work item (each allocates its two clipping buffers)
+_CHUNK = 4096  # faces per work item (each allocates its two clipping buffers)
 _STATE_INSIDE, _STATE_CUT, _STATE_OUT = 0, 1, 2
 
 
@@ -161,27 +162,27 @@ def _clip_face(pos, faces, f, planes, a, b):  # pragma: no cover - compiled
     return n
 
 
-@njit(cache=True, parallel=True)
-def _face_states(pos, faces, planes, out):  # pragma: no cover - compiled
-    for f in prange(faces.shape[0]):
+@njit(cache=True, nogil=True, error_model="numpy")
+def _face_states(r0, r1, pos, faces, planes, out):  # pragma: no cover - compiled
+    for f in range(r0, r1):
         out[f] = _state(pos, faces, f, planes)
 
 
-@njit(cache=True, parallel=True)
-def _clip_faces(pos, faces, which, planes, polys, counts):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _clip_faces(r0, r1, pos, faces, which, planes, polys, counts):  # pragma: no cover - compiled
     n = which.shape[0]
-    for c in prange((n + _CHUNK - 1) // _CHUNK):
+    for c in range(r0, r1):
         b = np.empty((3 + planes.shape[0], 3))
         for k in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
             counts[k] = _clip_face(pos, faces, which[k], planes, polys[k], b)
 
 
-@njit(cache=True, parallel=True)
-def _clipped_max(pos, faces, planes, row, out):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _clipped_max(r0, r1, pos, faces, planes, row, out):  # pragma: no cover - compiled
     """``out[f]``: the largest ``row . (p, 1)`` over the part of face ``f`` inside the planes
     (``-inf`` where nothing is)."""
     n = faces.shape[0]
-    for c in prange((n + _CHUNK - 1) // _CHUNK):
+    for c in range(r0, r1):
         a = np.empty((3 + planes.shape[0], 3))
         b = np.empty((3 + planes.shape[0], 3))
         for f in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
@@ -220,12 +221,13 @@ def _projected_area(a, m, mat, sx, sy):  # pragma: no cover - compiled
     return 0.5 * abs(acc)
 
 
-@njit(cache=True, parallel=True)
-def _lit_areas(pos, faces, planes, cam, light, eye, light_vec, point_light, sx, sy, out_s, out_m):  # pragma: no cover
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lit_areas(r0, r1, pos, faces, planes, cam, light, eye, light_vec, point_light, sx, sy, out_s,
+               out_m):  # pragma: no cover - compiled
     """Per face: screen area (pixels) and light-map NDC area of its part inside the camera's
     frustum, where its lit side faces the camera (0 elsewhere)."""
     n = faces.shape[0]
-    for c in prange((n + _CHUNK - 1) // _CHUNK):
+    for c in range(r0, r1):
         a = np.empty((3 + planes.shape[0], 3))
         b = np.empty((3 + planes.shape[0], 3))
         for f in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
@@ -280,13 +282,13 @@ def points_inside(positions: NDArray, faces: NDArray, planes: NDArray) -> NDArra
     pos, f = _mesh(positions, faces)
     pl = np.ascontiguousarray(planes, dtype=np.float64).reshape(-1, 4)
     state = np.empty(len(f), dtype=np.int8)
-    _face_states(pos, f, pl, state)
+    for_blocks(_face_states, len(f), pos, f, pl, state, block=1 << 14)
     used = np.zeros(len(pos), dtype=bool)
     used[f[state == _STATE_INSIDE].reshape(-1)] = True
     cut = np.flatnonzero(state == _STATE_CUT)
     polys = np.empty((len(cut), 3 + len(pl), 3))
     counts = np.empty(len(cut), dtype=np.int64)
-    _clip_faces(pos, f, cut, pl, polys, counts)
+    for_blocks(_clip_faces, -(-len(cut) // _CHUNK), pos, f, cut, pl, polys, counts)
     alive = np.arange(polys.shape[1])[None, :] < counts[:, None]
     return np.concatenate([pos[used], polys[alive]])
 
@@ -297,8 +299,9 @@ def clipped_max(positions: NDArray, faces: NDArray, planes: NDArray, row: NDArra
     if len(f) == 0:
         return -math.inf
     out = np.empty(len(f))
-    _clipped_max(pos, f, np.ascontiguousarray(planes, dtype=np.float64).reshape(-1, 4),
-                 np.ascontiguousarray(row, dtype=np.float64), out)
+    for_blocks(_clipped_max, -(-len(f) // _CHUNK), pos, f,
+               np.ascontiguousarray(planes, dtype=np.float64).reshape(-1, 4),
+               np.ascontiguousarray(row, dtype=np.float64), out)
     return float(out.max())
 
 
@@ -326,10 +329,10 @@ def auto_resolution(scene: Scene, view: NDArray[np.float64], projection: NDArray
     if len(f) == 0:
         return AUTO_MIN
     out_s, out_m = np.empty(len(f)), np.empty(len(f))
-    _lit_areas(pos, f, frustum_planes(cam.world_to_clip()), np.ascontiguousarray(cam.world_to_clip()),
-               np.ascontiguousarray(projection @ view), np.ascontiguousarray(cam.position, dtype=np.float64),
-               np.ascontiguousarray(light_vector, dtype=np.float64), kind != "directional", 0.5 * cam.width,
-               0.5 * cam.height, out_s, out_m)
+    for_blocks(_lit_areas, -(-len(f) // _CHUNK), pos, f, frustum_planes(cam.world_to_clip()),
+               np.ascontiguousarray(cam.world_to_clip()), np.ascontiguousarray(projection @ view),
+               np.ascontiguousarray(cam.position, dtype=np.float64),
+               np.ascontiguousarray(light_vector, dtype=np.float64), kind != "directional", 0.5 * cam.width, 0.5 * cam.height, out_s, out_m)
     a_s, a_m = float(out_s.sum()), float(out_m.sum())
     if not (a_s > 0.0 and a_m > 0.0):
         return AUTO_MIN

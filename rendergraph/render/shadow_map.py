@@ -39,10 +39,11 @@ from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..errors import ParameterError
-from .raster import rasterize
+from .parallel import for_blocks
+from .raster import rasterize_depth
 from .shadow_fit import (  # noqa: F401 - EDGE_TEXELS and the fits are part of this module's API
     AUTO,
     AUTO_MAX,
@@ -204,14 +205,15 @@ def linear_depth_from_ndc(ndc_z: np.ndarray, projection: np.ndarray) -> np.ndarr
     ``+inf`` stays ``+inf``.
     """
     out = np.empty(ndc_z.shape, dtype=np.float32)
-    _linear_depth(ndc_z, float(projection[2, 2]), float(projection[2, 3]), bool(projection[3, 2] == 0.0), out)
+    for_blocks(_linear_depth, ndc_z.shape[0], ndc_z, float(projection[2, 2]), float(projection[2, 3]),
+               bool(projection[3, 2] == 0.0), out, block=16)
     return out
 
 
-@njit(cache=True, parallel=True)
-def _linear_depth(ndc, p22, p23, ortho, out):  # pragma: no cover - compiled
-    h, w = ndc.shape
-    for i in prange(h):
+@njit(cache=True, nogil=True, error_model="numpy")
+def _linear_depth(r0, r1, ndc, p22, p23, ortho, out):  # pragma: no cover - compiled
+    w = ndc.shape[1]
+    for i in range(r0, r1):
         for j in range(w):
             z = ndc[i, j]
             if z == np.inf:
@@ -267,8 +269,9 @@ def render_shadow_map(scene: Scene, light: int = 0, *, resolution: int = AUTO, c
         resolution = auto_resolution(scene, view, proj, np.asarray(vector, dtype=np.float64), lt.kind)
     view, proj = fitted(resolution)
     light_view = transform_points(view, geo.positions)
-    frags = rasterize(transform_points(proj, light_view[:, :3]), geo.faces, resolution, resolution, cull=cull,
-                      barycentrics=False)
-    depth = linear_depth_from_ndc(frags.ndc_z, proj)
+    # Depth only, straight to float32 linear depth (the same values as linear_depth_from_ndc of
+    # rasterize's NDC z, tested), with no full-size float64 buffer, face ids or barycentrics.
+    depth = rasterize_depth(transform_points(proj, light_view[:, :3]), geo.faces, resolution, resolution, proj,
+                            cull=cull)
     depth.flags.writeable = False  # ours alone: the resource may keep it without a copy
     return ShadowMap(depth=depth, view=view, projection=proj, kind=lt.kind, light_index=light)

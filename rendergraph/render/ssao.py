@@ -26,7 +26,9 @@ formulation the numba kernel behind :func:`ssao` is tested against.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
+
+from .parallel import for_blocks
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -166,11 +168,11 @@ def tangent_planes(position: NDArray[np.floating], normal: NDArray[np.floating])
     return np.ascontiguousarray(unit), np.ascontiguousarray(offset)
 
 
-@njit(cache=True, parallel=True)
-def _tangent_planes_kernel(position, normal, unit, offset):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _tangent_planes_kernel(r0, r1, position, normal, unit, offset):  # pragma: no cover - compiled
     """numba twin of :func:`tangent_planes` (same operations, same order, same bits)."""
     h, w = normal.shape[0], normal.shape[1]
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
             length = np.sqrt(nx * nx + ny * ny + nz * nz)
@@ -314,9 +316,9 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
     return out[..., None].astype(np.float32)
 
 
-@njit(cache=True, parallel=True)
-def _ssao_kernel(position, normal, unit, offset, covered, pm, kernel, noise, radius, bias, range_check, plane, ortho,
-                 out):  # pragma: no cover
+@njit(cache=True, nogil=True, error_model="numpy")
+def _ssao_kernel(r0, r1, position, normal, unit, offset, covered, pm, kernel, noise, radius, bias, range_check,
+                 plane, ortho, out):  # pragma: no cover
     h, w = position.shape[0], position.shape[1]
     ns = noise.shape[0]
     n_samples = kernel.shape[0]
@@ -325,7 +327,7 @@ def _ssao_kernel(position, normal, unit, offset, covered, pm, kernel, noise, rad
     p00, p01, p02, p03 = pm[0, 0], pm[0, 1], pm[0, 2], pm[0, 3]
     p10, p11, p12, p13 = pm[1, 0], pm[1, 1], pm[1, 2], pm[1, 3]
     p30, p31, p32, p33 = pm[3, 0], pm[3, 1], pm[3, 2], pm[3, 3]
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             if not covered[i, j]:
                 out[i, j, 0] = 1.0
@@ -395,10 +397,10 @@ def ssao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
     if lookup == "plane":
         h, w = position.shape[:2]
         unit, offset = np.empty((h, w, 3)), np.empty((h, w))
-        _tangent_planes_kernel(position, normal, unit, offset)
+        for_blocks(_tangent_planes_kernel, h, position, normal, unit, offset, block=8)
     else:  # never read
         unit, offset = np.zeros((1, 1, 3)), np.zeros((1, 1))
-    _ssao_kernel(np.ascontiguousarray(position), np.ascontiguousarray(normal), unit, offset, cov,
-                 np.ascontiguousarray(projection, dtype=np.float64), kernel, noise, float(radius), float(bias),
-                 bool(range_check), lookup == "plane", ortho, out)
+    for_blocks(_ssao_kernel, position.shape[0], np.ascontiguousarray(position), np.ascontiguousarray(normal), unit,
+               offset, cov, np.ascontiguousarray(projection, dtype=np.float64), kernel, noise, float(radius),
+               float(bias), bool(range_check), lookup == "plane", ortho, out, block=4)
     return out

@@ -26,7 +26,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
+
+from .parallel import for_blocks
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -148,12 +150,13 @@ def _bilinear_add(data, table, level, u, v, wrap_u, wrap_v, weight, acc):  # pra
             acc[k] = acc[k] + weight * (s - acc[k])
 
 
-@njit(cache=True, parallel=True)
-def _sample_kernel(uv, lod, duv, from_duv, select, which, data, table, wrap, out):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sample_kernel(r0, r1, uv, lod, duv, from_duv, select, which, data, table, wrap,
+                   out):  # pragma: no cover - compiled
     h, w = uv.shape[0], uv.shape[1]
     n_levels = table.shape[0]
     tw, th = np.float64(table[0, 2]), np.float64(table[0, 1])
-    for i in prange(h):
+    for i in range(r0, r1):
         acc = np.zeros(3)
         for j in range(w):
             if select.shape[0] > 0 and select[i, j] != which:
@@ -210,7 +213,8 @@ def sample(texture: Texture, uv: ArrayLike, lod: ArrayLike | None = None, *, duv
         out = np.zeros((h, w, 3), dtype=np.float32)
     sel = np.zeros((0, 0), dtype=np.int32) if select is None else np.ascontiguousarray(select, dtype=np.int32)
     data, table = texture.packed
-    _sample_kernel(uv_a, lod_a, duv_a, duv is not None, sel, int(which), data, table, wrap_codes(texture.wrap), out)
+    for_blocks(_sample_kernel, h, uv_a, lod_a, duv_a, duv is not None, sel, int(which), data, table,
+               wrap_codes(texture.wrap), out, block=8)
     return out
 
 
@@ -262,10 +266,10 @@ def sample_reference(texture: Texture, uv: ArrayLike, lod: ArrayLike) -> NDArray
 # -- analytic uv derivatives -----------------------------------------------------------------
 
 
-@njit(cache=True, parallel=True)
-def _footprint_kernel(face_id, bary, faces, uv, clip, face_select, sx, sy, out_uv, out_d):  # pragma: no cover
+@njit(cache=True, nogil=True, error_model="numpy")
+def _footprint_kernel(r0, r1, face_id, bary, faces, uv, clip, face_select, sx, sy, out_uv, out_d):  # pragma: no cover
     h, w = face_id.shape
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             f = face_id[i, j]
             if f < 0 or not face_select[f]:
@@ -336,8 +340,9 @@ def uv_footprint(face_id: NDArray, bary: NDArray, faces: NDArray, uv: ArrayLike,
     sel = np.ones(len(f), dtype=np.bool_) if face_select is None else np.ascontiguousarray(face_select, dtype=np.bool_)
     out_uv = np.empty((h, w, 2))
     out_d = np.empty((h, w, 4))
-    _footprint_kernel(fid, np.ascontiguousarray(bary, dtype=np.float32), f, np.ascontiguousarray(uv, dtype=np.float64),
-                      np.ascontiguousarray(clip, dtype=np.float64), sel, 2.0 / width, -2.0 / height, out_uv, out_d)
+    for_blocks(_footprint_kernel, h, fid, np.ascontiguousarray(bary, dtype=np.float32), f,
+               np.ascontiguousarray(uv, dtype=np.float64), np.ascontiguousarray(clip, dtype=np.float64), sel,
+               2.0 / width, -2.0 / height, out_uv, out_d, block=8)
     return out_uv, out_d
 
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .lighting import direct_terms_reference, pack_lights, toon_kernel
+from .parallel import for_blocks
 
 if TYPE_CHECKING:
     from ..scene.model import Light
@@ -158,11 +159,11 @@ def shade_toon(position, normal, albedo, lights, view, *, mask=None, ao=None, vi
     packed = pack_lights(lights, view)
     dummy = np.zeros((1, 1, 1), np.float32)
     out = np.empty((h, w, 3), dtype=np.float32)
-    toon_kernel(position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
-                dummy if visibility is None else visibility, packed,
-                np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
-                bool(quantize_ao), np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
-                visibility is not None, out)
+    for_blocks(toon_kernel, h, position, normal, albedo, dummy if mask is None else mask, dummy if ao is None else ao,
+               dummy if visibility is None else visibility, packed,
+               np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
+               bool(quantize_ao), np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
+               visibility is not None, out, block=8)
     return out
 
 

@@ -1,10 +1,12 @@
-"""Per-pixel gathers after rasterization, as parallel numba kernels.
+"""Per-pixel gathers after rasterization, as numba kernels over blocks of rows.
 
 Resolving a G-buffer is a gather: for every covered pixel, look up its face's three
 vertices and blend their attributes with the pixel's barycentrics.  numpy's fancy indexing
 does this in several passes over temporaries (about 25 ms per attribute at 512x512);
-these kernels do it in one pass, rows split across threads.  Each has an exact numpy
-reference test (``tests/test_gather.py``).
+these kernels do it in one pass, blocks of rows on threads
+(:func:`rendergraph.render.parallel.for_blocks`), and :func:`surface_buffers` writes every
+common G-buffer channel in one sweep.  Each has an exact numpy reference test
+(``tests/test_gather.py``).
 
 **Positions are not interpolated.**  The barycentrics are float32: their rounding error,
 about ``2**-24``, multiplies the vertices' coordinates, so on a triangle whose corners lie
@@ -18,10 +20,11 @@ positions").
 
 from __future__ import annotations
 
-import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
+from ..parallel import for_blocks
+from ..parallel import threads as _threads
 from .kernels import (
     interpolate_attribute,  # the rasterizer's own gather: one kernel serves both
 )
@@ -51,11 +54,15 @@ def interpolate_fast(attr: ArrayLike, faces: NDArray, face_id: NDArray, bary: ND
                                  np.ascontiguousarray(attr, dtype=np.float64), float(fill))
 
 
-@njit(cache=True, parallel=True)
-def _per_face(face_id, face_index, table, fill, out):  # pragma: no cover - compiled
-    h, w = face_id.shape
+_NJIT = dict(cache=True, nogil=True, error_model="numpy")
+_ROWS = 8  # smallest block of rows handed to a thread
+
+
+@njit(**_NJIT)
+def _per_face(r0, r1, face_id, face_index, table, fill, out):  # pragma: no cover - compiled
+    w = face_id.shape[1]
     c = table.shape[1]
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             f = face_id[i, j]
             if f < 0:
@@ -85,8 +92,8 @@ def gather_per_face(face_id: NDArray, face_index: ArrayLike, table: ArrayLike, *
         t = t[:, None]
     h, w = face_id.shape
     out = np.empty((h, w, t.shape[1]), dtype=dtype)
-    _per_face(face_id, np.ascontiguousarray(face_index, dtype=np.int64), t,
-              fill if dtype == np.float32 else int(fill), out)
+    for_blocks(_per_face, h, face_id, np.ascontiguousarray(face_index, dtype=np.int64), t,
+               fill if dtype == np.float32 else int(fill), out, block=_ROWS)
     return out
 
 
@@ -164,10 +171,10 @@ def _face_normal(f, faces, positions):  # pragma: no cover - compiled
     return e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
 
 
-@njit(cache=True, parallel=True)
-def _positions(face_id, bary, faces, positions, proj, out):  # pragma: no cover - compiled
+@njit(**_NJIT)
+def _positions(r0, r1, face_id, bary, faces, positions, proj, out):  # pragma: no cover - compiled
     h, w = face_id.shape
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             f = face_id[i, j]
             if f < 0:
@@ -198,15 +205,43 @@ def view_positions(face_id: NDArray, bary: NDArray, faces: NDArray, positions: A
     """
     h, w = face_id.shape
     out = np.empty((h, w, 3), dtype=np.float32)
-    _positions(face_id, np.ascontiguousarray(bary, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.int64),
-               np.ascontiguousarray(positions, np.float64), np.ascontiguousarray(projection, np.float64), out)
+    for_blocks(_positions, h, face_id, np.ascontiguousarray(bary, dtype=np.float32),
+               np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(positions, np.float64),
+               np.ascontiguousarray(projection, np.float64), out, block=_ROWS)
     return out
 
 
-@njit(cache=True, parallel=True)
-def _normals(face_id, bary, faces, normals, positions, proj, two_sided, out_n, out_p):  # pragma: no cover - compiled
+@njit(cache=True, inline="always")
+def _shading_normal(f, i, j, bary, faces, normals, two_sided, gx, gy, gz, px, py, pz):  # pragma: no cover - compiled
+    """Pixel ``(i, j)``'s unit shading normal on face ``f`` (view space, float64), given the face's
+    unnormalized geometric normal ``g`` and the pixel's surface point ``p`` on it."""
+    a, b, d = faces[f, 0], faces[f, 1], faces[f, 2]
+    b0, b1, b2 = np.float64(bary[i, j, 0]), np.float64(bary[i, j, 1]), np.float64(bary[i, j, 2])
+    nx = b0 * normals[a, 0] + b1 * normals[b, 0] + b2 * normals[d, 0]
+    ny = b0 * normals[a, 1] + b1 * normals[b, 1] + b2 * normals[d, 1]
+    nz = b0 * normals[a, 2] + b1 * normals[b, 2] + b2 * normals[d, 2]
+    gl = np.sqrt(gx * gx + gy * gy + gz * gz)
+    if gl > 0.0:
+        gx /= gl
+        gy /= gl
+        gz /= gl
+    nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+    if nl > 1e-6:
+        nx /= nl
+        ny /= nl
+        nz /= nl
+    else:  # interpolated normals cancel (opposite normals at a pole): use the face's
+        nx, ny, nz = gx, gy, gz
+    # A visible back face (the eye is behind its plane) is shaded as its front side.
+    if two_sided and (gx * -px + gy * -py + gz * -pz) < 0.0:
+        nx, ny, nz = -nx, -ny, -nz
+    return nx, ny, nz
+
+
+@njit(**_NJIT)
+def _normals(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, out_n, out_p):  # pragma: no cover
     h, w = face_id.shape
-    for i in prange(h):
+    for i in range(r0, r1):
         for j in range(w):
             f = face_id[i, j]
             if f < 0:
@@ -214,28 +249,9 @@ def _normals(face_id, bary, faces, normals, positions, proj, two_sided, out_n, o
                     out_n[i, j, k] = 0.0
                     out_p[i, j, k] = 0.0
                 continue
-            a, b, d = faces[f, 0], faces[f, 1], faces[f, 2]
-            b0, b1, b2 = np.float64(bary[i, j, 0]), np.float64(bary[i, j, 1]), np.float64(bary[i, j, 2])
-            nx = b0 * normals[a, 0] + b1 * normals[b, 0] + b2 * normals[d, 0]
-            ny = b0 * normals[a, 1] + b1 * normals[b, 1] + b2 * normals[d, 1]
-            nz = b0 * normals[a, 2] + b1 * normals[b, 2] + b2 * normals[d, 2]
             gx, gy, gz = _face_normal(f, faces, positions)
             px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, w, h, gx, gy, gz)
-            gl = np.sqrt(gx * gx + gy * gy + gz * gz)
-            if gl > 0.0:
-                gx /= gl
-                gy /= gl
-                gz /= gl
-            nl = np.sqrt(nx * nx + ny * ny + nz * nz)
-            if nl > 1e-6:
-                nx /= nl
-                ny /= nl
-                nz /= nl
-            else:  # interpolated normals cancel (opposite normals at a pole): use the face's
-                nx, ny, nz = gx, gy, gz
-            # A visible back face (the eye is behind its plane) is shaded as its front side.
-            if two_sided and (gx * -px + gy * -py + gz * -pz) < 0.0:
-                nx, ny, nz = -nx, -ny, -nz
+            nx, ny, nz = _shading_normal(f, i, j, bary, faces, normals, two_sided, gx, gy, gz, px, py, pz)
             out_n[i, j, 0] = nx
             out_n[i, j, 1] = ny
             out_n[i, j, 2] = nz
@@ -264,12 +280,111 @@ def shading_normals(face_id: NDArray, bary: NDArray, faces: NDArray, normals: Ar
     h, w = face_id.shape
     out_n = np.empty((h, w, 3), dtype=np.float32)
     out_p = np.empty((h, w, 3), dtype=np.float32)
-    _normals(face_id, np.ascontiguousarray(bary, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.int64),
-             np.ascontiguousarray(normals, np.float64), np.ascontiguousarray(positions, np.float64),
-             np.ascontiguousarray(projection, np.float64), bool(two_sided), out_n, out_p)
+    for_blocks(_normals, h, face_id, np.ascontiguousarray(bary, dtype=np.float32),
+               np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(normals, np.float64),
+               np.ascontiguousarray(positions, np.float64), np.ascontiguousarray(projection, np.float64),
+               bool(two_sided), out_n, out_p, block=_ROWS)
     return out_n, out_p
 
 
+#: Material channels :func:`surface_buffers` gathers, in the column order of its ``table``.
+MATERIAL_CHANNELS = (("albedo", 3), ("specular", 3), ("shininess", 1), ("ambient", 3))
+_TINY32 = np.float32(np.finfo(np.float32).tiny)
+
+
+@njit(**_NJIT)
+def _surface(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, face_material, table, tiny,
+             want, out_n, out_p, out_d, out_m, out_a, out_s, out_e, out_b):  # pragma: no cover - compiled
+    """Every common G-buffer channel of rows ``r0 .. r1 - 1`` in one sweep (see :func:`surface_buffers`).
+
+    ``want``: ``(9,) uint8`` normal, position, depth, mask, then the four material channels.
+    """
+    h, w = face_id.shape
+    geometry = want[0] != 0 or want[1] != 0 or want[2] != 0
+    for i in range(r0, r1):
+        for j in range(w):
+            f = face_id[i, j]
+            if f < 0:
+                if want[0]:
+                    out_n[i, j, 0], out_n[i, j, 1], out_n[i, j, 2] = 0.0, 0.0, 0.0
+                if want[1]:
+                    out_p[i, j, 0], out_p[i, j, 1], out_p[i, j, 2] = 0.0, 0.0, 0.0
+                if want[2]:
+                    out_d[i, j, 0] = np.inf
+                if want[3]:
+                    out_m[i, j, 0] = 0.0
+                if want[4]:
+                    out_a[i, j, 0], out_a[i, j, 1], out_a[i, j, 2] = 0.0, 0.0, 0.0
+                if want[5]:
+                    out_s[i, j, 0], out_s[i, j, 1], out_s[i, j, 2] = 0.0, 0.0, 0.0
+                if want[6]:
+                    out_e[i, j, 0] = 0.0
+                if want[7]:
+                    out_b[i, j, 0], out_b[i, j, 1], out_b[i, j, 2] = 0.0, 0.0, 0.0
+                continue
+            if geometry:
+                gx, gy, gz = _face_normal(f, faces, positions)
+                px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, w, h, gx, gy, gz)
+                if want[0]:
+                    nx, ny, nz = _shading_normal(f, i, j, bary, faces, normals, two_sided, gx, gy, gz, px, py, pz)
+                    out_n[i, j, 0] = nx
+                    out_n[i, j, 1] = ny
+                    out_n[i, j, 2] = nz
+                if want[1]:
+                    out_p[i, j, 0] = px
+                    out_p[i, j, 1] = py
+                    out_p[i, j, 2] = pz
+                if want[2]:
+                    # -z > 0 (the near plane clips the rest); the floor guards the last
+                    # float32 ulp of triangles lying on the near plane.
+                    d = -np.float32(pz)
+                    out_d[i, j, 0] = d if d > tiny else tiny
+            if want[3]:
+                out_m[i, j, 0] = 1.0
+            m = face_material[f]
+            if want[4]:
+                out_a[i, j, 0], out_a[i, j, 1], out_a[i, j, 2] = table[m, 0], table[m, 1], table[m, 2]
+            if want[5]:
+                out_s[i, j, 0], out_s[i, j, 1], out_s[i, j, 2] = table[m, 3], table[m, 4], table[m, 5]
+            if want[6]:
+                out_e[i, j, 0] = table[m, 6]
+            if want[7]:
+                out_b[i, j, 0], out_b[i, j, 1], out_b[i, j, 2] = table[m, 7], table[m, 8], table[m, 9]
+
+
+def surface_buffers(face_id: NDArray, bary: NDArray, faces: NDArray, normals: ArrayLike, positions: ArrayLike,
+                    projection: ArrayLike, face_material: ArrayLike, table: ArrayLike, want: set[str], *,
+                    two_sided: bool = True) -> dict[str, NDArray[np.float32]]:
+    """The G-buffer's geometry, coverage and material channels, in one sweep over the pixels.
+
+    Args:
+        face_id, bary, faces, normals, positions, projection, two_sided: as :func:`shading_normals`.
+        face_material: ``(F,)`` each face's material row in ``table``.
+        table: ``(M, 10) float64`` per material: albedo, specular, shininess, ambient
+            (:data:`MATERIAL_CHANNELS`).
+        want: which of ``normal``, ``position``, ``depth``, ``mask``, ``albedo``,
+            ``specular``, ``shininess``, ``ambient`` to return.
+
+    Returns:
+        The wanted ``(H, W, C) float32`` buffers, each exactly what its own gather gives:
+        ``normal`` and ``position`` as :func:`shading_normals` (``position`` alone as
+        :func:`view_positions`); ``depth`` ``max(-position_z, tiny)`` of the float32 position,
+        ``+inf`` where empty; ``mask`` 1 where covered, else 0; the material channels as
+        :func:`gather_per_face` of their columns, 0 where empty.
+    """
+    h, w = face_id.shape
+    names = ("normal", "position", "depth", "mask", "albedo", "specular", "shininess", "ambient")
+    chans = (3, 3, 1, 1, 3, 3, 1, 3)
+    flags = np.array([name in want for name in names] + [False], dtype=np.uint8)
+    outs = [np.empty((h, w, c) if flags[k] else (0, 0, c), dtype=np.float32) for k, c in enumerate(chans)]
+    for_blocks(_surface, h, face_id, np.ascontiguousarray(bary, dtype=np.float32),
+               np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(normals, np.float64),
+               np.ascontiguousarray(positions, np.float64), np.ascontiguousarray(projection, np.float64),
+               bool(two_sided), np.ascontiguousarray(face_material, dtype=np.int64),
+               np.ascontiguousarray(table, dtype=np.float64).reshape(-1, 10), _TINY32, flags, *outs, block=_ROWS)
+    return {name: out for name, out, on in zip(names, outs, flags) if on}
+
+
 def threads() -> int:
-    """Threads the parallel kernels use (numba's setting, ``NUMBA_NUM_THREADS``)."""
-    return numba.get_num_threads()
+    """Threads the kernels use (numba's setting, ``NUMBA_NUM_THREADS``)."""
+    return _threads()

@@ -10,11 +10,13 @@ Pipeline (``docs/rasterizer.md`` gives the reasoning and the measured precision)
    pieces that remember their original face and their corners' barycentrics w.r.t. it.
 3. **Triangle setup** (numba): cull by the sign of the snapped screen-space area, drop
    degenerate triangles and those that contain no pixel centre, keep the row range.
-4. **Visibility** (numba, blocks of image rows dealt to threads): exact integer edge
-   functions with the top-left fill rule; NDC-z plane evaluated in float64 on the
-   unsnapped positions; far-plane discard; depth test.
-5. **Resolve** (numba, same parallel region, per pixel): perspective-correct
+4. **Visibility** (numba, the live triangles binned by blocks of image rows, blocks taken
+   by threads): exact integer edge functions with the top-left fill rule; NDC-z plane
+   evaluated in float64 on the unsnapped positions; far-plane discard; depth test.
+5. **Resolve** (numba, per block right after it is drawn, per pixel): perspective-correct
    barycentrics of the winner, mapped back to the original face.
+
+:func:`rasterize_depth` runs stages 1-4 only and keeps the nearest depth (shadow maps).
 
 Spaces follow :mod:`rendergraph.render.transforms`: OpenGL clip space and NDC; screen space has
 its origin top-left, y down, pixel centres at +0.5.
@@ -23,9 +25,8 @@ its origin top-left, y down, pixel centres at +0.5.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, TYPE_CHECKING
+from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
 
 from ...errors import ParameterError
@@ -34,7 +35,6 @@ from .clip import clip_triangles, guard_planes
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
-    from collections.abc import Callable
 
 MAX_SIZE = 1 << 16
 """Largest accepted image width or height, in pixels."""
@@ -45,11 +45,6 @@ plane), which keeps the int64 edge functions below 2**62.2."""
 _CLAMP_PX = 1.5 * GUARD_PX
 
 _CULL = {"none": kernels.CULL_NONE, "back": kernels.CULL_BACK, "front": kernels.CULL_FRONT}
-_BLOCK_ROWS = 8  # rows per work block; blocks are dealt round-robin to the threads
-# Per-vertex and per-face stages on fewer items than this run on one thread: each
-# parallel region waits for its slowest thread, which on a busy machine costs more than
-# the work itself.
-_SERIAL_BELOW = 1 << 15
 
 
 @dataclass(frozen=True)
@@ -106,6 +101,36 @@ def rasterize(
     are the pixel centres; a centre on an edge shared by two triangles belongs to exactly
     one of them (top-left rule).  Ties in depth go to the lower face index.
     """
+    work = _prepare(clip, faces, width, height, cull)
+    zbuf, face_id, bary, odraw = kernels.raster(*work, overdraw, None, None, barycentrics)
+    return Fragments(face_id=face_id, bary=bary, ndc_z=zbuf, overdraw=odraw if overdraw else None)
+
+
+def rasterize_depth(clip: ArrayLike, faces: ArrayLike, width: int, height: int, projection: ArrayLike, *,
+                    cull: str = "back") -> np.ndarray:
+    """The nearest surface's linear depth per pixel: :func:`rasterize` for depth-only passes.
+
+    Args:
+        clip, faces, width, height, cull: as :func:`rasterize`.
+        projection: ``(4, 4)`` the view-to-clip matrix that made ``clip`` (OpenGL
+            orthographic or perspective): its z row turns NDC z back into view depth.
+
+    Returns:
+        ``(height, width) float32`` linear depth ``-z_view`` of the fragment :func:`rasterize`
+        would keep, clamped to >= 0; ``+inf`` where empty.  Equal to converting
+        ``rasterize(...).ndc_z`` with the inverse of the projection's z row in float64, but
+        without writing face ids, barycentrics or a full-size float64 depth buffer.
+    """
+    pm = np.asarray(projection, dtype=np.float64)
+    work = _prepare(clip, faces, width, height, cull)
+    live, live_rows, faces_a, pieces, _, _, XY, SF, w, h = work
+    return kernels.raster_depth(live, live_rows, faces_a, pieces, XY, SF, w, h, float(pm[2, 2]), float(pm[2, 3]),
+                                bool(pm[3, 2] == 0.0))
+
+
+def _prepare(clip: ArrayLike, faces: ArrayLike, width: int, height: int, cull: str) -> tuple:
+    """Stages 1-3 and the clipping: the live working triangles and everything the visibility
+    kernels read, ``(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width, height)``."""
     clip_a, faces_a = _check_mesh(clip, faces)
     width, height = _check_size(width, "width"), _check_size(height, "height")
     if cull not in _CULL:
@@ -114,12 +139,12 @@ def rasterize(
     n_vert = clip_a.shape[0]
     gx = 2.0 * GUARD_PX / width - 1.0
     gy = 2.0 * GUARD_PX / height - 1.0
-    code, XY, SF, n_bad = _run(kernels.vertex_stage, n_vert, clip_a, width, height, gx, gy, _CLAMP_PX, True)
+    code, XY, SF, n_bad = kernels.vertex_stage(clip_a, width, height, gx, gy, _CLAMP_PX, True)
     if n_bad:
         first = int(np.nonzero(~np.isfinite(clip_a).all(axis=1))[0][0])
         raise ParameterError(f"clip has {n_bad} vertices with non-finite coordinates (first: {first})", param="clip")
     cull_code = _CULL[cull]
-    rows_f, state = _run(kernels.triangle_setup, len(faces_a), faces_a, code, XY, width, height, cull_code)
+    rows_f, state = kernels.triangle_setup(faces_a, code, XY, width, height, cull_code)
 
     pieces = np.zeros((0, 3), dtype=np.int64)
     piece_src = np.zeros(0, dtype=np.int64)
@@ -129,9 +154,7 @@ def rasterize(
         new_clip, new_bary, local, row = clip_triangles(clip_a, faces_a[to_clip], guard_planes(gx, gy))
         # The same projection as the original vertices: a corner shared by a clipped and
         # an unclipped triangle lands on the same grid point in both.
-        n_code, n_XY, n_SF, _ = _run(
-            kernels.vertex_stage, len(new_clip), new_clip, width, height, gx, gy, _CLAMP_PX, False
-        )
+        n_code, n_XY, n_SF, _ = kernels.vertex_stage(new_clip, width, height, gx, gy, _CLAMP_PX, False)
         # The guard planes leave only w >= 0; a corner at w == 0 (or so close that 1 / w
         # overflows; x = y = 0 then too) has no projection: drop its whole triangle.
         bad = row[(n_code[local] != 0).any(axis=1)]
@@ -143,17 +166,12 @@ def rasterize(
         code = np.concatenate([code, n_code])
         XY = np.concatenate([XY, n_XY])
         SF = np.concatenate([SF, n_SF])
-        rows_p, _ = _run(kernels.triangle_setup, len(pieces), pieces, code, XY, width, height, cull_code)
+        rows_p, _ = kernels.triangle_setup(pieces, code, XY, width, height, cull_code)
     else:
         rows_p = np.zeros((0, 2), dtype=np.int32)
 
-    n_workers = max(1, min(numba.get_num_threads(), -(-height // _BLOCK_ROWS)))
     live, live_rows = kernels.live_triangles(rows_f, rows_p)
-    zbuf, face_id, bary, odraw = kernels.raster(
-        live, live_rows, faces_a, pieces, piece_src, piece_bary, XY, SF, width, height, overdraw, n_workers, _BLOCK_ROWS,
-        barycentrics,
-    )
-    return Fragments(face_id=face_id, bary=bary, ndc_z=zbuf, overdraw=odraw if overdraw else None)
+    return live, live_rows, faces_a, pieces, piece_src, piece_bary, XY, SF, width, height
 
 
 def interpolate(attr: ArrayLike, faces: ArrayLike, frags: Fragments, *, fill: float = 0.0) -> np.ndarray:
@@ -182,18 +200,6 @@ def interpolate(attr: ArrayLike, faces: ArrayLike, frags: Fragments, *, fill: fl
             param="faces",
         )
     return kernels.interpolate_attribute(face_id, bary, f, a, float(fill))
-
-
-def _run(kernel: Callable[..., Any], n_items: int, *args: Any) -> Any:
-    """Call a parallel kernel, on one thread when it has fewer than ``_SERIAL_BELOW`` items."""
-    if n_items >= _SERIAL_BELOW:
-        return kernel(*args)
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)  # per calling thread in numba: other threads are unaffected
-    try:
-        return kernel(*args)
-    finally:
-        numba.set_num_threads(threads)
 
 
 def _check_size(n: int, name: str) -> int:
