@@ -71,6 +71,7 @@ from .dump import make_dump
 from .buffers import ResourceSpec
 from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
+from .heap import reuse_freed_memory
 from .passdef import Pass
 from .memo import MEMO
 from .observers import (
@@ -121,6 +122,8 @@ class Executor:
             0 disables the output cache, and leaves the memo on the bound it had.
         measure_memory: trace Python-side allocations per node (``tracemalloc``) for the
             report's ``peak_bytes``.  Arrays allocated inside numba kernels are not seen.
+        reuse_memory: keep freed frame buffers in the C heap for the next pass and frame
+            (:func:`rendergraph.heap.reuse_freed_memory`, once per process; glibc only).
 
     Re-running the same graph with one parameter changed recomputes only that node and its
     descendants::
@@ -132,7 +135,9 @@ class Executor:
     """
 
     def __init__(self, *, cache_dir: str | Path | None = None, memory_cache_bytes: int = 2 << 30,
-                 measure_memory: bool = False) -> None:
+                 measure_memory: bool = False, reuse_memory: bool = True) -> None:
+        if reuse_memory:
+            reuse_freed_memory()
         self.budget = MemoryBudget(memory_cache_bytes)
         self.memory = MemoryCache(budget=self.budget)
         self.disk = DiskCache(cache_dir) if cache_dir is not None else None
