@@ -206,6 +206,7 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
     every file read goes into ``files`` as it is known (for ``--watch``)."""
     from ..executor import terminal_progress, write_report
     from ..graph import Graph
+    from .compiling import compile_notice
     from .output import exr_companions, save_output
     from .watch import FilesObserver
 
@@ -218,7 +219,8 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
     requested = args.output or [str(r) for r in graph.outputs]
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
     progress = None if args.quiet else terminal_progress()
-    with _warnings_above(args, progress.line if progress is not None else None):
+    notice = None if progress is None else progress.line.messages  # a terminal only, like the progress
+    with _warnings_above(args, progress.line if progress is not None else None), compile_notice(notice):
         result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
                         overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
                         dump_file=args.dump_file, dump_precision=args.dump_precision, progress=progress,
