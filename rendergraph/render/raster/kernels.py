@@ -267,7 +267,7 @@ def _attribute_frame(i0, i1, i2, XY, SF):
     return x0 * _UNIT, y0 * _UNIT, x1 * _UNIT, y1 * _UNIT, x2 * _UNIT, y2 * _UNIT, snapped
 
 
-@njit(cache=True)
+@njit(**_NJIT)
 def _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF):
     """Barycentrics of row ``r``'s visible fragments; ``tbuf[r]`` becomes original face ids.
 
