@@ -48,7 +48,10 @@ def _setup(shadow_map: ShadowMap, camera_view: np.ndarray) -> tuple[np.ndarray, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _shadow_kernel(r0, r1, position, normal, mask, has_mask, a, proj, depth, kind, bias, slope_bias, normal_offset,
-                   radius, receiver_plane, max_slope, out):  # pragma: no cover - compiled
+                   radius, receiver_plane, max_slope, ray_x, ray_y, out):  # pragma: no cover - compiled
+    # ray_x[tj], ray_y[ti]: the light-view ray direction (point) or position (directional) through
+    # texel column tj and row ti (_texel_rays: the same expressions, computed once per texel
+    # instead of once per tap).
     h, w = normal.shape[0], normal.shape[1]
     res = depth.shape[0]
     tan_half = 1.0 / proj[0, 0]
@@ -110,16 +113,12 @@ def _shadow_kernel(r0, r1, position, normal, mask, has_mask, a, proj, depth, kin
                     dt = d
                     if receiver_plane:
                         # Depth of the tangent plane along the ray through this texel's centre.
-                        xt = (tj + 0.5) / res * 2.0 - 1.0
-                        yt = 1.0 - (ti + 0.5) / res * 2.0
                         lim = max_slope * texel * (abs(tj + 0.5 - u) + abs(ti + 0.5 - v))
+                        rx = ray_x[tj]
+                        ry = ray_y[ti]
                         if kind == _DIRECTIONAL:
-                            rx = (xt - proj[0, 3]) / proj[0, 0]
-                            ry = (yt - proj[1, 3]) / proj[1, 1]
                             delta = (mx * (rx - ox) + my * (ry - oy)) / mz
                         else:
-                            rx = xt / proj[0, 0]
-                            ry = yt / proj[1, 1]
                             den = mx * rx + my * ry - mz
                             delta = lim
                             if den < 0.0:
@@ -128,6 +127,18 @@ def _shadow_kernel(r0, r1, position, normal, mask, has_mask, a, proj, depth, kin
                     if dt - b <= depth[ti, tj]:
                         lit += 1
             out[i, j, 0] = lit / k2
+
+
+def _texel_rays(proj: np.ndarray, res: int, directional: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per texel column and row, the x and y of the light-view ray through the texel centre:
+    positions on the orthographic box (directional) or directions at ``z = -1`` (point, spot),
+    computed as the kernel and the reference compute them per tap."""
+    k = np.arange(res, dtype=np.float64)
+    xt = (k + 0.5) / res * 2.0 - 1.0
+    yt = 1.0 - (k + 0.5) / res * 2.0
+    if directional:
+        return (xt - proj[0, 3]) / proj[0, 0], (yt - proj[1, 3]) / proj[1, 1]
+    return xt / proj[0, 0], yt / proj[1, 1]
 
 
 def _check(shadow_map: ShadowMap, pcf: int) -> None:
@@ -167,9 +178,11 @@ def shadow_visibility(position: np.ndarray, normal: np.ndarray, shadow_map: Shad
     h, w = normal.shape[:2]
     out = np.empty((h, w, 1), dtype=np.float32)
     dummy = np.zeros((1, 1, 1), np.float32)
+    ray_x, ray_y = _texel_rays(proj, shadow_map.depth.shape[0], shadow_map.kind == "directional")
     for_blocks(_shadow_kernel, h, position, normal, dummy if mask is None else mask, mask is not None, a, proj,
                shadow_map.depth, _DIRECTIONAL if shadow_map.kind == "directional" else _POINT, float(bias),
-               float(slope_bias), float(normal_offset), (pcf - 1) // 2, bool(receiver_plane), MAX_SLOPE, out, block=8)
+               float(slope_bias), float(normal_offset), (pcf - 1) // 2, bool(receiver_plane), MAX_SLOPE, ray_x, ray_y,
+               out, block=8)
     return out
 
 
