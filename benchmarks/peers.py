@@ -1,21 +1,40 @@
-"""Our G-buffer + Phong against Mesa's CPU OpenGL (llvmpipe), same mesh, camera and resolution.
+"""Our renderer against Mesa's CPU OpenGL (llvmpipe), same mesh, camera, resolution and work.
 
 Needs the `bench` extra (`pip install ".[bench]"`, for moderngl) and Mesa's EGL/llvmpipe
-(Debian: `apt-get install libegl-mesa0 libgl1-mesa-dri libegl1`). Prints JSON with, per case,
-the median ms of: llvmpipe forward Phong to an 8-bit target with read-back; llvmpipe float
-G-buffer (position, normal, albedo as RGBA32F) with read-back to numpy; our G-buffer pass;
-our G-buffer + Phong + tonemap; and the ratios ours / theirs measured in this same run.
+(Debian: `apt-get install libegl-mesa0 libgl1-mesa-dri libegl1`). Every figure is the median
+of ``--repeat`` frames, each with read-back; ours and llvmpipe's frames are taken
+*alternately* (one of each in turn), so both see the same machine load, and every ratio is
+ours / theirs from this one run.  Prints JSON: a header, then one entry per case:
 
-    python benchmarks/peers.py [--repeat 15] [--cases teapot:512,bunny:1024]
+* ``--cases``: llvmpipe's forward Phong into an 8-bit target, and its float G-buffer
+  (position, normal, albedo as RGBA32F) read back; ours: the G-buffer pass's pure function
+  (the seven outputs Phong reads) and G-buffer + Phong + tonemap.
+* ``--look``: the default look (``graphs/deferred.json``).  llvmpipe does the float G-buffer
+  with read-back, a 16-sample SSAO fragment shader (LearnOpenGL's, with our kernel and noise),
+  a 4x4 box blur, and a depth-only shadow map plus forward Phong with 3x3 hardware PCF; its
+  shadow map has *our* automatic size and our camera fit (the light matrices of our map).
+  Ours: the pieces (``ssao`` 16 samples, the box ``blur``, map + shadow + Phong + tonemap),
+  and the whole look as it ships (GTAO, edge-aware blur, camera-fitted map, Phong, tonemap)
+  through a fresh ``Executor`` per frame with the memory cache off.  ``"default_look"``
+  holds the whole look against llvmpipe's sum of its four parts: ``"ratio"``.
+
+``cpu_ms`` figures are process CPU time (every thread, ours or llvmpipe's) per frame: on a
+loaded machine they say what a frame costs when wall time says how long it waited.
+
+    python benchmarks/peers.py [--repeat 15] [--cases teapot:512,bunny:1024] [--look teapot:512,teapot:1024]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
+import sys
+import time
+from collections.abc import Callable
 
 import numpy as np
-from common import machine, median_ms, scene_path
+from common import ROOT, machine, scene_path
 
 VERT = """
 #version 330
@@ -67,29 +86,50 @@ void main() {
 """
 
 
-def gl_case(ctx, scene, repeat):
+def interleaved(frames: dict[str, Callable[[], object]], repeat: int) -> dict[str, dict[str, float]]:
+    """Run every frame once (warm-up), then ``repeat`` rounds of one call each, in turn.
+
+    Returns per name the median wall ``ms`` and process ``cpu_ms`` of a call."""
+    for f in frames.values():
+        f()
+    wall: dict[str, list[float]] = {k: [] for k in frames}
+    cpu: dict[str, list[float]] = {k: [] for k in frames}
+    for _ in range(repeat):
+        for k, f in frames.items():
+            c, t = time.process_time(), time.perf_counter()
+            f()
+            wall[k].append(time.perf_counter() - t)
+            cpu[k].append(time.process_time() - c)
+    return {k: {"ms": round(statistics.median(wall[k]) * 1e3, 2), "cpu_ms": round(statistics.median(cpu[k]) * 1e3, 2)}
+            for k in frames}
+
+
+def _mesh_buffers(ctx, scene):
+    geo = scene.geometry()
+    tri = geo.positions[geo.faces].reshape(-1, 3).astype("f4")
+    nrm = geo.normals[geo.faces].reshape(-1, 3).astype("f4")
+    return ctx.buffer(tri.tobytes()), ctx.buffer(nrm.tobytes())
+
+
+def gl_frames(ctx, scene, vbo_p, vbo_n) -> dict[str, Callable[[], object]]:
+    """llvmpipe's forward Phong (8-bit) and float G-buffer frames, each with read-back."""
     import moderngl
 
     cam = scene.camera
-    geo = scene.geometry()
     w, h = cam.width, cam.height
-    tri = geo.positions[geo.faces].reshape(-1, 3).astype("f4")
-    nrm = geo.normals[geo.faces].reshape(-1, 3).astype("f4")
     view = cam.view_matrix()
     mvp = cam.projection_matrix() @ view
     light = next(l for l in scene.lights if l.kind == "directional")
     ldir = -(view[:3, :3] @ light.direction)
     out = {}
-    for name, frag, targets in (("llvmpipe_phong_ms", PHONG_FRAG, ["f1"]),
-                                ("llvmpipe_gbuffer_ms", GBUF_FRAG, ["f4", "f4", "f4"])):
+    for name, frag, targets in (("llvmpipe_phong", PHONG_FRAG, ["f1"]),
+                                ("llvmpipe_gbuffer", GBUF_FRAG, ["f4", "f4", "f4"])):
         prog = ctx.program(vertex_shader=VERT, fragment_shader=frag)
         prog["mvp"].write(mvp.T.astype("f4").tobytes())
         prog["view"].write(view.T.astype("f4").tobytes())
         if "light_dir" in prog:
             prog["light_dir"].value = tuple(float(x) for x in ldir / np.linalg.norm(ldir))
         prog["albedo"].value = (0.8, 0.8, 0.8)
-        vbo_p = ctx.buffer(tri.tobytes())
-        vbo_n = ctx.buffer(nrm.tobytes())
         vao = ctx.vertex_array(prog, [(vbo_p, "3f", "in_pos"), (vbo_n, "3f", "in_normal")])
         if targets == ["f1"]:
             colors = [ctx.texture((w, h), 4)]
@@ -97,7 +137,7 @@ def gl_case(ctx, scene, repeat):
             colors = [ctx.texture((w, h), 4, dtype="f4") for _ in targets]
         fbo = ctx.framebuffer(color_attachments=colors, depth_attachment=ctx.depth_texture((w, h)))
 
-        def frame():
+        def frame(fbo=fbo, vao=vao, targets=targets):
             fbo.use()
             ctx.enable(moderngl.DEPTH_TEST)
             fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
@@ -107,10 +147,7 @@ def gl_case(ctx, scene, repeat):
             return [np.frombuffer(fbo.read(components=4, attachment=i, dtype="f4"), dtype=np.float32)
                     for i in range(len(targets))]
 
-        frame()
-        out[name] = round(median_ms(frame, repeat)[0], 2)
-        for obj in (vao, vbo_p, vbo_n, fbo, *colors, prog):
-            obj.release()
+        out[name] = frame
     return out
 
 
@@ -216,12 +253,12 @@ void main() {
 """
 
 
-def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048):
-    """llvmpipe: a 16-sample SSAO pass + 4x4 blur over a float G-buffer, and a 2048^2 shadow
-    map + Phong with 3x3 PCF; each timed with read-back, like ours."""
+def gl_look_frames(ctx, scene, vbo_p, vbo_n, shadow_map, samples=16) -> dict[str, Callable[[], object]]:
+    """llvmpipe: a 16-sample SSAO pass + 4x4 blur over a float G-buffer, and a depth-only shadow
+    map of ``shadow_map``'s size and light matrices + forward Phong with 3x3 PCF; each frame
+    with read-back, like ours."""
     import moderngl
 
-    from rendergraph.render.shadow_map import fit_directional
     from rendergraph.render.ssao import (
         DEFAULT_BIAS,
         DEFAULT_RADIUS,
@@ -230,19 +267,15 @@ def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048)
     )
 
     cam = scene.camera
-    geo = scene.geometry()
     w, h = cam.width, cam.height
-    tri = geo.positions[geo.faces].reshape(-1, 3).astype("f4")
-    nrm = geo.normals[geo.faces].reshape(-1, 3).astype("f4")
     view = cam.view_matrix()
     proj = cam.projection_matrix()
     out = {}
-    # G-buffer (not timed here: measured above).
+    # The G-buffer the SSAO reads (its frame is gl_frames' llvmpipe_gbuffer).
     gprog = ctx.program(vertex_shader=VERT, fragment_shader=GBUF_FRAG)
     gprog["mvp"].write((proj @ view).T.astype("f4").tobytes())
     gprog["view"].write(view.T.astype("f4").tobytes())
     gprog["albedo"].value = (0.8, 0.8, 0.8)
-    vbo_p, vbo_n = ctx.buffer(tri.tobytes()), ctx.buffer(nrm.tobytes())
     gvao = ctx.vertex_array(gprog, [(vbo_p, "3f", "in_pos"), (vbo_n, "3f", "in_normal")])
     gtex = [ctx.texture((w, h), 4, dtype="f4") for _ in range(3)]
     for t in gtex:
@@ -291,14 +324,12 @@ def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048)
         bvao.render(moderngl.TRIANGLE_STRIP)
         return np.frombuffer(blur_fbo.read(components=1, dtype="f4"), dtype=np.float32)
 
-    ssao_frame()
-    blur_frame()
-    out["llvmpipe_ssao16_ms"] = round(median_ms(ssao_frame, repeat)[0], 2)
-    out["llvmpipe_blur_ms"] = round(median_ms(blur_frame, repeat)[0], 2)
+    out["llvmpipe_ssao16"] = ssao_frame
+    out["llvmpipe_blur"] = blur_frame
 
     light = next(l for l in scene.lights if l.kind == "directional" and l.casts_shadows)
-    lview, lproj = fit_directional(light.direction, geo.positions, map_resolution)
-    light_mvp = lproj @ lview
+    map_resolution = shadow_map.resolution
+    light_mvp = shadow_map.projection @ shadow_map.view
     dprog = ctx.program(vertex_shader=VERT, fragment_shader=DEPTH_FRAG)
     dprog["mvp"].write(light_mvp.T.astype("f4").tobytes())
     dvao = ctx.vertex_array(dprog, [(vbo_p, "3f", "in_pos")])
@@ -328,12 +359,14 @@ def gl_ssao_and_shadow_case(ctx, scene, repeat, samples=16, map_resolution=2048)
         pvao.render(moderngl.TRIANGLES)
         return np.frombuffer(color_fbo.read(components=4), dtype=np.uint8)
 
-    shadow_frame()
-    out["llvmpipe_shadowmap2048_phong_ms"] = round(median_ms(shadow_frame, repeat)[0], 2)
+    out["llvmpipe_shadowmap_phong"] = shadow_frame
     return out
 
 
-def ours_ssao_and_shadow_case(scene, repeat):
+def ours_look_frames(scene, scene_source: str) -> dict[str, Callable[[], object]]:
+    """Our pieces of the llvmpipe comparison (SSAO 16, box blur, map + shadow + Phong +
+    tonemap) and our whole default look as it ships, through the executor."""
+    from rendergraph import Executor, Graph
     from rendergraph.render.blur import box_blur
     from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.render.phong import shade_phong
@@ -345,14 +378,7 @@ def ours_ssao_and_shadow_case(scene, repeat):
     g = render_gbuffer(scene)
     proj = scene.camera.projection_matrix()
     view = scene.camera.view_matrix()
-
-    def ao():
-        return ssao(g["position"], g["normal"], proj, depth=g["depth"])
-
-    a = ao()
-
-    def blur():
-        return box_blur(a, depth=g["depth"])
+    a = ssao(g["position"], g["normal"], proj, depth=g["depth"])
 
     def shadow_phong():
         m = render_shadow_map(scene)
@@ -361,13 +387,17 @@ def ours_ssao_and_shadow_case(scene, repeat):
                         ambient_albedo=g["ambient"], mask=g["mask"], visibility=vis)
         return tonemap(c)
 
-    blur()
-    shadow_phong()
-    return {"ours_ssao16_ms": round(median_ms(ao, repeat)[0], 2), "ours_blur_ms": round(median_ms(blur, repeat)[0], 2),
-            "ours_shadowmap2048_shadow_phong_ms": round(median_ms(shadow_phong, repeat)[0], 2)}
+    graph = Graph.load(ROOT / "graphs" / "deferred.json")
+    sets = [f"scene.width={scene.camera.width}", f"scene.height={scene.camera.height}"]
+    Executor().run(graph, scene=scene_source, overrides=sets)  # loads the mesh into the process memo
+
+    return {"ours_ssao16": lambda: ssao(g["position"], g["normal"], proj, depth=g["depth"]),
+            "ours_blur": lambda: box_blur(a, depth=g["depth"]),
+            "ours_shadowmap_shadow_phong": shadow_phong,
+            "ours_whole_look": lambda: Executor(memory_cache_bytes=0).run(graph, scene=scene_source, overrides=sets)}
 
 
-def ours_case(scene, repeat):
+def ours_frames(scene) -> dict[str, Callable[[], object]]:
     from rendergraph.render.gbuffer import render_gbuffer
     from rendergraph.render.phong import shade_phong
     from rendergraph.render.tonemap import tonemap
@@ -383,46 +413,75 @@ def ours_case(scene, repeat):
                         scene.camera.view_matrix(), ambient_albedo=g["ambient"], mask=g["mask"])
         return tonemap(c)
 
-    full()
-    return {"ours_gbuffer_ms": round(median_ms(gbuffer, repeat)[0], 2),
-            "ours_gbuffer_phong_tonemap_ms": round(median_ms(full, repeat)[0], 2)}
+    return {"ours_gbuffer": gbuffer, "ours_gbuffer_phong_tonemap": full}
+
+
+def _flat(times: dict[str, dict[str, float]]) -> dict[str, float]:
+    out = {}
+    for k, v in times.items():
+        out[f"{k}_ms"] = v["ms"]
+        out[f"{k}_cpu_ms"] = v["cpu_ms"]
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--cases", default="teapot:512,teapot:1024,bunny:512,bunny:1024,bunny1m:1024")
-    ap.add_argument("--look", default="teapot:512", help="cases for SSAO and shadow map + Phong (default look)")
+    ap.add_argument("--look", default="teapot:512,teapot:1024", help="cases of the default look")
     args = ap.parse_args()
     try:
         import moderngl
     except ImportError:
         raise SystemExit("moderngl is not installed: pip install '.[bench]' (and Mesa: libegl-mesa0 "
                          "libgl1-mesa-dri libegl1)") from None
+    from rendergraph.render.shadow_map import render_shadow_map
     from rendergraph.scene import load_scene
 
+    try:  # what every Executor does; the pure functions below get it too
+        from rendergraph.heap import reuse_freed_memory
+    except ImportError:  # a tree from before rendergraph/heap.py (for before/after figures)
+        pass
+    else:
+        reuse_freed_memory()
     ctx = moderngl.create_standalone_context(backend="egl")
-    results = [{"machine": machine(), "gl_renderer": ctx.info["GL_RENDERER"]}]
+    results = [{"machine": machine(), "gl_renderer": ctx.info["GL_RENDERER"], "repeat": args.repeat}]
     for case in [c for c in args.cases.split(",") if c]:
         name, res = case.split(":")
         scene = load_scene(scene_path(name)).with_resolution(int(res), int(res))
-        row = {"case": case, "triangles": scene.geometry().n_faces}
-        row.update(gl_case(ctx, scene, args.repeat))
-        row.update(ours_case(scene, args.repeat))
-        row["ratio_gbuffer_vs_llvmpipe_gbuffer"] = round(row["ours_gbuffer_ms"] / row["llvmpipe_gbuffer_ms"], 2)
-        row["ratio_full_vs_llvmpipe_phong"] = round(row["ours_gbuffer_phong_tonemap_ms"] / row["llvmpipe_phong_ms"], 2)
+        vbo_p, vbo_n = _mesh_buffers(ctx, scene)
+        t = interleaved({**gl_frames(ctx, scene, vbo_p, vbo_n), **ours_frames(scene)}, args.repeat)
+        row = {"case": case, "triangles": scene.geometry().n_faces, **_flat(t)}
+        row["ratio_gbuffer_vs_llvmpipe_gbuffer"] = round(t["ours_gbuffer"]["ms"] / t["llvmpipe_gbuffer"]["ms"], 2)
+        row["ratio_full_vs_llvmpipe_phong"] = round(t["ours_gbuffer_phong_tonemap"]["ms"] / t["llvmpipe_phong"]["ms"],
+                                                    2)
         results.append(row)
+        print(json.dumps(row), file=sys.stderr)
     for case in [c for c in args.look.split(",") if c]:
         name, res = case.split(":")
-        scene = load_scene(scene_path(name)).with_resolution(int(res), int(res))
-        row = {"case": f"default look {case}"}
-        row.update(gl_ssao_and_shadow_case(ctx, scene, args.repeat))
-        row.update(ours_ssao_and_shadow_case(scene, args.repeat))
-        row["ratio_ssao"] = round(row["ours_ssao16_ms"] / row["llvmpipe_ssao16_ms"], 2)
-        row["ratio_blur"] = round(row["ours_blur_ms"] / row["llvmpipe_blur_ms"], 2)
-        row["ratio_shadowmap_phong"] = round(row["ours_shadowmap2048_shadow_phong_ms"]
-                                             / row["llvmpipe_shadowmap2048_phong_ms"], 2)
+        source = scene_path(name)
+        scene = load_scene(source).with_resolution(int(res), int(res))
+        shadow_map = render_shadow_map(scene)  # our automatic size and camera fit, for both
+        vbo_p, vbo_n = _mesh_buffers(ctx, scene)
+        frames = {**gl_frames(ctx, scene, vbo_p, vbo_n), **gl_look_frames(ctx, scene, vbo_p, vbo_n, shadow_map),
+                  **ours_look_frames(scene, source)}
+        frames.pop("llvmpipe_phong")
+        t = interleaved(frames, args.repeat)
+        parts = ("llvmpipe_gbuffer", "llvmpipe_ssao16", "llvmpipe_blur", "llvmpipe_shadowmap_phong")
+        llvm_sum = sum(t[k]["ms"] for k in parts)
+        llvm_cpu = sum(t[k]["cpu_ms"] for k in parts)
+        row = {"case": f"default look {case}", "shadow_map_texels": shadow_map.resolution, **_flat(t),
+               "ratio_ssao": round(t["ours_ssao16"]["ms"] / t["llvmpipe_ssao16"]["ms"], 2),
+               "ratio_blur": round(t["ours_blur"]["ms"] / t["llvmpipe_blur"]["ms"], 2),
+               "ratio_shadowmap_phong": round(t["ours_shadowmap_shadow_phong"]["ms"]
+                                              / t["llvmpipe_shadowmap_phong"]["ms"], 2),
+               "default_look": {"ours_ms": t["ours_whole_look"]["ms"], "llvmpipe_sum_ms": round(llvm_sum, 2),
+                                "ratio": round(t["ours_whole_look"]["ms"] / llvm_sum, 2),
+                                "ours_cpu_ms": t["ours_whole_look"]["cpu_ms"], "llvmpipe_sum_cpu_ms": round(llvm_cpu, 2),
+                                "cpu_ratio": round(t["ours_whole_look"]["cpu_ms"] / llvm_cpu, 2),
+                                "vs_seed_60s": round(60e3 / t["ours_whole_look"]["ms"])}}
         results.append(row)
+        print(json.dumps(row), file=sys.stderr)
     print(json.dumps(results, indent=2))
 
 

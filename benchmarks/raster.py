@@ -4,8 +4,11 @@ Each case runs in its own process so its peak RSS is its own. Prints a JSON list
 
     python benchmarks/raster.py                   # all cases
     python benchmarks/raster.py --case teapot:512 # one case (what the driver runs)
-    python benchmarks/raster.py --cli             # `rendergraph run` end to end, start-up included
-    python benchmarks/raster.py --first-run       # the same with an empty numba cache (a fresh install)
+    python benchmarks/raster.py --cli             # `rendergraph run graphs/phong.json`: warm, and from an
+                                                  # empty numba cache (the first render after installing)
+    python benchmarks/raster.py --cli --graphs all  # ... and every shipped graph's first run, each from
+                                                    # an empty cache
+    python benchmarks/raster.py --first-run       # only the empty-cache runs of phong.json, --repeat times
 
 ``gbuffer_ms`` is the pass's default (nothing culled, so open meshes have no holes);
 ``gbuffer_cull_back_ms`` the same outputs with back faces culled, timed alternately with it.
@@ -72,7 +75,11 @@ def run_case(case: str, repeat: int) -> dict:
     }
 
 
-def run_cli(repeat: int) -> dict:
+def run_cli(repeat: int, graphs: list[str] | None = None) -> dict:
+    """Start-up plus first frame of ``rendergraph run graphs/phong.json``: with numba's cache
+    warm, and from an empty one (``first_render``, what a fresh install pays once); with
+    ``graphs``, also each of those graphs' first run from an empty cache of its own (the
+    worst case: nothing compiled before it)."""
     out = "/tmp/rendergraph-bench.png"
     cmd = [sys.executable, "-m", "rendergraph", "run", str(ROOT / "graphs" / "phong.json"), "-o", out, "-q"]
     subprocess.run(cmd, check=True)  # warm numba's on-disk cache
@@ -80,8 +87,24 @@ def run_cli(repeat: int) -> dict:
     t = time.perf_counter()
     subprocess.run([sys.executable, "-c", "import rendergraph.render.phong, rendergraph.render.gbuffer"], check=True)
     import_ms = (time.perf_counter() - t) * 1e3
-    return {"case": "cli teapot:512 (start-up + first frame, warm numba cache)", "ms": round(ms, 1),
-            "interpreter_and_imports_ms": round(import_ms, 1)}
+    result = {"case": "cli teapot:512 (start-up + first frame, warm numba cache)", "ms": round(ms, 1),
+              "interpreter_and_imports_ms": round(import_ms, 1),
+              "first_render": run_first(max(1, min(repeat, 3)))}
+    if graphs:
+        result["first_run_per_graph_s"] = {g: _cold_seconds(ROOT / "graphs" / f"{g}.json") for g in graphs}
+    return result
+
+
+def _cold_seconds(graph) -> float:
+    """Seconds of one ``rendergraph run graph`` with an empty ``NUMBA_CACHE_DIR``."""
+    import os
+    import tempfile
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp(prefix="numba-cache-")}
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "rendergraph", "run", str(graph), "-o", "/tmp/rendergraph-bench.png", "-q"],
+                   check=True, env=env)
+    return round(time.perf_counter() - t, 1)
 
 
 def run_first(repeat: int) -> dict:
@@ -115,6 +138,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--cli", action="store_true")
     ap.add_argument("--first-run", action="store_true", help="--cli with an empty numba cache, --repeat times")
+    ap.add_argument("--graphs", default="", help="with --cli: shipped graphs (names, or 'all') whose first run to time")
     args = ap.parse_args()
     if args.first_run:
         print(json.dumps(run_first(min(args.repeat, 3)), indent=2))
@@ -123,7 +147,9 @@ def main() -> None:
         print(json.dumps(run_case(args.case, args.repeat)))
         return
     if args.cli:
-        print(json.dumps(run_cli(args.repeat), indent=2))
+        names = sorted(p.stem for p in (ROOT / "graphs").glob("*.json")) if args.graphs == "all" else \
+            [g for g in args.graphs.split(",") if g]
+        print(json.dumps(run_cli(args.repeat, names), indent=2))
         return
     results = [{"machine": machine()}]
     for case in CASES:

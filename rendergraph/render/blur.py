@@ -355,7 +355,8 @@ def _edge_pass(r0, r1, num_in, den_in, position, normal, cov, scale, taps, norma
                 d = dist / sc
                 cosn = max(nx * normal[y, x, 0] + ny * normal[y, x, 1] + nz * normal[y, x, 2], 0.0)
                 wn = _powi(cosn, power_int) if power_int >= 0 else cosn ** normal_power
-                wq = taps[t] * np.exp(-0.5 * d * d) * wn
+                # exp(-0.5 d^2) is exactly 1 at d == 0 (the centre tap always): no call then.
+                wq = taps[t] * (1.0 if d == 0.0 else np.exp(-0.5 * d * d)) * wn
                 acc_n += wq * num_in[y, x]
                 acc_d += wq * den_in[y, x]
             num_out[i, j] = acc_n
