@@ -21,7 +21,8 @@ if TYPE_CHECKING:
 class TonemapPass(Pass):
     """Exposure, optional Reinhard compression, and the exact sRGB transfer to 8 bits.
 
-    Cost: one parallel pass over the pixels (a bisection over 255 thresholds per channel).
+    Cost: one pass over the pixels on every thread (per channel a table look-up and one
+    comparison with a threshold).
     """
 
     color = Input(COLOR)

@@ -11,8 +11,8 @@ block.
 which costs about twice the compile time of the same loop as a plain function (measured: the
 rasterizer's three kernels 7.5 s against 3.0 s) -- and compiling is what a first render after
 installing spends its time on.  The run time is the same: a kernel's block is one call that
-releases the GIL, and handing out blocks dynamically keeps both cores busy on a machine where
-other jobs take one of them for a while (as numba's TBB work stealing does).
+releases the GIL, and handing out blocks as threads free up keeps both cores busy on a machine
+where other jobs take one of them for a while (as numba's TBB work stealing does).
 
 ``threads()`` is numba's setting (``NUMBA_NUM_THREADS``, ``numba.set_num_threads``, which is
 per calling thread), so one knob governs both kinds of kernel.
