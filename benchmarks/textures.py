@@ -3,7 +3,7 @@
 Cases (each the median of ``--repeat`` runs after a warm-up, phong's inputs requested):
 
 * ``teapot`` -- ``builtin:teapot``, untextured: the default path, which must not pay anything;
-* ``textured`` / ``textured_flat`` -- ``scenes/textured.json`` with and without its textures;
+* ``textured`` / ``textured_flat`` -- ``rendergraph/looks/scenes/textured.json`` with and without its textures;
 * the pieces of the textured path on ``textured``: uv footprint, one trilinear sample pass,
   tangent frames with the normal map, and the one-off MikkTSpace tangents of the scene.
 
@@ -46,7 +46,7 @@ def main() -> None:
     render_gbuffer(teapot, outputs=PHONG_INPUTS)
     out["teapot_gbuffer_ms"] = round(median_ms(lambda: render_gbuffer(teapot, outputs=PHONG_INPUTS), rep)[0], 2)
 
-    scene = load_scene(ROOT / "scenes" / "textured.json", resolution=(size, size * 3 // 4))
+    scene = load_scene(ROOT / "rendergraph" / "looks" / "scenes" / "textured.json", resolution=(size, size * 3 // 4))
     flat = Scene(scene.camera, scene.lights, scene.objects,
                  tuple(Material(m.name, m.ambient, m.diffuse, m.specular, m.shininess) for m in scene.materials))
     t = time.perf_counter()

@@ -48,6 +48,7 @@ from .atomic import atomic_write
 from .drawing import graph_drawing, render_svg
 from .errors import GraphError, GraphSyntaxError
 from .jsonfile import parse_json
+from .looks import is_builtin, look_path
 from .registry import get_pass
 from .textfile import decode_text
 
@@ -259,19 +260,22 @@ class Graph:
 
     @classmethod
     def load(cls, path: str | Path) -> Graph:
-        """Read a graph file.
+        """Read a graph file, or a shipped one by name: ``"builtin:deferred"`` (:mod:`rendergraph.looks`).
 
         Raises:
             GraphSyntaxError: not JSON (message gives line and column).
             GraphError: structure problems (unknown keys, wrong types, duplicate ids).
-            FileNotFoundError: (as :class:`GraphError`) no such file.
+            FileNotFoundError: (as :class:`GraphError`) no such file, or no shipped graph of that name.
         """
+        if is_builtin(path):
+            path = look_path(str(path))
         p = Path(path)
         try:
             data = p.read_bytes()
         except FileNotFoundError:
             raise GraphFileNotFound("graph file not found", file=str(path),
-                                    hint="check the path; the shipped graphs live in graphs/") from None
+                                    hint="check the path; the shipped graphs are builtin:NAME "
+                                         "(`rendergraph looks` lists them)") from None
         except OSError as exc:
             raise GraphError(f"cannot read graph file: {exc.strerror or exc}", file=str(path)) from None
         return cls.loads(decode_text(data, "graph", str(path), GraphSyntaxError, suffix="json"), source=str(path))

@@ -1,4 +1,4 @@
-"""Generate ``scenes/textured/``: a small glTF 2.0 model with base-colour textures and normal maps.
+"""Generate ``rendergraph/looks/scenes/textured/``: a small glTF 2.0 model with base-colour textures and normal maps.
 
 Everything is procedural (no third-party assets), so the output may be redistributed freely:
 
@@ -13,7 +13,7 @@ Normal maps are derived from analytic height fields with
 glTF JSON, its ``.bin`` buffer (positions, normals, uv, indices) and the PNGs are written
 directly, no exporter needed.  Deterministic: running it again gives identical bytes.
 
-    python scenes/make_textured_model.py            # writes scenes/textured/
+    python scenes/make_textured_model.py            # writes rendergraph/looks/scenes/textured/
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 from rendergraph.imageio import linear_to_srgb  # noqa: E402
 from rendergraph.scene.textures import height_to_normal_map  # noqa: E402
 
-OUT = Path(__file__).resolve().parent / "textured"
+OUT = ROOT / "rendergraph" / "looks" / "scenes" / "textured"  # package data: the textured look reads it
 SIZE = 256  # texels per side of the brick maps
 TILE_SIZE = 128
 

@@ -23,7 +23,7 @@ from rendergraph.scene import Camera, Light, Material, MeshObject, Scene, load_s
 from rendergraph.scene.textures import Texture, TextureFallbackWarning
 
 ROOT = Path(__file__).parent.parent
-MODEL = ROOT / "scenes" / "textured"
+MODEL = ROOT / "rendergraph" / "looks" / "scenes" / "textured"
 A = 0.4  # tilt of the test normal maps, radians
 
 
@@ -217,7 +217,7 @@ def test_generated_gltf_model_has_textures_and_normal_maps():
 
 
 def test_textured_graph_renders_textures_and_normal_maps(tmp_path):
-    scene = load_scene(ROOT / "scenes" / "textured.json", resolution=(96, 72))
+    scene = load_scene(ROOT / "rendergraph" / "looks" / "scenes" / "textured.json", resolution=(96, 72))
     assert [m.name for m in scene.materials] == ["ground", "brick", "tiles"]
     g = render_gbuffer(scene, outputs=["albedo", "normal", "material_id"])
     plain = render_gbuffer(Scene(scene.camera, scene.lights, scene.objects,
@@ -309,7 +309,7 @@ def test_texture_content_enters_the_content_key(tmp_path):
 
 
 def _scene_with_textures(folder: Path, mode: str | None, textures: dict[str, str]) -> Path:
-    doc = {"format": "rendergraph.scene", "version": 1,
+    doc = {"format": "rendergraph.scene", "version": 1, "lights": "default",
            "materials": [{"name": "wood", "diffuse": [0.6, 0.4, 0.2], **textures}],
            "objects": [{"primitive": "plane", "size": 2, "material": "wood"}]}
     if mode is not None:
@@ -367,16 +367,19 @@ def test_bad_missing_textures_value(tmp_path):
 
 
 def test_mtl_unreadable_and_flat(tmp_path):
+    # A model file opens as other viewers open it: a texture it cannot use is a warning,
+    # and an error when asked for (--strict, missing_textures="error").
     (tmp_path / "wood.png").write_bytes(b"garbage")
     obj = _obj_with_mtl(tmp_path, ["Kd 0.5 0.5 0.5", "bump missing_n.png", "map_Kd wood.png"])
     with pytest.raises(SceneFileNotFoundError, match=r"quad.mtl: line 3: material 'wood': texture 'missing_n.png'"):
-        load_scene(obj)
+        load_scene(obj, missing_textures="error")
     obj = _obj_with_mtl(tmp_path, ["Kd 0.5 0.5 0.5", "map_Kd wood.png"])
     with pytest.raises(SceneError, match=r"quad.mtl: line 3: material 'wood': cannot read texture 'wood.png'"):
-        load_scene(obj)
-    with pytest.warns(TextureFallbackWarning, match="1 texture could not be used"):
-        scene = load_scene(obj, missing_textures="flat")
-    assert scene.materials[0].diffuse_texture is None
+        load_scene(obj, missing_textures="error")
+    for mode in ("flat", None):
+        with pytest.warns(TextureFallbackWarning, match="1 texture could not be used"):
+            scene = load_scene(obj, missing_textures=mode)
+        assert scene.materials[0].diffuse_texture is None
 
 
 @pytest.mark.parametrize("damage", ["delete", "garble"])
@@ -389,15 +392,16 @@ def test_gltf_missing_or_unreadable_image(tmp_path, damage):
     else:
         target.write_bytes(b"GIF89a garbage")
     with pytest.raises(SceneError) as info:
-        load_scene(folder / "textured.gltf")
+        load_scene(folder / "textured.gltf", missing_textures="error")
     msg = str(info.value)
     assert "materials[0] ('brick').normalTexture" in msg and "brick_normal.png" in msg
     assert isinstance(info.value, SceneFileNotFoundError) == (damage == "delete")
-    with pytest.warns(TextureFallbackWarning) as record:
-        scene = load_scene(folder / "textured.gltf", missing_textures="flat")
-    assert len(record) == 1
-    brick = next(m for m in scene.materials if m.name == "brick")
-    assert brick.normal_texture is None and isinstance(brick.diffuse_texture, Texture)
+    for mode in ("flat", None):  # a model file's default: the flat colour, one warning
+        with pytest.warns(TextureFallbackWarning) as record:
+            scene = load_scene(folder / "textured.gltf", missing_textures=mode)
+        assert len(record) == 1
+        brick = next(m for m in scene.materials if m.name == "brick")
+        assert brick.normal_texture is None and isinstance(brick.diffuse_texture, Texture)
 
 
 def test_a_texture_deleted_after_loading_is_reported_at_render_time(tmp_path):

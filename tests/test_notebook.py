@@ -317,7 +317,8 @@ def test_barycentric_order_removes_avoidable_crossings():
     assert ys["a"] < ys["b"] and ys["d"] < ys["c"]
 
 
-@pytest.mark.parametrize("name", sorted(os.listdir(os.path.join(os.path.dirname(__file__), "..", "graphs"))))
+@pytest.mark.parametrize("name", sorted(n for n in os.listdir(os.path.join(os.path.dirname(__file__), "..", "graphs"))
+                                         if n.endswith(".json")))
 def test_shipped_graphs_lay_out_without_overlaps(name):
     lay = _layout(graph_drawing(Graph.load(_graph_file(name))))
     for col in lay.columns:
