@@ -5,11 +5,14 @@ world transform, which becomes the :class:`~rendergraph.scene.model.MeshObject` 
 glTF is Y-up, right-handed and metres, like rendergraph's world space, so nothing is
 converted.
 
-* **Camera**: the first perspective camera trimesh finds (a camera node that is a child of
-  the scene root).  glTF cameras look down their local -Z with +Y up, as ours do.  ``yfov``
-  and ``znear`` are kept; a missing ``zfar`` (infinite in glTF) becomes a far plane just
-  beyond the scene; ``aspectRatio`` sets the height for the default width.  Without a
-  camera, :func:`~rendergraph.scene.framing.frame_bounds` frames the scene.
+* **Camera**: the first perspective camera of the file's scene, placed by its node's full
+  world transform -- every ancestor's matrix, scales included, as the glTF specification and
+  the Khronos sample viewer do (:func:`~rendergraph.scene.gltfdoc.gltf_camera`); the
+  rotation is normalised (a scaled parent does not scale the view) and the position kept.
+  glTF cameras look down their local -Z with +Y up, as ours do.  ``yfov`` and ``znear`` are
+  kept; a missing ``zfar`` (infinite in glTF) becomes a far plane just beyond the scene;
+  ``aspectRatio`` sets the height for the default width.  Without a camera,
+  :func:`~rendergraph.scene.framing.frame_bounds` frames the scene.
 * **Materials** (matched to trimesh's by name): PBR ``baseColorFactor`` /
   ``metallicFactor`` / ``roughnessFactor`` are approximated as Phong (diffuse, specular,
   shininess); ``baseColorTexture`` (sRGB) and ``normalTexture`` (with its ``scale``) are
@@ -33,12 +36,13 @@ from rendergraph.errors import SceneError
 from rendergraph.scene.textures import TexturePolicy
 from rendergraph.scene.framing import default_lights, frame_bounds
 from rendergraph.scene.geometry import flatten
-from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json
+from rendergraph.scene.gltfdoc import gltf_camera, gltf_dependencies, gltf_materials, read_gltf_json
 from rendergraph.scene.meshfile import read_mesh_file
 from rendergraph.scene.model import Camera, Material, MeshObject, Scene, file_sha256
 from rendergraph.scene.validate import prepare_mesh, warn_repairs
 
-__all__ = ["GltfContent", "read_gltf", "load_gltf_scene", "read_gltf_json", "gltf_dependencies", "gltf_materials"]
+__all__ = ["GltfContent", "read_gltf", "load_gltf_scene", "gltf_scene", "read_gltf_json", "gltf_dependencies",
+           "gltf_materials"]
 
 
 @dataclass
@@ -93,10 +97,8 @@ def read_gltf(path: str | Path, *, display: str | None = None, material_offset: 
         objects.append(MeshObject(name, m.positions, m.faces, m.normals, m.uv, part.transform,
                                   material_offset + index, shown))
     warn_repairs(shown, repairs, stacklevel=2)  # one warning per file, however many meshes
-    camera = None
-    scene = mesh_file.trimesh_scene
-    if getattr(scene, "has_camera", False):
-        camera = _camera_maker(scene, mesh_file.gltf_doc or read_gltf_json(p, shown))
+    found = gltf_camera(mesh_file.gltf_doc if mesh_file.gltf_doc is not None else read_gltf_json(p, shown))
+    camera = _camera_maker(*found) if found is not None else None
     return GltfContent(objects, materials, camera, mesh_file.files)
 
 
@@ -108,23 +110,22 @@ def _unique(base: str, taken: list[str]) -> str:
     return name
 
 
-def _camera_maker(scene: Any, doc: dict[str, Any]) -> Any:
-    tm_camera = scene.camera
-    transform = np.asarray(scene.camera_transform, dtype=np.float64)
-    spec: dict[str, Any] = {}
-    for cam in doc.get("cameras", []) or []:
-        if isinstance(cam, dict) and cam.get("type") == "perspective":
-            if not spec or cam.get("name") == tm_camera.name:
-                spec = cam.get("perspective", {}) or {}
-    yfov = math.degrees(float(spec["yfov"])) if "yfov" in spec else float(tm_camera.fov[1])
-    znear = float(spec.get("znear", tm_camera.z_near))
+def _camera_maker(cam: dict[str, Any], world: np.ndarray) -> Any:
+    """``(bounds, width, height) -> Camera`` for a glTF camera whose node has world matrix ``world``."""
+    spec = cam.get("perspective", {}) or {}
+    yfov = math.degrees(float(spec["yfov"]))
+    znear = float(spec["znear"])
     zfar = spec.get("zfar")
     aspect = spec.get("aspectRatio")
+    z_axis, y_axis = world[:3, 2], world[:3, 1]
+    if not (np.linalg.norm(z_axis) > 0 and np.linalg.norm(y_axis) > 0):
+        raise SceneError("the camera's node (or an ancestor) is scaled to zero, so the camera has no view direction",
+                         hint="give the camera's node and its parents non-zero scales")
+    position = world[:3, 3]
+    forward = -z_axis / np.linalg.norm(z_axis)  # the rotation normalised: parent scales move, never zoom
+    up = y_axis / np.linalg.norm(y_axis)
 
     def make(bounds: np.ndarray, width: int, height: int | None) -> Camera:
-        position = transform[:3, 3]
-        forward = -transform[:3, 2] / np.linalg.norm(transform[:3, 2])
-        up = transform[:3, 1]
         corners = np.array(list(itertools.product(*np.asarray(bounds).T)))  # (8, 3)
         depths = (corners - position) @ forward
         centre_depth = float((bounds.mean(axis=0) - position) @ forward)
@@ -147,10 +148,17 @@ def load_gltf_scene(path: str | Path, *, display: str | None = None, width: int 
             (square without one).
         missing_textures: ``"error"`` or ``"flat"`` (see :class:`~rendergraph.scene.textures.TexturePolicy`).
     """
+    return gltf_scene(path, display=display, width=width, height=height, missing_textures=missing_textures,
+                      stacklevel=5)[0]
+
+
+def gltf_scene(path: str | Path, *, display: str | None = None, width: int = 512, height: int | None = None,
+               missing_textures: str = "error", stacklevel: int = 4) -> tuple[Scene, bool]:
+    """:func:`load_gltf_scene`, and whether the camera is the file's own (``False``: framed)."""
     shown = display or str(path)
     policy = TexturePolicy(missing_textures)
     content = read_gltf(path, display=shown, textures=policy)
-    policy.warn(stacklevel=4)
+    policy.warn(stacklevel=stacklevel)
     bounds = flatten(content.objects).bounds()
     if content.camera is not None:
         camera = content.camera(bounds, width, height)
@@ -158,4 +166,4 @@ def load_gltf_scene(path: str | Path, *, display: str | None = None, width: int 
         camera = frame_bounds(bounds, width=width, height=height or width)
     files = tuple((str(f), file_sha256(f)) for f in content.files)
     return Scene(camera, default_lights(), tuple(content.objects), tuple(content.materials), files,
-                 name=Path(path).stem)
+                 name=Path(path).stem), content.camera is not None

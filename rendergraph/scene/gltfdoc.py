@@ -25,7 +25,7 @@ from rendergraph.scene.sniff import check_text
 from rendergraph.scene.textures import GLTF_WRAP, Texture, TextureDecodeError, TexturePolicy
 from rendergraph.scene.model import Material
 
-__all__ = ["read_gltf_json", "split_glb", "gltf_dependencies", "gltf_materials"]
+__all__ = ["read_gltf_json", "split_glb", "gltf_camera", "gltf_dependencies", "gltf_materials", "node_matrix"]
 
 
 def split_glb(data: bytes, shown: str) -> tuple[bytes, bytes | None]:
@@ -228,3 +228,54 @@ def gltf_materials(doc: dict[str, Any], path: Path, shown: str, materials: dict[
                 changes["normal_texture"] = tex
                 changes["normal_scale"] = float(md["normalTexture"].get("scale", 1.0))
         materials[name] = dataclasses.replace(m, **changes) if changes else m
+
+
+# -- the camera ------------------------------------------------------------------------------
+
+
+def node_matrix(node: dict[str, Any]) -> np.ndarray:
+    """A node's local ``(4, 4)`` matrix: its ``matrix`` (column-major), else ``T @ R @ S`` from
+    ``translation``, ``rotation`` (a quaternion ``[x, y, z, w]``, normalised here) and ``scale``."""
+    if "matrix" in node:
+        return np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T
+    m = np.eye(4)
+    q = np.asarray(node.get("rotation", [0.0, 0.0, 0.0, 1.0]), dtype=np.float64)
+    n = float(np.linalg.norm(q))
+    x, y, z, w = q / n if n > 0 else (0.0, 0.0, 0.0, 1.0)
+    m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    m[:3, :3] *= np.asarray(node.get("scale", [1.0, 1.0, 1.0]), dtype=np.float64)[None, :]
+    m[:3, 3] = node.get("translation", [0.0, 0.0, 0.0])
+    return m
+
+
+def gltf_camera(doc: dict[str, Any]) -> tuple[dict[str, Any], np.ndarray] | None:
+    """The glTF's first perspective camera in its scene, and the camera node's world matrix.
+
+    The scene is ``doc["scene"]`` (else the first); its nodes are walked depth first, in file
+    order, and the world matrix is the product of every ancestor's local matrix and the
+    node's own -- **parent scales included**, as the glTF specification and the Khronos sample
+    viewer place a camera (a camera under a node scaled by 0.01 stands 100 times closer).
+    Orthographic cameras are skipped (rendergraph's camera is a pinhole).  ``None`` when the
+    scene has no perspective camera.  The document must have been checked
+    (:func:`read_gltf_json`): its node hierarchy is a forest of bounded depth.
+    """
+    nodes = doc.get("nodes") or []
+    cameras = doc.get("cameras") or []
+    scenes = doc.get("scenes") or []
+    if scenes:
+        roots = list(scenes[doc.get("scene", 0)].get("nodes", []) or [])
+    else:  # no scenes: every node that is nobody's child is a root
+        children = {c for n in nodes for c in (n.get("children") or [])}
+        roots = [i for i in range(len(nodes)) if i not in children]
+    stack = [(i, np.eye(4)) for i in reversed(roots)]
+    while stack:
+        index, parent = stack.pop()
+        node = nodes[index]
+        world = parent @ node_matrix(node)
+        cam = cameras[node["camera"]] if "camera" in node else None
+        if cam is not None and cam.get("type") == "perspective":
+            return cam, world
+        stack.extend((c, world) for c in reversed(node.get("children") or []))
+    return None

@@ -1,4 +1,5 @@
-"""Reading mesh files through trimesh: OBJ (with MTL), glTF/GLB, PLY, STL, OFF.
+"""Reading mesh files through trimesh: OBJ (with MTL), glTF/GLB, PLY, STL, OFF, and Collada
+(``.dae``, ``.zae``; needs pycollada) and 3MF (needs lxml), the ``formats`` extra.
 
 Files are loaded with ``process=False`` so trimesh neither merges vertices nor drops the
 file's normals and uv.  For OBJ that means one vertex per distinct ``v/vt/vn`` triple, which
@@ -7,10 +8,16 @@ parts -- one per ``usemtl`` in OBJ, one per node in glTF -- each with its own ma
 node transform.
 
 Nothing here repairs anything: :func:`read_mesh_file` returns raw arrays and
-:func:`rendergraph.scene.validate.prepare_mesh` checks them.  Every file referred to must
-exist: a missing MTL is an error naming the file that refers to it; a missing or unreadable
-texture is an error naming the file and the material, unless the load's
-:class:`~rendergraph.scene.textures.TexturePolicy` says ``"flat"``.
+:func:`rendergraph.scene.validate.prepare_mesh` checks them.  Files an OBJ or MTL names are
+found as :func:`rendergraph.scene.filerefs.find_file` says (Windows separators, another case);
+a missing MTL library or a missing or unreadable texture is an error naming the file that
+refers to it, unless the load's :class:`~rendergraph.scene.textures.TexturePolicy` says
+``"flat"``: then the faces render with the default material (a library) or the material
+with its flat colour (a texture), and the load says so in one warning.
+
+A file that declares its up axis (Collada's ``<up_axis>``; 3MF, Z up by its specification)
+is turned to rendergraph's +Y up here, in every part's transform (:attr:`MeshFile.up_axis`
+says what it declared).
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ import io
 import logging
 import re
 import warnings
+import zipfile
+from functools import lru_cache
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +36,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rendergraph.errors import SceneError, SceneFileNotFoundError
+from rendergraph.scene.placement import rotation_x, rotation_z
+from rendergraph.scene.filerefs import find_file
 from rendergraph.scene.textures import TexturePolicy
 from rendergraph.scene.gltfcheck import check_data
 from rendergraph.scene.gltfdoc import gltf_dependencies, gltf_materials, read_gltf_json, split_glb
@@ -34,11 +45,22 @@ from rendergraph.scene.model import Material
 from rendergraph.scene.sniff import check_text, sniff_mesh
 from rendergraph.scene.validate import SceneWarning
 
-__all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "UndefinedMaterialWarning", "read_mesh_file", "read_mtl"]
+__all__ = ["MESH_FORMATS", "MeshPart", "MeshFile", "UndefinedMaterialWarning", "UP_TO_Y", "read_mesh_file",
+           "read_mtl"]
 
 #: Suffix -> trimesh file type.
 MESH_FORMATS: dict[str, str] = {".obj": "obj", ".gltf": "gltf", ".glb": "glb", ".ply": "ply", ".stl": "stl",
-                                ".off": "off"}
+                                ".off": "off", ".dae": "dae", ".zae": "zae", ".3mf": "3mf"}
+
+#: trimesh file type -> (the module trimesh needs for it, the package to install).
+OPTIONAL_READERS: dict[str, tuple[str, str]] = {"dae": ("collada", "pycollada"), "zae": ("collada", "pycollada"),
+                                                "3mf": ("lxml", "lxml")}
+
+#: Up axis -> the rotation that turns it to +Y (``(4, 4)``; right-handed: +Z up -> +Y, +Y -> -Z).
+UP_TO_Y: dict[str, np.ndarray] = {"y": np.eye(4), "z": rotation_x(-90.0), "x": rotation_z(90.0)}
+
+#: Unpacked size past which a zipped model (``.zae``, ``.3mf``) is refused before trimesh inflates it.
+MAX_UNZIPPED_BYTES = 1 << 30
 
 
 @dataclass
@@ -78,6 +100,9 @@ class MeshFile:
         gltf_doc: a glTF's checked JSON document, ``None`` for other formats.
         repairs: what was repaired in the file's bytes (reported by the caller, in the file's
             one :class:`~rendergraph.scene.validate.MeshRepairWarning`).
+        up_axis: the up axis the file declares (``"x"``, ``"y"``, ``"z"``: glTF says Y by its
+            specification, 3MF Z, Collada in ``<up_axis>``), already turned to +Y in the parts'
+            transforms; ``None`` when the format does not say (OBJ, PLY, STL, OFF).
     """
 
     path: Path
@@ -87,6 +112,7 @@ class MeshFile:
     trimesh_scene: Any = None
     gltf_doc: dict[str, Any] | None = None
     repairs: list[str] = field(default_factory=list)
+    up_axis: str | None = None
 
 
 def _trimesh() -> Any:
@@ -133,9 +159,17 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
     files = [p]
     materials: dict[str, Material] = {}
     obj_text = None
+    libraries_missing = False
+    up_axis = {"gltf": "y", "glb": "y", "3mf": "z"}.get(fmt)
+    if fmt in OPTIONAL_READERS:
+        _need_reader(fmt, shown)
+        if fmt in ("zae", "3mf"):
+            _check_zip(sniffed.data, shown)
+        up_axis = _collada_up_axis(sniffed.data, fmt) if fmt != "3mf" else up_axis
     if fmt == "obj":
         obj_text = sniffed.text
-        for mtl in _mtllibs(obj_text, p, shown):
+        libraries, libraries_missing = _mtllibs(obj_text, p, shown, textures)
+        for mtl in libraries:
             files.append(mtl)
             mats, images = read_mtl(mtl, textures=textures)
             materials.update(mats)
@@ -155,13 +189,14 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
     scene = _trimesh_scene(sniffed.data, p, fmt, shown, obj_text)
 
     parts = []
+    to_y = UP_TO_Y[up_axis or "y"]
     # File order (glTF node order), not trimesh's graph order, so object order is predictable.
     for node in sorted(scene.graph.nodes_geometry, key=lambda n: (node_order.get(n, len(node_order)), str(n))):
         transform, geom_name = scene.graph[node]
         geom = scene.geometry[geom_name]
         if not hasattr(geom, "faces") or len(geom.faces) == 0:
             continue  # points and lines are not rendered
-        part = _part(geom, str(node), np.asarray(transform, dtype=np.float64), materials)
+        part = _part(geom, str(node), to_y @ np.asarray(transform, dtype=np.float64), materials)
         if obj_text is not None and part.positions.shape[1:] != (3,):  # trimesh read "v 0 1" as 2-D
             raise SceneError(f"cannot parse the file: {_obj_syntax_error(obj_text) or 'vertices are not 3-D'}",
                              file=shown, hint="every 'v' line needs x, y and z; re-export it")
@@ -175,9 +210,51 @@ def read_mesh_file(path: str | Path, *, display: str | None = None,
         parts[0].name = p.stem
     if gltf_doc is not None:
         gltf_materials(gltf_doc, p, shown, materials, textures)
-    if obj_text is not None:
+    if obj_text is not None and not libraries_missing:  # a missing library's names are in its own message
         _warn_undefined_materials(obj_text, materials, [f for f in files[1:] if f.suffix.lower() == ".mtl"], shown)
-    return MeshFile(p, parts, materials, files, scene, gltf_doc, repairs)
+    return MeshFile(p, parts, materials, files, scene, gltf_doc, repairs, up_axis)
+
+
+def _need_reader(fmt: str, shown: str) -> None:
+    """The optional package trimesh reads ``fmt`` with, or a :class:`SceneError` naming it."""
+    module, package = OPTIONAL_READERS[fmt]
+    try:
+        __import__(module)
+    except ImportError:
+        what = "Collada" if fmt in ("dae", "zae") else "3MF"
+        raise SceneError(f"reading {what} files needs {package}, which is not installed", file=shown,
+                         hint=f"pip install 'rendergraph[formats]' (or pip install {package})") from None
+
+
+def _check_zip(data: bytes, shown: str) -> None:
+    """A zipped model (``.zae``, ``.3mf``) must be a readable zip whose members unpack to at
+    most :data:`MAX_UNZIPPED_BYTES` (a zip bomb is refused before trimesh inflates it)."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            total = sum(i.file_size for i in z.infolist())
+    except (zipfile.BadZipFile, EOFError, ValueError) as exc:
+        raise SceneError(f"not a readable zip archive ({exc})", file=shown,
+                         hint="a .zae or .3mf file is a zip archive; re-export it") from None
+    if total > MAX_UNZIPPED_BYTES:
+        raise SceneError(f"the archive unpacks to {total / 2**30:.1f} GiB, more than the "
+                         f"{MAX_UNZIPPED_BYTES / 2**30:.0f} GiB a model is allowed", file=shown,
+                         hint="check the file; re-export it without the extra data")
+
+
+_UP_AXIS = re.compile(rb"<up_axis>\s*([XYZ])_UP\s*</up_axis>")
+
+
+def _collada_up_axis(data: bytes, fmt: str) -> str:
+    """A Collada document's ``<up_axis>`` (Y, the specification's default, when it has none)."""
+    if fmt == "zae":
+        try:
+            with zipfile.ZipFile(io.BytesIO(data)) as z:
+                names = [n for n in z.namelist() if n.lower().endswith(".dae")]
+                data = z.read(names[0])[:1 << 16] if names else b""
+        except (zipfile.BadZipFile, EOFError, ValueError, KeyError):
+            return "y"  # trimesh reports the damage
+    match = _UP_AXIS.search(data[:1 << 16])  # <asset> comes first in the document
+    return match.group(1).decode().lower() if match else "y"
 
 
 #: trimesh geometry classes, as a user would say them.
@@ -195,8 +272,10 @@ def _trimesh_scene(data: bytes, p: Path, fmt: str, shown: str, obj_text: str | N
     level = log.level
     log.setLevel(logging.ERROR)
     try:
-        # The resolver finds MTL, .bin and image files next to the file, as a path load would.
-        return tm.load_scene(io.BytesIO(data), file_type=fmt, resolver=FilePathResolver(str(p)), process=False)
+        # The resolver finds MTL, .bin and image files next to the file, as a path load would,
+        # spelled as filerefs.find_file allows (so trimesh groups faces by the MTL's materials).
+        resolver = _lenient_resolver(FilePathResolver)(str(p))
+        return tm.load_scene(io.BytesIO(data), file_type=fmt, resolver=resolver, process=False)
     except IndexError as exc:
         raise _index_error(obj_text, shown, exc) from None
     except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad input
@@ -208,6 +287,20 @@ def _trimesh_scene(data: bytes, p: Path, fmt: str, shown: str, obj_text: str | N
                          hint="check that it really is a valid file of that format; re-export it") from None
     finally:
         log.setLevel(level)
+
+
+@lru_cache(maxsize=1)
+def _lenient_resolver(base: type) -> type:
+    """trimesh's :class:`FilePathResolver` looking files up with :func:`find_file` first."""
+
+    class LenientResolver(base):  # type: ignore[misc, valid-type]
+        def get(self, name: str) -> bytes:
+            found = find_file(Path(self.parent), name)
+            if found is not None:
+                return found.read_bytes()
+            return super().get(name)
+
+    return LenientResolver
 
 
 def _part(geom: Any, node: str, transform: NDArray[np.float64], materials: dict[str, Material]) -> MeshPart:
@@ -253,18 +346,63 @@ def _from_trimesh_material(name: str, mat: Any) -> Material | None:
     return Material(name, diffuse=rgb * (1.0 - metallic), specular=specular, shininess=shininess)
 
 
-def _mtllibs(text: str, obj: Path, shown: str) -> list[Path]:
+def _mtllibs(text: str, obj: Path, shown: str, policy: TexturePolicy) -> tuple[list[Path], bool]:
+    """The MTL files the OBJ's ``mtllib`` lines name, and whether one of them is missing.
+
+    A line names one file (spaces allowed) or several separated by spaces, as the format
+    allows; a missing one is reported to ``policy`` (an error, or in ``flat`` mode part of its
+    one warning, naming the materials the OBJ uses).
+    """
     out: list[Path] = []
+    missing = False
     if "mtllib" not in text:  # a whole-text regex scan costs ~50 ms on a 10 MB file
-        return out
+        return out, missing
     for match in re.finditer(r"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
-        mtl = obj.parent / match.group(1)
-        if not mtl.is_file():
-            raise SceneFileNotFoundError(
-                f"material library '{match.group(1)}' not found (looked in {obj.parent})", file=shown,
-                hint="copy the .mtl file next to the OBJ or remove the mtllib line")
-        out.append(mtl)
-    return out
+        written = match.group(1)
+        whole = find_file(obj.parent, written)
+        names = [written] if whole is not None or " " not in written.strip() else written.split()
+        for name in names:
+            mtl = whole if whole is not None else find_file(obj.parent, name)
+            if mtl is None:
+                missing = True
+                used = sorted(set(re.findall(r"^[ \t]*usemtl[ \t]+(.+?)[ \t]*$", text, re.MULTILINE)))
+                uses = (f"; the faces of {', '.join(repr(u) for u in used[:10])}"
+                        + (f" and {len(used) - 10} more" if len(used) > 10 else "")) if used else ""
+                policy.report(f"material library '{name}' not found (looked in {obj.parent}){uses}", file=shown,
+                              missing=True, kind="library",
+                              hint="copy the .mtl file next to the OBJ or remove the mtllib line")
+            elif mtl not in out:
+                out.append(mtl)
+    return out, missing
+
+
+#: MTL texture options and how many numbers follow each (``None``: one to three).
+_MAP_OPTIONS: dict[str, int | None] = {"-blendu": 1, "-blendv": 1, "-bm": 1, "-boost": 1, "-cc": 1, "-clamp": 1,
+                                       "-imfchan": 1, "-mm": 2, "-o": None, "-s": None, "-t": None, "-texres": 1,
+                                       "-type": 1}
+
+
+def _map_statement(args: list[str]) -> tuple[dict[str, list[str]], str]:
+    """A ``map_*`` statement's options (``{"-bm": ["0.5"]}``) and its file name: what follows
+    the options, spaces included (the last word is always part of the name)."""
+    options: dict[str, list[str]] = {}
+    i, last = 0, len(args) - 1
+    while i < last and args[i].lower() in _MAP_OPTIONS:
+        count = _MAP_OPTIONS[args[i].lower()]
+        j = i + 1
+        while j < last and j - i - 1 < (count or 3) and (count is not None or _is_number(args[j])):
+            j += 1
+        options[args[i].lower()] = args[i + 1:j]
+        i = j
+    return options, " ".join(args[i:])
+
+
+def _is_number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
 
 
 def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict[str, Material], list[Path]]:
@@ -319,10 +457,12 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
                 current[{"ka": "ambient", "kd": "diffuse", "ks": "specular"}[key]] = (
                     values if len(values) == 3 else values[0])
         elif key in ("map_kd", "map_bump", "bump", "norm") and args:
-            texture = path.parent / args[-1]  # options such as "-bm 1.0" come first
+            options, name = _map_statement(args)  # options such as "-bm 1.0" come first
             label = f"line {lineno}: material '{current['name']}': "
-            if not texture.is_file():
-                policy.report(f"{label}texture '{args[-1]}' not found (looked in {path.parent})", file=str(path),
+            texture = find_file(path.parent, name) if name else None
+            if texture is None:
+                policy.report(f"{label}texture '{name}' not found (looked in {path.parent})" if name else
+                              f"{label}{words[0]} names no file", file=str(path),
                               missing=True, hint="add the image or remove the line")
                 continue
             textures.append(texture)
@@ -330,9 +470,9 @@ def read_mtl(path: Path, *, textures: TexturePolicy | None = None) -> tuple[dict
             if not policy.usable(texture, srgb=not is_normal, normal_map=is_normal, message=label, file=str(path)):
                 continue
             current["normal_texture" if is_normal else "diffuse_texture"] = texture
-            if is_normal and "-bm" in args[:-1]:
+            if is_normal and "-bm" in options:
                 try:
-                    current["normal_scale"] = float(args[args.index("-bm") + 1])
+                    current["normal_scale"] = float(options["-bm"][0])
                 except (IndexError, ValueError):
                     raise SceneError(f"line {lineno}: cannot read the -bm value in {raw.strip()!r}", file=str(path),
                                      hint="write -bm 1.0") from None

@@ -32,7 +32,8 @@ def check_text(data: bytes, fmt: str, shown: str, *, offset: int = 0) -> str:
     named by its suffix), or a :class:`SceneError` saying why it is not such text."""
     return decode_text(data, _NAMES.get(fmt, fmt.upper()), shown, SceneError, suffix=fmt, offset=offset)
 
-_NAMES = {"obj": "OBJ", "off": "OFF", "ply": "PLY", "stl": "STL", "gltf": "glTF", "glb": "GLB", "mtl": "MTL"}
+_NAMES = {"obj": "OBJ", "off": "OFF", "ply": "PLY", "stl": "STL", "gltf": "glTF", "glb": "GLB", "mtl": "MTL",
+          "dae": "Collada", "zae": "zipped Collada", "3mf": "3MF"}
 _PLY_TYPES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
               "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
 _PLY_HEADER_MAX = 1 << 16  # a PLY header is a few hundred bytes; this bounds the search for end_header
@@ -60,7 +61,8 @@ def _fail(shown: str, message: str, hint: str) -> SceneError:
 
 def sniff_mesh(data: bytes, fmt: str, shown: str) -> Sniffed:
     """Check a mesh file's bytes against its format (``"obj"``, ``"off"``, ``"ply"``, ``"stl"``;
-    glTF is checked by :mod:`rendergraph.scene.gltfdoc`).
+    ``"dae"`` must start with an XML tag, ``"zae"`` and ``"3mf"`` be zip archives; glTF is
+    checked by :mod:`rendergraph.scene.gltfdoc`).
 
     Raises:
         SceneError: empty, binary where text belongs (or the reverse), the wrong encoding, a
@@ -78,6 +80,12 @@ def sniff_mesh(data: bytes, fmt: str, shown: str) -> Sniffed:
         if fmt == "off":
             _off(text, shown)
         return Sniffed(data.removeprefix(_UTF8_BOM), [], text)
+    if fmt == "dae" and not data.removeprefix(_UTF8_BOM).lstrip()[:1] == b"<":
+        raise _fail(shown, f"not a Collada file: it starts with {data[:12]!r}, not an XML tag",
+                    hint="a .dae file is XML; check that it really is one (a zipped one is .zae)")
+    if fmt in ("zae", "3mf") and not data.startswith(b"PK\x03\x04"):
+        raise _fail(shown, f"not a {name} file: it starts with {data[:8]!r}, not a zip archive's 'PK'",
+                    hint=f"a .{fmt} file is a zip archive; check that it really is one")
     return Sniffed(data)
 
 

@@ -394,6 +394,10 @@ class TexturePolicy:
     when the file does not exist) whose message names the texture file and the material.
     With ``mode="flat"`` the texture is dropped (the material renders its flat colour) and
     :meth:`warn` issues **one** :class:`TextureFallbackWarning` listing every dropped texture.
+
+    An OBJ's missing material library (``mtllib``) is reported here too (``kind="library"``):
+    an error, or in ``flat`` mode its faces render with the default material, named in the
+    same one warning.
     """
 
     def __init__(self, mode: str = "error") -> None:
@@ -401,17 +405,20 @@ class TexturePolicy:
             raise ValueError(f"missing_textures must be one of {', '.join(MISSING_TEXTURE_MODES)}, got {mode!r}")
         self.mode = mode
         self.problems: list[str] = []
+        self.libraries: list[str] = []
 
     def report(self, message: str, *, file: str | None, missing: bool, hint: str | None = None,
-               where: str | None = None) -> None:
-        """Raise (mode ``error``) or remember (mode ``flat``) one unusable texture."""
+               where: str | None = None, kind: str = "texture") -> None:
+        """Raise (mode ``error``) or remember (mode ``flat``) one unusable texture, or
+        (``kind="library"``) one missing material library."""
         if self.mode == "error":
             cls = SceneFileNotFoundError if missing else SceneError
             fix = f"{hint}, or" if hint else "fix it, or"
-            raise cls(message, file=file, hint=f'{fix} set "missing_textures": "flat" (a scene-file key, or '
-                                               "load_scene(..., missing_textures='flat')) to render the flat colour "
-                                               "instead", where=where)
-        self.problems.append(f"{file}: {message}" if file else message)
+            instead = "the flat colour" if kind == "texture" else "the default material"
+            raise cls(message, file=file, hint=f'{fix} set "missing_textures": "flat" (a scene-file key, '
+                                               "load_scene(..., missing_textures='flat'), or --missing-textures flat) "
+                                               f"to render {instead} instead", where=where)
+        (self.problems if kind == "texture" else self.libraries).append(f"{file}: {message}" if file else message)
 
     def usable(self, path: Path, *, srgb: bool, normal_map: bool, message: str, file: str | None,
                where: str | None = None) -> bool:
@@ -433,12 +440,20 @@ class TexturePolicy:
 
     def warn(self, stacklevel: int = 3) -> None:
         """Issue the one warning for everything :meth:`report` collected, if anything."""
+        said = []
+        if self.libraries:
+            n = len(self.libraries)
+            said.append(f"{n} material librar{'ies' if n != 1 else 'y'} could not be used; "
+                        f"{'their' if n != 1 else 'its'} faces render with the default material: "
+                        + "; ".join(self.libraries))
         if self.problems:
             n = len(self.problems)
-            warnings.warn(f"{n} texture{'s' if n != 1 else ''} could not be used; "
-                          f"{'their materials render' if n != 1 else 'its material renders'} the flat colour: "
-                          + "; ".join(self.problems), TextureFallbackWarning, stacklevel=stacklevel)
-            self.problems = []
+            said.append(f"{n} texture{'s' if n != 1 else ''} could not be used; "
+                        f"{'their materials render' if n != 1 else 'its material renders'} the flat colour: "
+                        + "; ".join(self.problems))
+        if said:
+            warnings.warn(". ".join(said), TextureFallbackWarning, stacklevel=stacklevel)
+        self.problems, self.libraries = [], []
 
 
 # -- the textures of a scene's materials -------------------------------------------------------

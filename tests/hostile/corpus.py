@@ -144,8 +144,14 @@ def _obj_cases() -> Iterator[Case]:
                r"line 4: 'f 1 2 x': face corner 'x'")
     yield Case("obj-all-degenerate", {"flat.obj": _text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")}, ERROR,
                r"all 1 triangles have zero area")
-    yield Case("obj-mtllib-missing", {"nomtl.obj": _text("mtllib gone.mtl\n" + TRI_OBJ)}, ERROR,
+    # A model file opens as other viewers open it: what it names and is missing is one warning;
+    # a scene file that says "missing_textures": "error" (or render --strict) makes it an error.
+    yield Case("obj-mtllib-missing", {"nomtl.obj": _text("mtllib gone.mtl\n" + TRI_OBJ)}, REPAIRED,
+               r"1 material library could not be used; its faces render with the default material: .*nomtl.obj: "
                r"material library 'gone.mtl' not found")
+    yield Case("obj-mtllib-missing-strict", {"strict.json": _strict_scene("nomtl.obj"),
+                                             "nomtl.obj": _text("mtllib gone.mtl\n" + TRI_OBJ)}, ERROR,
+               r"material library 'gone.mtl' not found", names="nomtl.obj")
     yield Case("obj-mtl-binary", {"binmtl.obj": _text("mtllib bin.mtl\nusemtl m\n" + TRI_OBJ),
                                   "bin.mtl": b"newmtl m\n\x00\x01garbage"}, ERROR,
                r"bin.mtl: not a text MTL file: binary data at byte 9", names="bin.mtl")
@@ -156,11 +162,15 @@ def _obj_cases() -> Iterator[Case]:
                                       "nan.mtl": _text("newmtl m\nKd nan 1 1\n")}, ERROR,
                r"nan.mtl: material 'm' diffuse must be finite", names="nan.mtl")
     yield Case("obj-mtl-texture-missing", {"tex.obj": _text("mtllib tex.mtl\nusemtl m\n" + TRI_OBJ),
-                                           "tex.mtl": _text("newmtl m\nmap_Kd gone.png\n")}, ERROR,
+                                           "tex.mtl": _text("newmtl m\nmap_Kd gone.png\n")}, REPAIRED,
+               r"tex.mtl: line 2: material 'm': texture 'gone.png' not found", names="tex.mtl")
+    yield Case("obj-mtl-texture-missing-strict", {"stex.json": _strict_scene("tex.obj"),
+                                                  "tex.obj": _text("mtllib tex.mtl\nusemtl m\n" + TRI_OBJ),
+                                                  "tex.mtl": _text("newmtl m\nmap_Kd gone.png\n")}, ERROR,
                r"tex.mtl: line 2: material 'm': texture 'gone.png' not found", names="tex.mtl")
     yield Case("obj-mtl-texture-not-an-image", {"badtex.obj": _text("mtllib badtex.mtl\nusemtl m\n" + TRI_OBJ),
                                                 "badtex.mtl": _text("newmtl m\nmap_Kd junk.png\n"),
-                                                "junk.png": _random(300, 2)}, ERROR,
+                                                "junk.png": _random(300, 2)}, REPAIRED,
                r"material 'm': cannot read texture 'junk.png'", names="badtex.mtl")
     yield Case("obj-usemtl-undefined-no-mtllib", {"usemtl.obj": _text("usemtl nothere\n" + TRI_OBJ)}, REPAIRED,
                r"usemtl 'nothere' \(line 1\) names no material anywhere: the file has no mtllib line; those "
@@ -783,6 +793,12 @@ def _graph_cases() -> Iterator[Case]:
     for value in ("-20", "0", "20"):
         yield Case(f"exposure-{value}", {f"exp-{value}.json": graph_json()}, RENDERED, kind=g,
                    args=(f"--exposure={value}",))
+
+
+def _strict_scene(mesh: str) -> bytes:
+    """A scene file of one mesh that makes a missing texture or MTL library an error."""
+    return _text(json.dumps({"format": "rendergraph.scene", "version": 1, "missing_textures": "error",
+                             "lights": "default", "objects": [{"mesh": mesh}]}))
 
 
 def _random(n: int, seed: int) -> bytes:
