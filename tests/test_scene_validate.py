@@ -104,7 +104,7 @@ def test_one_warning_per_mesh_through_the_loader(tmp_path: Path) -> None:
     lines = ["v 0 0 0", "v 1 0 0", "v 0 1 0", "v 2 0 0", "vn 0 0 0", "f 1//1 2//1 3//1"]
     lines += ["f 1//1 2//1 4//1"] * 1000  # collinear: zero area
     (tmp_path / "m.obj").write_text("\n".join(lines) + "\n")
-    (tmp_path / "s.json").write_text('{"format": "rendergraph.scene", "version": 1, "objects": '
+    (tmp_path / "s.json").write_text('{"format": "rendergraph.scene", "version": 1, "lights": [], "objects": '
                                      '[{"mesh": "m.obj"}, {"name": "again", "mesh": "m.obj"}]}')
     scene, caught = recorded(load_scene, tmp_path / "s.json")
     assert len(caught) == 2  # one per mesh

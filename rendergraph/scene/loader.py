@@ -14,6 +14,7 @@ import dataclasses
 import difflib
 import json
 import math
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -25,9 +26,9 @@ from rendergraph.jsonfile import parse_json
 from rendergraph.textfile import decode_text
 from rendergraph.scene.textures import MISSING_TEXTURE_MODES, TexturePolicy
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
-from rendergraph.scene.framing import default_lights, frame_bounds
+from rendergraph.scene.framing import default_lights, default_rig_description, frame_bounds
 from rendergraph.scene.geometry import flatten
-from rendergraph.scene.gltf import load_gltf_scene, read_gltf
+from rendergraph.scene.gltf import gltf_scene, read_gltf
 from rendergraph.scene.meshfile import read_mesh_file
 from rendergraph.scene.model import (
     FALLOFF_MODELS,
@@ -41,9 +42,10 @@ from rendergraph.scene.model import (
 from rendergraph.scene.limits import MAX_COORDINATE, coordinate_problem, flattening_problem
 from rendergraph.scene.placement import compose
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
-from rendergraph.scene.validate import prepare_mesh, warn_repairs
+from rendergraph.scene.validate import SceneWarning, prepare_mesh, warn_repairs
 
-__all__ = ["FORMAT", "VERSION", "load_scene", "load_scene_file", "scene_from_json"]
+__all__ = ["FORMAT", "VERSION", "LoadedScene", "NoLightsWarning", "load_scene", "load_scene_file", "load_scene_info",
+           "scene_from_json"]
 
 FORMAT = "rendergraph.scene"
 VERSION = 1
@@ -69,65 +71,109 @@ _MAX_RESOLUTION = 16384
 
 def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
                missing_textures: str | None = None) -> Scene:
-    """Load a scene from a JSON scene file, a glTF/GLB file, or ``builtin:NAME``.
+    """Load a scene from a JSON scene file, a model file, or ``builtin:NAME``.
 
     Args:
-        source: ``"builtin:teapot"``, or a path ending in ``.json``, ``.gltf`` or ``.glb``.
+        source: ``"builtin:teapot"``, or a path ending in ``.json`` (a scene file), ``.gltf``
+            / ``.glb``, or a mesh file's suffix (``.obj``, ``.ply``, ``.stl``, ``.off``, ``.dae``,
+            ``.zae``, ``.3mf``).
         resolution: ``(width, height)`` overriding the scene's own.
-        missing_textures: ``"error"`` or ``"flat"`` (render the flat colour, with one
-            :class:`~rendergraph.scene.textures.TextureFallbackWarning`); overrides the scene file's
-            ``missing_textures``, whose default is ``"error"``.
+        missing_textures: ``"error"`` or ``"flat"`` (render a material whose texture is missing
+            or unreadable with its flat colour, and faces whose MTL library is missing with the
+            default material, with one :class:`~rendergraph.scene.textures.TextureFallbackWarning`).
+            Overrides the default: a scene file's own ``missing_textures`` (default
+            ``"error"``: its author named each file), ``"flat"`` for a model file (as Blender,
+            MeshLab and trimesh open one).
 
     Raises:
         SceneFileNotFoundError: the file, or a file it refers to, does not exist.
         SceneError: anything else wrong with the input (the message says where and how to fix).
     """
+    return load_scene_info(source, resolution=resolution, missing_textures=missing_textures).scene
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadedScene:
+    """A loaded scene and what its file brought itself (what :func:`load_scene` made up is not).
+
+    Attributes:
+        scene: the scene.
+        camera_from_file: the camera is the file's own (a scene file's ``camera``, a glTF
+            camera, a built-in's), not one framing the bounds.
+        lights_from_file: the lights are the file's own (a scene file's ``lights`` list, a
+            built-in's), not the default rig.
+        up_axis: the up axis the file declared and that was turned to +Y (``"y"`` for glTF,
+            scene files and built-ins; ``"z"`` for 3MF; Collada's ``<up_axis>``), or ``None``
+            when the format does not say (OBJ, PLY, STL, OFF).
+    """
+
+    scene: Scene
+    camera_from_file: bool
+    lights_from_file: bool
+    up_axis: str | None
+
+
+def load_scene_info(source: str | Path, *, resolution: tuple[int, int] | None = None,
+                    missing_textures: str | None = None, lights: str = "warn") -> LoadedScene:
+    """:func:`load_scene`, saying which parts came from the file (:class:`LoadedScene`).
+
+    ``lights`` is what a scene file without a ``lights`` key gets: ``"warn"`` (none, and a
+    :class:`NoLightsWarning` naming the default rig) or ``"default"`` (the default rig, as if
+    the file said ``"lights": "default"``).  Model files always get the default rig.
+    """
     text = str(source)
     try:
-        scene = _load(text, missing_textures)
+        loaded = _load(text, missing_textures, lights)
     except SceneError as exc:
         if exc.file is None:  # e.g. the framing camera's complaint: say which scene it is about
             raise type(exc)(str(exc), file=text) from None
         raise
     if resolution is not None:
-        scene = scene.with_resolution(*resolution)
-    return scene
+        loaded = dataclasses.replace(loaded, scene=loaded.scene.with_resolution(*resolution))
+    return loaded
 
 
-def _load(text: str, missing_textures: str | None) -> Scene:
+def _load(text: str, missing_textures: str | None, lights: str) -> LoadedScene:
     if text.startswith(BUILTIN_PREFIX):
-        scene = builtin_scene(text)
-    else:
-        path = Path(text).expanduser()
-        suffix = path.suffix.lower()
-        if suffix == ".json":
-            scene = load_scene_file(path, missing_textures=missing_textures)
-        elif suffix in (".gltf", ".glb"):
-            if not path.is_file():
-                raise SceneFileNotFoundError("scene file not found", file=text, hint="check the path")
-            scene = load_gltf_scene(path, display=text, missing_textures=missing_textures or "error")
-        elif suffix in _MESH_SCENE_SUFFIXES:
-            scene = _mesh_scene(path, text, missing_textures or "error")
-        else:
-            raise SceneError(f"unsupported scene format '{path.suffix or path.name}'", file=text,
-                             hint="use a rendergraph scene .json, a .gltf/.glb file, a mesh file (.obj, .ply, "
-                                  ".stl, .off) or builtin:teapot")
-    return scene
+        return LoadedScene(builtin_scene(text), True, True, "y")
+    path = Path(text).expanduser()
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        builder = _scene_file_builder(path, missing_textures, lights)
+        scene = builder.build(builder.data)
+        return LoadedScene(scene, builder.had_camera, builder.had_lights, "y")
+    if suffix in (".gltf", ".glb"):
+        if not path.is_file():
+            raise SceneFileNotFoundError("scene file not found", file=text, hint="check the path")
+        scene, own_camera = gltf_scene(path, display=text, missing_textures=missing_textures or "flat", stacklevel=6)
+        return LoadedScene(scene, own_camera, False, "y")
+    if suffix in _MESH_SCENE_SUFFIXES:
+        scene, up = _mesh_scene(path, text, missing_textures or "flat")
+        return LoadedScene(scene, False, False, up)
+    raise SceneError(f"unsupported scene format '{path.suffix or path.name}'", file=text,
+                     hint="use a rendergraph scene .json, a .gltf/.glb file, a mesh file (.obj, .ply, .stl, .off, "
+                          ".dae, .zae, .3mf) or builtin:teapot")
 
 
-_MESH_SCENE_SUFFIXES = (".obj", ".ply", ".stl", ".off")
+_MESH_SCENE_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".dae", ".zae", ".3mf")
 
 
-def _mesh_scene(path: Path, shown: str, missing_textures: str = "error") -> Scene:
-    """One mesh file as a scene: its materials (or a default), a framing camera, default lights."""
+def _mesh_scene(path: Path, shown: str, missing_textures: str = "flat") -> tuple[Scene, str | None]:
+    """One mesh file as a scene: its materials (or a default), a framing camera, the default
+    rig; and the up axis the file declared."""
     if not path.is_file():
         raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
     builder = _Builder(path.parent, None, None, missing_textures)
     materials: list[Material] = []
     objects = builder.objects([{"name": path.stem, "mesh": path.name}], materials, {})
-    builder.textures.warn(stacklevel=4)
-    return Scene(frame_bounds(flatten(objects).bounds()), default_lights(), tuple(objects), tuple(materials),
-                 tuple(builder.files), name=path.stem)
+    builder.textures.warn(stacklevel=5)
+    scene = Scene(frame_bounds(flatten(objects).bounds()), default_lights(), tuple(objects), tuple(materials),
+                  tuple(builder.files), name=path.stem)
+    return scene, builder.up_axes[0] if builder.up_axes else None
+
+
+class NoLightsWarning(SceneWarning):
+    """A scene file has no ``lights`` key, so it renders nearly black; the message names the default rig."""
 
 
 def load_scene_file(path: str | Path, *, missing_textures: str | None = None) -> Scene:
@@ -135,8 +181,13 @@ def load_scene_file(path: str | Path, *, missing_textures: str | None = None) ->
 
     ``missing_textures`` (``"error"`` / ``"flat"``) overrides the file's own setting.
     """
-    p = Path(path)
-    shown = str(path)
+    builder = _scene_file_builder(Path(path), missing_textures, "warn", shown=str(path))
+    return builder.build(builder.data)
+
+
+def _scene_file_builder(p: Path, missing_textures: str | None, lights: str, shown: str | None = None) -> _Builder:
+    """The builder of a scene file, its JSON parsed (``builder.data``) but nothing built yet."""
+    shown = shown or str(p)
     try:
         raw = p.read_bytes()
     except FileNotFoundError:
@@ -145,8 +196,9 @@ def load_scene_file(path: str | Path, *, missing_textures: str | None = None) ->
         raise SceneError(f"cannot read the scene file: {exc}", file=shown) from None
     text = decode_text(raw, "scene", shown, SceneError, suffix="json")
     data = parse_json(text, source=shown, error=SceneError)
-    return scene_from_json(data, base_dir=p.parent, source=shown, source_sha256=file_sha256(p),
-                           missing_textures=missing_textures)
+    builder = _Builder(p.parent, shown, file_sha256(p), missing_textures, lights=lights)
+    builder.data = data
+    return builder
 
 
 def scene_from_json(data: Any, *, base_dir: str | Path = ".", source: str | None = None,
@@ -173,12 +225,16 @@ def _type_name(value: Any) -> str:
 
 class _Builder:
     def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None,
-                 missing_textures: str | None = None) -> None:
+                 missing_textures: str | None = None, *, lights: str = "warn") -> None:
         self.base_dir = base_dir
         self.source = source
         self.missing_override = missing_textures
         self.textures = TexturePolicy(missing_textures or "error")
         self.files: list[tuple[str, str]] = []
+        self.no_lights = lights  # what a file without "lights" gets: "warn" or "default"
+        self.had_camera = self.had_lights = False
+        self.up_axes: list[str | None] = []  # each mesh file's declared up axis, in order
+        self.data: Any = None
         if source is not None and source_sha256 is not None:
             self.files.append((source, source_sha256))
 
@@ -293,11 +349,12 @@ class _Builder:
 
         materials, by_name = self.materials(data.get("materials", []))
         camera = self.camera(data["camera"]) if data.get("camera") is not None else None
-        lights = self.lights(data.get("lights", []))
         objects = self.objects(data.get("objects", []), materials, by_name)
         gltf_camera = None
         if data.get("gltf") is not None:
             gltf_camera = self.gltf(data["gltf"], objects, materials)
+        lights = self.scene_lights(data.get("lights"), bool(objects))
+        self.had_camera = camera is not None or gltf_camera is not None
         if camera is None:
             bounds = flatten(objects).bounds()
             camera = gltf_camera(bounds, 512, None) if gltf_camera is not None else frame_bounds(bounds)
@@ -327,9 +384,25 @@ class _Builder:
         height = self.integer(res[1], "camera.resolution[1]")
         return Camera(position, target, up, fov, near, far, width, height)
 
+    def scene_lights(self, value: Any, has_objects: bool) -> list[Light]:
+        """The ``lights`` key: a list, ``"default"`` (the default rig), or absent (none: a
+        warning when there is something to light, or the rig when the load asked for it)."""
+        if value == "default" or (value is None and self.no_lights == "default"):
+            return list(default_lights())
+        if value is None:
+            if has_objects:
+                warnings.warn(NoLightsWarning(
+                    f"{self.source or 'the scene'}: no \"lights\", so it renders nearly black; add \"lights\": "
+                    f"\"default\" for the default rig ({default_rig_description()}) or list its lights "
+                    "(\"lights\": [] says none, on purpose)"), stacklevel=6)
+            return []
+        self.had_lights = True
+        return self.lights(value)
+
     def lights(self, items: Any) -> list[Light]:
         if not isinstance(items, list):
-            raise self.error("lights", f"must be a list of light objects, got {_type_name(items)}")
+            raise self.error("lights", f"must be a list of light objects or \"default\" (the default rig), got "
+                             f"{json.dumps(items) if isinstance(items, str) else _type_name(items)}")
         out = []
         for i, obj in enumerate(items):
             where = f"lights[{i}]"
@@ -561,6 +634,7 @@ class _Builder:
             shown = str(path)
             mesh_file = read_mesh_file(path, display=shown, textures=self.textures)
             self.record(mesh_file.files)
+            self.up_axes.append(mesh_file.up_axis)
             multi = len(mesh_file.parts) > 1
             repairs = list(mesh_file.repairs)
             for part in mesh_file.parts:
