@@ -16,12 +16,13 @@ from pathlib import Path
 
 from ..errors import RenderGraphError
 from ..warn import WarningPrinter
+from .render import add_parsers as _add_render_and_looks
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="validate and run a graph",
                        description="Validate, prune, schedule and run a graph file.")
-    p.add_argument("graph", help="graph JSON file")
+    p.add_argument("graph", help="graph JSON file, or builtin:NAME for a shipped one (`rendergraph looks`)")
     p.add_argument("-o", "--out", metavar="FILE",
                    help="write the first requested output (PNG: sRGB 8-bit; EXR: linear float)")
     p.add_argument("--output", action="append", default=[], metavar="NODE.PORT",
@@ -66,6 +67,7 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
+    _add_render_and_looks(sub)
     p = sub.add_parser("passes", help="list the registered passes, or describe one")
     p.add_argument("name", nargs="?", help="a pass name")
     p.add_argument("--markdown", action="store_true", help="the built-in passes as Markdown (docs/passes.md)")
@@ -152,6 +154,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "run":
         return _cmd_run(args)
+    if args.command in ("render", "looks"):
+        from .render import cmd_looks, cmd_render
+
+        return cmd_render(args) if args.command == "render" else cmd_looks(args)
     if args.command == "passes":
         return _cmd_passes(args)
     if args.command == "validate":

@@ -11,7 +11,8 @@ from rendergraph.errors import SceneError
 from rendergraph.scene.limits import MIN_LENGTH
 from rendergraph.scene.model import Camera, Light
 
-__all__ = ["frame_bounds", "default_lights", "orbit_camera", "DEFAULT_SUN_DIRECTION"]
+__all__ = ["DEFAULT_FILL", "DEFAULT_SUN_DIRECTION", "default_lights", "default_rig_description", "fit_camera",
+           "frame_bounds", "orbit_camera"]
 
 #: The sun of default scenes: from the upper left and slightly in front (travel direction).
 DEFAULT_SUN_DIRECTION = (0.55, -1.0, -0.15)
@@ -51,9 +52,21 @@ def frame_bounds(bounds: ArrayLike, *, width: int = 512, height: int = 512, fov_
 
 
 def default_lights() -> tuple[Light, ...]:
-    """A dim white ambient light and a shadow-casting sun (:data:`DEFAULT_SUN_DIRECTION`)."""
+    """The **default rig**: a dim white ambient light and a shadow-casting sun
+    (:data:`DEFAULT_SUN_DIRECTION`), fixed in world space.
+
+    Model files, which bring no lights (mesh files; glTF, whose ``KHR_lights_punctual`` is not
+    read), are lit by it; a scene file gets it with ``"lights": "default"``.
+    """
     return (Light("ambient", intensity=0.2, name="ambient"),
             Light("directional", direction=DEFAULT_SUN_DIRECTION, casts_shadows=True, name="sun"))
+
+
+def default_rig_description() -> str:
+    """The default rig in words, for messages: what :func:`default_lights` returns."""
+    ambient, sun = default_lights()
+    d = ", ".join(f"{v:g}" for v in DEFAULT_SUN_DIRECTION)
+    return f"ambient {ambient.intensity:g} and a shadow-casting sun of {sun.intensity:g} travelling [{d}]"
 
 
 def orbit_camera(camera: Camera, azimuth_deg: float = 0.0, elevation_deg: float = 0.0) -> Camera:
@@ -91,3 +104,103 @@ def orbit_camera(camera: Camera, azimuth_deg: float = 0.0, elevation_deg: float 
     turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
     return Camera(camera.target + turn @ d, camera.target, turn @ camera.up, camera.fov_y_deg, camera.near,
                   camera.far, camera.width, camera.height)
+
+
+#: The share of the frame a staged model fills by default (:func:`fit_camera`): its projected
+#: bounds span 80% of the image's width or height, whichever is tighter.
+DEFAULT_FILL = 0.8
+
+
+def _view_basis(azimuth_deg: float, elevation_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(toward_camera, right, up)`` unit vectors of a camera at ``azimuth``/``elevation``
+    about its target (azimuth round +Y from +Z toward +X, as :func:`frame_bounds`)."""
+    a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
+    back = np.array([math.sin(a) * math.cos(e), math.sin(e), math.cos(a) * math.cos(e)])
+    right = np.array([math.cos(a), 0.0, -math.sin(a)])  # horizontal: cross(forward, +Y) normalised
+    up = np.cross(right, -back)
+    return back, right, up
+
+
+def fit_camera(points: ArrayLike, *, width: int = 512, height: int = 512, fov_y_deg: float = 40.0,
+               azimuth_deg: float = 25.0, elevation_deg: float = 22.0, fill: float = DEFAULT_FILL,
+               orbits_deg: ArrayLike = (0.0,), extra_points: ArrayLike | None = None) -> Camera:
+    """A camera that frames ``points`` so their projection fills ``fill`` of the image.
+
+    For one view (``orbits_deg`` of one angle, the default) the projected bounds of the points
+    are **centred** and span ``fill`` of the image's width or of its height, whichever is the
+    tighter (the other axis spans less): the distance is the smallest at which every point
+    lies within ``fill`` of the half-frame from the centre, solved exactly per point
+    (``D >= |x| / t + z``), and the target is moved sideways until the projection is centred
+    (perspective makes that a few fixed-point steps; they stop within 1e-4 of the frame).
+
+    For a turntable (several ``orbits_deg``: the camera turned that far round +Y through the
+    target, as :func:`orbit_camera` turns it frame by frame) the target is the centre of the
+    points' bounds, the orbit's axis, and the distance is the smallest at which every frame
+    keeps every point within ``fill`` of the half-frame: the widest frame reaches it.
+
+    Args:
+        points: ``(N, 3)`` world-space points to frame (a model's vertices).
+        width, height: resolution.
+        fov_y_deg: vertical field of view.
+        azimuth_deg, elevation_deg: the view direction from the target (elevation strictly
+            within (-90, 90)).
+        fill: in (0, 1].
+        orbits_deg: the turntable's angles to fit over.
+        extra_points: ``(M, 3)`` points the clip planes must also enclose but the framing
+            ignores (a ground under the model).
+
+    Returns:
+        The camera at orbit 0, ``up`` = +Y, near and far enclosing ``points`` and
+        ``extra_points`` in every view.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not 0.0 < fill <= 1.0:
+        raise SceneError(f"fill must be in (0, 1], got {fill:g}", hint="e.g. 0.8: the model spans 80% of the frame")
+    if not -90.0 < elevation_deg < 90.0:
+        raise SceneError(f"elevation must be strictly between -90 and 90 degrees, got {elevation_deg:g}",
+                         hint="e.g. 22: a little above the horizon")
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    extent = float(np.linalg.norm(hi - lo))
+    if extent < MIN_LENGTH:
+        raise SceneError(f"the model is only {extent:.3g} across, smaller than {MIN_LENGTH:.0e}, the smallest "
+                         "length the renderer handles", hint="scale it up (a transform's scale, or in the file)")
+    half_y = math.radians(fov_y_deg) / 2.0
+    tan_y = math.tan(half_y)
+    tan_x = tan_y * width / height
+    orbits = [float(o) for o in np.atleast_1d(np.asarray(orbits_deg, dtype=np.float64))]
+    views = [_view_basis(azimuth_deg + o, elevation_deg) for o in orbits]
+    target = (lo + hi) / 2.0
+
+    def distance(t: np.ndarray) -> float:
+        need = 0.0
+        for back, right, up in views:
+            d = p - t
+            z = d @ back
+            need = max(need, float(np.max(np.abs(d @ right) / (fill * tan_x) + z)),
+                       float(np.max(np.abs(d @ up) / (fill * tan_y) + z)),
+                       float(z.max()) + 0.02 * extent)  # nothing at the eye (a model along the axis)
+        return need
+
+    dist = distance(target)
+    if len(views) == 1:
+        back, right, up = views[0]
+        for _ in range(32):
+            d = p - target
+            depth = dist - d @ back
+            nx, ny = (d @ right) / (depth * tan_x), (d @ up) / (depth * tan_y)
+            cx, cy = (nx.max() + nx.min()) / 2.0, (ny.max() + ny.min()) / 2.0
+            if max(abs(cx), abs(cy)) < 1e-4:
+                break
+            target = target + right * (cx * dist * tan_x) + up * (cy * dist * tan_y)
+            dist = distance(target)
+    dist = max(dist, 1e-3 * extent)
+    everything = p if extra_points is None else np.concatenate([p, np.asarray(extra_points, float).reshape(-1, 3)])
+    nearest, farthest = math.inf, 0.0
+    for back, _, _ in views:
+        depth = dist - (p - target) @ back
+        nearest = min(nearest, float(depth.min()))
+        farthest = max(farthest, float((dist - (everything - target) @ back).max()))
+    near = max(0.05 * nearest, 1e-4 * dist)
+    far = max(1.05 * farthest, 2.0 * near)
+    back = views[0][0]
+    return Camera(target + dist * back, target, (0.0, 1.0, 0.0), fov_y_deg, near, far, width, height)

@@ -1,0 +1,250 @@
+"""``rendergraph render MODEL``: a model file to a picture (or a turntable) in one step, and
+``rendergraph looks``: the shipped graphs.
+
+The work is library code: :func:`rendergraph.scene.stage.stage_model` stages the model (up
+axis, framing, default rig, ground), :func:`rendergraph.frames.run_frames` runs the frames
+through one executor, :func:`rendergraph.animation.write_animation` writes the animated file.
+This module only reads the options and says what it wrote.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from ..errors import RenderGraphError
+
+__all__ = ["add_parsers", "cmd_looks", "cmd_render"]
+
+#: The look ``render`` uses without ``--look``: the seed report's headline (Fig. 4.2).
+DEFAULT_LOOK = "deferred"
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``--size`` as argparse's ``type``: ``WxH`` (or one number for a square), each in [1, 16384]."""
+    m = re.fullmatch(r"\s*(\d+)\s*(?:[xX*]\s*(\d+))?\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 640x480")
+    w, h = int(m.group(1)), int(m.group(2) or m.group(1))
+    if not (1 <= w <= 16384 and 1 <= h <= 16384):
+        raise argparse.ArgumentTypeError(f"{text}: width and height must be in [1, 16384]")
+    return w, h
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not 1 <= n <= 10000:
+        raise argparse.ArgumentTypeError(f"{n} is outside [1, 10000]")
+    return n
+
+
+def _degrees(low: float, high: float):  # noqa: ANN202 - an argparse type
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number of degrees") from None
+        if not low <= v <= high:  # also false for NaN
+            raise argparse.ArgumentTypeError(f"{text} degrees is outside [{low:g}, {high:g}]")
+        return v
+
+    return parse
+
+
+def _fill(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text} is outside (0, 1]; e.g. 0.8 fills 80% of the frame")
+    return v
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``render`` and ``looks`` to the command line's subcommands."""
+    p = sub.add_parser(
+        "render", help="render a model file (glTF, OBJ, PLY, STL, OFF, Collada, 3MF) in one step",
+        description="Stage a model (up axis, a camera framing it, the default lights, a ground that catches its "
+                    "shadow) and render it with a shipped look; --frames N --orbit 360 renders a turntable.")
+    p.add_argument("model", help="model file (.glb .gltf .obj .ply .stl .off .dae .zae .3mf), scene .json or "
+                                 "builtin:NAME")
+    p.add_argument("-o", "--out", metavar="FILE",
+                   help="the picture (.png, or .exr for linear colour); with --frames the animation (.gif, or .png "
+                        "for an animated PNG) and NAME_000.png... beside it (default: MODEL's name, .png or .gif)")
+    p.add_argument("--look", default=DEFAULT_LOOK, metavar="NAME",
+                   help=f"a shipped graph (`rendergraph looks`) or a graph file (default: {DEFAULT_LOOK})")
+    p.add_argument("--size", type=_size, metavar="WxH", help="image size in pixels (default 512x512)")
+    p.add_argument("--frames", type=_positive_int, default=1, metavar="N", help="render N frames (a turntable)")
+    p.add_argument("--orbit", type=_degrees(-3600.0, 3600.0), default=None, metavar="DEGREES",
+                   help="with --frames: turn the camera this far round the model over the frames (360: a loop)")
+    p.add_argument("--azimuth", type=_degrees(-360.0, 360.0), default=None, metavar="DEGREES",
+                   help="the view's angle round the vertical axis from the front, toward +X (default 25)")
+    p.add_argument("--elevation", type=_degrees(-89.0, 89.0), default=None, metavar="DEGREES",
+                   help="the view's angle above the horizon (default 22); with --camera file: raise that camera "
+                        "by this much")
+    p.add_argument("--up", choices=("y", "z"), default=None,
+                   help="the model's up axis (default: what the file declares -- glTF Y, 3MF Z, Collada its "
+                        "<up_axis> -- else Y; most STL from CAD are Z)")
+    p.add_argument("--camera", choices=("auto", "file"), default="auto",
+                   help="auto: frame the model (default); file: the file's own camera, when it has one")
+    p.add_argument("--fill", type=_fill, default=None, metavar="F",
+                   help="the share of the frame the model spans with --camera auto (default 0.8)")
+    p.add_argument("--ground", action=argparse.BooleanOptionalAction, default=None,
+                   help="a ground under the model that catches its shadow (default: on for model files, off for "
+                        "scene files)")
+    p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", dest="overrides",
+                   help="override a parameter of the look; VALUE is parsed as JSON when it can be (repeatable)")
+    p.add_argument("--missing-textures", choices=("flat", "error"), default=None,
+                   help="a texture or MTL library the model names that is missing or unreadable: flat renders the "
+                        "flat colour or the default material with one warning (the default for model files), "
+                        "error stops")
+    p.add_argument("--strict", action="store_true", help="the same as --missing-textures error")
+    p.add_argument("--fps", type=float, default=12.0, help="with --frames: frames per second of the animation")
+    p.add_argument("--exposure", type=float, default=0.0, metavar="STOPS",
+                   help="exposure in stops for a look whose output is linear colour")
+    p.add_argument("--cache", metavar="DIR", help="on-disk cache that survives across runs")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
+
+    p = sub.add_parser("looks", help="list the shipped graphs (builtin:NAME, render --look NAME)",
+                       description="The graphs installed with rendergraph, usable from anywhere as builtin:NAME "
+                                   "(rendergraph run builtin:deferred) or as render --look NAME. Pictures of each: "
+                                   "docs/gallery.md.")
+    p.add_argument("--paths", action="store_true", help="also print where each file is installed")
+
+
+def _look(name: str):  # noqa: ANN202 - a Graph, imported lazily
+    from ..graph import Graph
+
+    if name.lower().endswith(".json") and not name.startswith("builtin:"):
+        return Graph.load(name)
+    return Graph.load(name if name.startswith("builtin:") else f"builtin:{name}")
+
+
+def _outputs(args: argparse.Namespace, model: str) -> tuple[Path, str]:
+    """The file to write and its kind (``"still"`` or ``"animation"``), checked before rendering."""
+    stem = Path(model.removeprefix("builtin:")).stem or "render"
+    if args.frames > 1:
+        out = Path(args.out or f"{stem}.gif")
+        if out.suffix.lower() not in (".gif", ".png"):
+            raise RenderGraphError(f"-o {out}: a turntable is written as an animation, .gif or .png (animated PNG)",
+                                   hint=f"e.g. -o {out.with_suffix('.gif')}; the frames go beside it as "
+                                        f"{out.stem}_000.png ...")
+        return out, "animation"
+    out = Path(args.out or f"{stem}.png")
+    if out.suffix.lower() not in (".png", ".exr"):
+        raise RenderGraphError(f"-o {out}: cannot tell the format from {out.suffix or 'a name without a suffix'}",
+                               hint="name it .png (sRGB 8-bit) or .exr (linear float)")
+    return out, "still"
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    import time
+
+    from ..executor import Executor
+    from ..frames import FrameJob, orbit_angles, run_frames, scene_nodes, turntable_jobs
+    from ..scene.stage import DEFAULT_AZIMUTH, stage_model
+    from ..scene.framing import DEFAULT_FILL
+
+    t0 = time.perf_counter()
+    if args.orbit is not None and args.frames == 1:
+        raise RenderGraphError("--orbit turns the camera over a turntable's frames, and there is one frame",
+                               hint="add --frames N (e.g. --frames 36 --orbit 360), or turn the single view with "
+                                    "--azimuth DEGREES")
+    out, kind = _outputs(args, args.model)
+    graph = _look(args.look)
+    nodes = scene_nodes(graph)
+    if not nodes:
+        raise RenderGraphError(f"look '{args.look}' has no scene node, so it cannot render a model",
+                               hint="pick a look from `rendergraph looks`")
+    missing = "error" if args.strict else args.missing_textures
+    orbit = 360.0 if args.orbit is None else args.orbit
+    angles = orbit_angles(args.frames, orbit) if args.frames > 1 else [0.0]
+    scene = stage_model(args.model, up=args.up, camera=args.camera, ground=args.ground,
+                        fill=DEFAULT_FILL if args.fill is None else args.fill, size=args.size,
+                        azimuth_deg=DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth,
+                        elevation_deg=args.elevation, orbits_deg=angles, missing_textures=missing)
+    jobs = turntable_jobs(args.frames, orbit, nodes=nodes) if args.frames > 1 else [FrameJob(0)]
+    ex = Executor(cache_dir=args.cache)
+    requested = [str(graph.outputs[0])] if graph.outputs else None
+    if kind == "still":
+        _render_still(args, graph, scene, jobs[0], ex, out, requested)
+    else:
+        _render_frames(args, graph, scene, jobs, ex, out, requested, run_frames)
+    if not args.quiet:
+        tris = scene.geometry().n_faces
+        print(f"{args.model}: {tris} triangles, look {args.look}, {scene.camera.width}x{scene.camera.height}, "
+              f"{len(jobs)} frame{'s' if len(jobs) != 1 else ''} in {time.perf_counter() - t0:.1f} s",
+              file=sys.stderr)
+    return 0
+
+
+def _render_still(args, graph, scene, job, ex, out: Path, requested) -> None:  # noqa: ANN001 - internal
+    from ..observers import terminal_progress
+    from .output import exr_companions, save_output
+
+    extra = exr_companions(graph, requested) if out.suffix.lower() == ".exr" else []
+    outputs = (requested + [str(r) for r in extra]) if extra and requested else requested
+    result = ex.run(graph, outputs=outputs, overrides=[*args.overrides, *job.overrides], scene=scene,
+                    progress=None if args.quiet else terminal_progress())
+    ref = result.plan.requested[0]
+    linear = None
+    if extra:
+        src = result.plan.node(extra[0].node)
+        linear = (result.outputs[str(extra[0])], src.output_specs[extra[0].port], str(extra[0]))
+    save_output(result.outputs[str(ref)], result.plan.node(ref.node).output_specs[ref.port], out,
+                exposure=args.exposure, where=f"output '{ref}'", linear=linear)
+    if not args.quiet:
+        print(f"wrote {out}", file=sys.stderr)
+
+
+def _render_frames(args, graph, scene, jobs, ex, out: Path, requested, run_frames) -> None:  # noqa: ANN001
+    from ..animation import write_animation
+    from ..buffers import BufferSpec
+    from ..imageio import write_png
+    from ..preview import display_image
+
+    digits = max(3, len(str(len(jobs) - 1)))
+    pictures = []
+    for job, result in run_frames(graph, jobs, executor=ex, scene=scene, overrides=args.overrides,
+                                  outputs=requested):
+        ref = result.plan.requested[0]
+        spec = result.plan.node(ref.node).output_specs[ref.port]
+        if not isinstance(spec, BufferSpec):
+            raise RenderGraphError(f"output '{ref}' of look '{args.look}' is a {spec.describe()}, not an image",
+                                   hint="pick a look whose output is an image (`rendergraph looks`)")
+        image = display_image(result.outputs[str(ref)], spec, exposure=args.exposure)
+        if image.ndim == 2:
+            image = image[..., None].repeat(3, axis=2)
+        image = image[..., :3]
+        frame = out.with_name(f"{out.stem}_{job.index:0{digits}d}.png")
+        write_png(frame, image)
+        pictures.append(image)
+        if not args.quiet:
+            counts: dict[str, int] = {}
+            for n in result.nodes:
+                counts[n.status] = counts.get(n.status, 0) + 1
+            said = ", ".join(f"{v} {k}" for k, v in counts.items())
+            print(f"frame {job.index + 1}/{len(jobs)}: {said} in {result.seconds * 1e3:.0f} ms -> {frame}",
+                  file=sys.stderr)
+    write_animation(out, pictures, fps=args.fps)
+    if not args.quiet:
+        print(f"wrote {out} ({len(pictures)} frames)", file=sys.stderr)
+
+
+def cmd_looks(args: argparse.Namespace) -> int:
+    from ..looks import looks
+
+    items = looks()
+    width = max(len(item.name) for item in items)
+    for item in items:
+        line = f"{item.name:<{width}}  {item.summary}"
+        print(line if not args.paths else f"{line}\n{'':<{width}}  {item.path}")
+    print(f"\nuse as builtin:NAME (rendergraph run builtin:{DEFAULT_LOOK}) or rendergraph render MODEL --look NAME; "
+          "pictures of each: docs/gallery.md", file=sys.stderr)
+    return 0
