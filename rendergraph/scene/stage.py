@@ -20,9 +20,10 @@ What it does, in order (``docs/scenes.md``, "Staging a model"):
    are turned together.
 3. **Lights**: the file's, or the default rig (:func:`~rendergraph.scene.framing.default_lights`)
    when it has none.
-4. **Ground** (optional): a disc under the model's bounds, sized to its footprint and height
-   so the default sun's shadow falls on it, in a matte grey; the shadow passes already in a
-   graph make it catch the shadow.
+4. **Ground** (optional): a square floor under the model's bounds, sized to its footprint
+   and height so the default sun's shadow falls on it, in a matte grey, divided into an 8 x 8
+   grid (so the wireframe look draws a floor grid, not one diagonal); the shadow passes
+   already in a graph make it catch the shadow.
 5. **Camera**: ``"auto"`` frames the model (not the ground) with
    :func:`~rendergraph.scene.framing.fit_camera`, so its projected bounds fill ``fill`` of
    the frame at the chosen view, over every turntable angle; ``"file"`` keeps the file's
@@ -44,10 +45,10 @@ from rendergraph.scene.framing import DEFAULT_FILL, DEFAULT_SUN_DIRECTION, defau
 from rendergraph.scene.loader import LoadedScene, load_scene_info
 from rendergraph.scene.meshfile import UP_TO_Y
 from rendergraph.scene.model import Camera, Light, Material, MeshObject, Scene
-from rendergraph.scene.primitives import disk
+from rendergraph.scene.primitives import plane
 from rendergraph.scene.validate import SceneWarning
 
-__all__ = ["CAMERA_MODES", "StagingWarning", "UP_AXES", "ground_disk", "stage_model", "stage_scene"]
+__all__ = ["CAMERA_MODES", "StagingWarning", "UP_AXES", "ground_plane", "stage_model", "stage_scene"]
 
 #: ``camera=`` values: frame the model, or keep the file's camera.
 CAMERA_MODES = ("auto", "file")
@@ -76,7 +77,7 @@ def stage_model(source: str | Path, *, up: str | None = None, camera: str = "aut
         up: ``"y"`` or ``"z"``: the model's up axis; ``None`` takes what the file declares,
             else Y.
         camera: ``"auto"`` (frame the model) or ``"file"`` (the file's own camera).
-        ground: add a ground disc under the model; ``None``: for model files, not for scene
+        ground: add a ground floor under the model; ``None``: for model files, not for scene
             files and built-ins (which bring their own).
         lights: ``"auto"`` (the file's lights, else the default rig) or ``"default"`` (the
             default rig whatever the file says).
@@ -131,7 +132,7 @@ def stage_scene(loaded: LoadedScene | Scene, *, up: str | None = None, camera: s
     objects, materials = list(scene.objects), list(scene.materials)
     ground_points = None
     if ground:
-        g = ground_disk(scene.bounds(), material_index=len(materials), taken={o.name for o in objects})
+        g = ground_plane(scene.bounds(), material_index=len(materials), taken={o.name for o in objects})
         objects.append(g)
         materials.append(_fresh_material(GROUND_MATERIAL, {m.name for m in materials}))
         ground_points = g.world_positions
@@ -156,14 +157,15 @@ def stage_scene(loaded: LoadedScene | Scene, *, up: str | None = None, camera: s
     return Scene(cam, scene.lights, tuple(objects), tuple(materials), scene.source_files, name=scene.name)
 
 
-def ground_disk(bounds: np.ndarray, *, material_index: int, taken: Iterable[str] = (), segments: int = 128
-                ) -> MeshObject:
-    """A ground disc just under ``bounds`` (``(2, 3)`` world ``[min, max]``), facing +Y.
+def ground_plane(bounds: np.ndarray, *, material_index: int, taken: Iterable[str] = (), subdivisions: int = 8
+                 ) -> MeshObject:
+    """A square ground floor just under ``bounds`` (``(2, 3)`` world ``[min, max]``), facing +Y.
 
-    Centred under the bounds' footprint; its radius is ``1.25 r + h * s`` for footprint
+    Centred under the bounds' footprint; its half-side is ``1.25 r + h * s`` for footprint
     half-diagonal ``r``, height ``h`` and ``s`` the default sun's horizontal travel per unit
-    of descent (0.57), so the shadow of the model's top lands on it.  It lies ``1e-4`` of the
-    model's size below the lowest point, so a flat-bottomed model does not fight it for depth.
+    of descent (0.57), so the shadow of the model's top lands on it (and at least half the
+    model's size).  It lies ``1e-4`` of the model's size below the lowest point, so a
+    flat-bottomed model does not fight it for depth.
     """
     b = np.asarray(bounds, dtype=np.float64).reshape(2, 3)
     size = float(np.linalg.norm(b[1] - b[0]))
@@ -172,7 +174,7 @@ def ground_disk(bounds: np.ndarray, *, material_index: int, taken: Iterable[str]
     sun = np.asarray(DEFAULT_SUN_DIRECTION, dtype=np.float64)
     slope = float(np.hypot(sun[0], sun[2]) / -sun[1])
     radius = max(1.25 * footprint + height * slope, 0.5 * size)
-    mesh = disk(radius, segments)
+    mesh = plane(2.0 * radius, subdivisions)
     centre = [(b[0, 0] + b[1, 0]) / 2.0, b[0, 1] - 1e-4 * size, (b[0, 2] + b[1, 2]) / 2.0]
     transform = np.eye(4)
     transform[:3, 3] = centre
