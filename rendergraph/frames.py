@@ -4,8 +4,10 @@ A batch (a turntable, a parameter animation) is a list of :class:`FrameJob` s --
 parameter overrides that make one frame -- and :func:`run_frames` runs them through **one**
 :class:`~rendergraph.executor.Executor`, so what the frames share is computed once: the
 loaded scene, and every node whose inputs do not change from frame to frame (a turntable
-moves only the camera, and passes are keyed by the scene parts they read, so the shadow
-maps of its fixed lights are served from the cache after frame 1; ``docs/cache-and-dumps.md``).
+moves only the camera, and passes are keyed by the scene parts they read; ``docs/cache-and-dumps.md``).
+A shadow map fitted to the camera's view (the ``shadow_map`` pass's default) reads the camera,
+so :func:`turntable_overrides` fits each one to the whole scene instead: it is rendered once,
+for frame 0, and served from the cache for every other frame.
 
 The jobs are plain data and each frame depends only on the graph, the scene and its own
 overrides, so a batch can be split across processes or machines (Dask, a job queue): give
@@ -13,7 +15,7 @@ each worker its own executor and a slice of the jobs; frames then share only wha
 worker's cache holds.
 
     jobs = turntable_jobs(8, 360.0)
-    for job, result in run_frames(graph, jobs, scene=staged):
+    for job, result in run_frames(graph, jobs, scene=staged, overrides=turntable_overrides(graph)):
         write_png(f"frame_{job.index:03d}.png", result["tm.image"])
 """
 
@@ -29,7 +31,12 @@ from .executor import Executor
 from .graph import Graph
 from .runreport import RunResult
 
-__all__ = ["FrameJob", "orbit_angles", "run_frames", "scene_nodes", "turntable_jobs"]
+__all__ = ["FrameJob", "TURNTABLE_SHADOW_RESOLUTION", "orbit_angles", "run_frames", "scene_nodes", "turntable_jobs",
+           "turntable_overrides"]
+
+#: Texels per side of a turntable's scene-fitted shadow maps (the pass's fixed size before it
+#: learnt to size itself from the view).
+TURNTABLE_SHADOW_RESOLUTION = 2048
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,15 @@ def orbit_angles(frames: int, orbit_deg: float) -> list[float]:
 def scene_nodes(graph: Graph) -> list[str]:
     """The ids of the graph's ``scene`` nodes (what a turntable turns)."""
     return [n.id for n in graph.nodes.values() if n.pass_name == "scene"]
+
+
+def turntable_overrides(graph: Graph) -> list[str]:
+    """Overrides that let a turntable share its shadow maps: every ``shadow_map`` node fitted
+    to the whole scene at :data:`TURNTABLE_SHADOW_RESOLUTION` texels, so it no longer reads
+    the camera.  A map fitted to each frame's view would be rendered again every frame, and
+    its texel grid would move under the shadows' edges from one frame to the next."""
+    return [override for n in graph.nodes.values() if n.pass_name == "shadow_map"
+            for override in (f"{n.id}.fit=scene", f"{n.id}.resolution={TURNTABLE_SHADOW_RESOLUTION}")]
 
 
 def turntable_jobs(frames: int, orbit_deg: float, *, nodes: Sequence[str] = ("scene",)) -> list[FrameJob]:

@@ -17,7 +17,14 @@ from rendergraph import Executor, Graph
 from rendergraph.animation import write_animation
 from rendergraph.cli.main import main
 from rendergraph.errors import RenderGraphError, SceneError
-from rendergraph.frames import FrameJob, orbit_angles, run_frames, scene_nodes, turntable_jobs
+from rendergraph.frames import (
+    FrameJob,
+    orbit_angles,
+    run_frames,
+    scene_nodes,
+    turntable_jobs,
+    turntable_overrides,
+)
 from rendergraph.imageio import ImageFileError
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.scene import Scene, load_scene
@@ -274,12 +281,13 @@ def _camera_dependent(result) -> set[str]:  # noqa: ANN001 - a RunResult
 def test_turntable_frames_reuse_what_does_not_read_the_camera(tmp_path):
     scene = stage_model(_spider(tmp_path), size=(64, 64), orbits_deg=orbit_angles(4, 360.0))
     graph = Graph.load("builtin:toon")
-    results = list(run_frames(graph, turntable_jobs(4, 360.0), scene=scene))
+    assert turntable_overrides(graph) == ["sun_map.fit=scene", "sun_map.resolution=2048"]
+    results = list(run_frames(graph, turntable_jobs(4, 360.0), scene=scene, overrides=turntable_overrides(graph)))
     assert [job.index for job, _ in results] == [0, 1, 2, 3]
     assert all(n.status == "ran" for n in results[0][1].nodes)
     moving = _camera_dependent(results[0][1])
     still = {n.node for n in results[0][1].nodes} - moving - {"scene"}
-    assert "sun_map" in still  # the fixed sun's shadow map does not read the camera
+    assert "sun_map" in still  # fitted to the scene, the fixed sun's shadow map does not read the camera
     for _, r in results[1:]:
         status = {n.node: n.status for n in r.nodes}
         assert all(status[n] == "cached" for n in still), status
@@ -352,3 +360,39 @@ def test_render_missing_model_is_exit_2(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rc, err = _cli("render", "nothere.glb")
     assert rc == 2 and "nothere.glb" in err and "not found" in err
+
+
+def test_render_watch_renders_again_when_a_file_the_model_names_changes(tmp_path, monkeypatch):
+    # The model's MTL (not the model itself) is edited: the watch sees it, renders again with
+    # the new colour, and Ctrl-C ends it with status 0.
+    import time
+
+    import rendergraph.cli.watch as watch_module
+
+    (tmp_path / "m.mtl").write_text("newmtl red\nKd 0.9 0.1 0.1\n")
+    (tmp_path / "m.obj").write_text("mtllib m.mtl\nusemtl red\nv -1 0 -1\nv 1 0 -1\nv 1 0 1\nv -1 0 1\nv 0 1.5 0\n"
+                                    "f 1 5 2\nf 2 5 3\nf 3 5 4\nf 4 5 1\nf 1 2 3\nf 1 3 4\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(watch_module, "INTERVAL", 0.02)
+    pictures: list[np.ndarray] = []
+    deadline = time.monotonic() + 120
+    state = {"mtime": None}
+
+    def step(seconds):
+        time.sleep(seconds)
+        png = tmp_path / "m.png"
+        mtime = png.stat().st_mtime_ns if png.exists() else None
+        if time.monotonic() > deadline or len(pictures) == 2:
+            raise KeyboardInterrupt
+        if mtime is not None and mtime != state["mtime"]:
+            state["mtime"] = mtime
+            pictures.append(np.asarray(Image.open(png).convert("RGB")))
+            if len(pictures) == 1:
+                (tmp_path / "m.mtl").write_text("newmtl red\nKd 0.1 0.1 0.9\n")  # now blue
+
+    monkeypatch.setattr(watch_module, "_sleep", step)
+    rc, err = _cli("render", "m.obj", "--size", "48", "--look", "phong", "--no-ground", "--watch", "-o", "m.png")
+    assert rc == 0, err
+    assert len(pictures) == 2 and "changed: m.mtl" in err
+    red, blue = (p.reshape(-1, 3).astype(int) for p in pictures)
+    assert (red[:, 0] - red[:, 2]).max() > 50 and (blue[:, 2] - blue[:, 0]).max() > 50

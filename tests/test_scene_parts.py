@@ -27,7 +27,7 @@ from rendergraph.scene.parts import UndeclaredSceneRead, shadow_channel
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFERRED = ROOT / "graphs" / "deferred.json"
-SMALL = ["sun_map.resolution=128", "ao.samples=4"]
+SMALL = ["sun_map.resolution=128", "ao.steps=2"]
 
 BASE_SCENE = {
     "format": "rendergraph.scene", "version": 1, "name": "parts",
@@ -102,11 +102,23 @@ def test_a_light_direction_also_re_runs_its_shadow_map(tmp_path, deferred) -> No
 def test_moving_the_camera_keeps_the_scene_fitted_shadow_map_and_the_loaded_meshes(tmp_path, deferred) -> None:
     ex = Executor()
     scene = write_scene(tmp_path, "a")
-    ex.run(deferred, scene=scene, overrides=SMALL)
-    second = ex.run(deferred, scene=scene, overrides=[*SMALL, "scene.orbit_deg=30"])
+    fixed = [*SMALL, "sun_map.fit=scene", "sun_map.resolution=512"]  # neither fitted nor sized by the view
+    ex.run(deferred, scene=scene, overrides=fixed)
+    second = ex.run(deferred, scene=scene, overrides=[*fixed, "scene.orbit_deg=30"])
     assert ran(second) == {"scene", "gb", "ao", "ao_blur", "sun", "lit", "tm"}
     assert statuses(second)["sun_map"] == "cached"
     assert second.memo["scene"]["hits"] >= 1 and second.memo["scene"]["misses"] == 0
+
+
+@pytest.mark.parametrize("sun_map", [[], ["sun_map.fit=scene", "sun_map.resolution=0"], ["sun_map.resolution=0"]])
+def test_moving_the_camera_re_renders_a_map_fitted_or_sized_to_the_view(tmp_path, deferred, sun_map) -> None:
+    # A map fitted to the view (the default), sized from it (resolution 0, the default), or both
+    # reads the camera and re-runs when the camera moves.
+    ex = Executor()
+    scene = write_scene(tmp_path, "a")
+    ex.run(deferred, scene=scene, overrides=[*SMALL, *sun_map])
+    second = ex.run(deferred, scene=scene, overrides=[*SMALL, *sun_map, "scene.orbit_deg=30"])
+    assert "sun_map" in ran(second)
 
 
 def test_moving_the_camera_reuses_the_bvh(tmp_path) -> None:
@@ -139,7 +151,7 @@ def test_the_report_lists_the_parts_each_key_covered(tmp_path, deferred) -> None
     result = Executor().run(deferred, scene=write_scene(tmp_path, "a"), overrides=SMALL)
     parts = {n["node"]: n.get("scene_parts") for n in result.report()["nodes"]}
     assert parts["gb"] == ["camera", "geometry", "materials"]
-    assert parts["sun_map"] == ["geometry", "light_poses"]
+    assert parts["sun_map"] == ["camera", "geometry", "light_poses"]  # fitted to the view by default
     assert parts["lit"] == ["camera", "lights"]
     assert parts["sun"] == ["camera"]
     assert parts["tm"] is None and parts["scene"] is None
@@ -171,8 +183,31 @@ def test_a_scene_without_shadow_casters_prunes_the_shadow_nodes_and_renders_lit(
     assert reasons["sun_map"] == "the scene has no shadow-casting light"
     assert "'sun_map'" in reasons["sun"] and "shadow_map" in reasons["sun"]
     assert st["lit"] == "ran"
-    plain = Executor().run(unshadowed(deferred), scene=scene, overrides=["ao.samples=4"])
+    plain = Executor().run(unshadowed(deferred), scene=scene, overrides=["ao.steps=2"])
     np.testing.assert_array_equal(result["tm.image"], plain["tm.image"])
+
+
+def test_a_blurred_visibility_of_a_pruned_shadow_is_pruned_and_renders_lit(tmp_path, deferred) -> None:
+    """Rule: a blur has nothing to do once the visibility it blurs is pruned (its
+    ``visibility_in`` is essential), so it is pruned too and phong sees no visibility."""
+    data = deferred.to_json()
+    data["nodes"].append({"id": "sun_blur", "pass": "blur",
+                          "inputs": {"visibility_in": "sun.visibility", "position": "gb.position",
+                                     "normal": "gb.normal", "depth": "gb.depth"}})
+    for n in data["nodes"]:
+        if n["id"] == "lit":
+            n["inputs"]["visibility"] = "sun_blur.visibility"
+    blurred = Graph.from_json(data)
+    scene = write_scene(tmp_path, "dark", no_shadows)
+    result = Executor().run(blurred, scene=scene, overrides=SMALL)
+    st = statuses(result)
+    assert st["sun_blur"] == "pruned" and st["lit"] == "ran"
+    assert "'visibility_in' comes from 'sun'" in {n.node: n.reason for n in result.nodes}["sun_blur"]
+    plain = Executor().run(unshadowed(deferred), scene=scene, overrides=["ao.steps=2"])
+    np.testing.assert_array_equal(result["tm.image"], plain["tm.image"])
+    # With a shadow-casting light the blur runs as usual.
+    lit = Executor().run(blurred, scene=write_scene(tmp_path, "sunny"), overrides=SMALL)
+    assert statuses(lit)["sun_blur"] == "ran"
 
 
 def test_a_named_light_that_casts_no_shadows_prunes_its_shadow_map(tmp_path, deferred) -> None:
@@ -188,7 +223,7 @@ def test_shadow_map_by_name_and_by_index_agree(tmp_path, deferred) -> None:
     by_name = Executor().run(deferred, scene=scene, overrides=[*SMALL, "sun_map.light=sun"])
     np.testing.assert_array_equal(by_index["tm.image"], by_name["tm.image"])
     parts = {n.node: n.scene_parts for n in by_name.nodes}
-    assert parts["sun_map"] == ["geometry", "light_pose:sun"]
+    assert parts["sun_map"] == ["camera", "geometry", "light_pose:sun"]
 
 
 def test_a_light_name_that_does_not_exist_is_an_error(tmp_path, deferred) -> None:
@@ -238,7 +273,7 @@ def two_light_graph(address: str) -> Graph:
     stack = {"id": "vis", "pass": "stack_visibility", "params": {"count": 2},
              "inputs": {"v0": "sun.visibility", "v1": "rim.visibility"}}
     nodes["lit"]["inputs"]["visibility"] = "vis.visibility"
-    nodes["ao"]["params"] = {"samples": 4}
+    nodes["ao"]["params"] = {"steps": 2}
     data["nodes"] = [*data["nodes"][:-2], rim_map, rim_vis, stack, *data["nodes"][-2:]]
     return Graph.from_json(data)
 
@@ -248,7 +283,7 @@ def one_light_graph(light: str) -> Graph:
     g = Graph.load(DEFERRED)
     g.set_param("sun_map", "light", light)
     g.set_param("sun_map", "resolution", 128)
-    g.set_param("ao", "samples", 4)
+    g.set_param("ao", "steps", 2)
     return g
 
 
@@ -395,26 +430,17 @@ def test_an_undeclared_scene_input_reads_and_is_keyed_on_everything(tmp_path) ->
     assert "all" not in ran(ex.run(g, scene=write_scene(tmp_path, "b", no_shadows)))
 
 
-@register_pass("test_parts_view_fitted_map")
-class ViewFittedShadowMap(ShadowMapPass):
-    """shadow_map with a ``fit`` parameter, as a view-fitted map would have."""
-
-    @dataclass(frozen=True)
-    class Params(ShadowMapPass.Params):
-        fit: str = param("scene", choices=("scene", "view"), doc="what the map encloses")
-
-
 def test_a_shadow_map_fitted_to_the_view_reads_the_camera(tmp_path) -> None:
     def graph(fit: str) -> Graph:
         return Graph.from_json({"format": "rendergraph.graph", "version": 1, "nodes": [
             {"id": "scene", "pass": "scene"},
-            {"id": "map", "pass": "test_parts_view_fitted_map", "params": {"fit": fit, "resolution": 64},
+            {"id": "map", "pass": "shadow_map", "params": {"fit": fit, "resolution": 64},
              "inputs": {"scene": "scene.scene"}}], "outputs": ["map.map"]})
 
     scene = write_scene(tmp_path, "a")
     ex = Executor()
     for fit, parts, reruns in (("scene", ["geometry", "light_poses"], False),
-                               ("view", ["camera", "geometry", "light_poses"], True)):
+                               ("camera", ["camera", "geometry", "light_poses"], True)):
         first = ex.run(graph(fit), scene=scene)
         assert {n.node: n.scene_parts for n in first.nodes}["map"] == parts
         moved = ex.run(graph(fit), scene=scene, overrides=["scene.orbit_deg=45"])
@@ -507,7 +533,8 @@ def relayed_graph() -> Graph:
     return Graph.from_json({"format": "rendergraph.graph", "version": 1, "nodes": [
         {"id": "scene", "pass": "scene"},
         {"id": "relay", "pass": "test_parts_scene_relay", "inputs": {"scene": "scene.scene"}},
-        {"id": "map", "pass": "shadow_map", "params": {"resolution": 64}, "inputs": {"scene": "relay.out"}}],
+        {"id": "map", "pass": "shadow_map", "params": {"resolution": 64, "fit": "scene"},
+         "inputs": {"scene": "relay.out"}}],
         "outputs": ["map.map"]})
 
 

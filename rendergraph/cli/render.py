@@ -109,6 +109,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--exposure", type=float, default=0.0, metavar="STOPS",
                    help="exposure in stops for a look whose output is linear colour")
     p.add_argument("--cache", metavar="DIR", help="on-disk cache that survives across runs")
+    p.add_argument("--watch", action="store_true",
+                   help="render again whenever the model, a file it names (MTL, textures, buffers) or the look "
+                        "changes (Ctrl-C stops)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
 
     p = sub.add_parser("looks", help="list the shipped graphs (builtin:NAME, render --look NAME)",
@@ -144,20 +147,45 @@ def _outputs(args: argparse.Namespace, model: str) -> tuple[Path, str]:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    import time
-
+    """``rendergraph render``: once, or (``--watch``) again on every change to a file it read,
+    through one executor, so an edit re-runs only what it changes."""
     from ..executor import Executor
-    from ..frames import FrameJob, orbit_angles, run_frames, scene_nodes, turntable_jobs
-    from ..scene.stage import DEFAULT_AZIMUTH, stage_model
-    from ..scene.framing import DEFAULT_FILL
 
-    t0 = time.perf_counter()
     if args.orbit is not None and args.frames == 1:
         raise RenderGraphError("--orbit turns the camera over a turntable's frames, and there is one frame",
                                hint="add --frames N (e.g. --frames 36 --orbit 360), or turn the single view with "
                                     "--azimuth DEGREES")
+    ex = Executor(cache_dir=args.cache)
+    if not args.watch:
+        _render_once(args, ex, set())
+        return 0
+    from .errors import report_error
+    from .watch import watch
+
+    def once(files: set[str]) -> None:
+        if getattr(args, "warnings", None) is not None:
+            args.warnings.forget()  # each run says its own warnings again
+        _render_once(args, ex, files)
+
+    return watch(once, always=[] if args.model.startswith("builtin:") else [args.model],
+                 on_error=lambda exc: report_error(exc, debug=args.debug),
+                 say=None if args.quiet else (lambda text: print(text, file=sys.stderr)))
+
+
+def _render_once(args: argparse.Namespace, ex, files: set[str]) -> None:  # noqa: ANN001 - an Executor
+    """Stage the model, run the look (per frame) on ``ex``, write the files; every file read
+    goes into ``files`` (for ``--watch``)."""
+    import time
+
+    from ..frames import FrameJob, orbit_angles, run_frames, scene_nodes, turntable_jobs, turntable_overrides
+    from ..scene.stage import DEFAULT_AZIMUTH, stage_model
+    from ..scene.framing import DEFAULT_FILL
+
+    t0 = time.perf_counter()
     out, kind = _outputs(args, args.model)
     graph = _look(args.look)
+    if graph.source:
+        files.add(graph.source)  # a look file being edited renders again too
     nodes = scene_nodes(graph)
     if not nodes:
         raise RenderGraphError(f"look '{args.look}' has no scene node, so it cannot render a model",
@@ -169,19 +197,18 @@ def cmd_render(args: argparse.Namespace) -> int:
                         fill=DEFAULT_FILL if args.fill is None else args.fill, size=args.size,
                         azimuth_deg=DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth,
                         elevation_deg=args.elevation, orbits_deg=angles, missing_textures=missing)
+    files.update(path for path, _ in scene.source_files)
     jobs = turntable_jobs(args.frames, orbit, nodes=nodes) if args.frames > 1 else [FrameJob(0)]
-    ex = Executor(cache_dir=args.cache)
     requested = [str(graph.outputs[0])] if graph.outputs else None
     if kind == "still":
         _render_still(args, graph, scene, jobs[0], ex, out, requested)
     else:
-        _render_frames(args, graph, scene, jobs, ex, out, requested, run_frames)
+        _render_frames(args, graph, scene, jobs, ex, out, requested, run_frames, turntable_overrides(graph))
     if not args.quiet:
         tris = scene.geometry().n_faces
         print(f"{args.model}: {tris} triangles, look {args.look}, {scene.camera.width}x{scene.camera.height}, "
               f"{len(jobs)} frame{'s' if len(jobs) != 1 else ''} in {time.perf_counter() - t0:.1f} s",
               file=sys.stderr)
-    return 0
 
 
 def _render_still(args, graph, scene, job, ex, out: Path, requested) -> None:  # noqa: ANN001 - internal
@@ -203,7 +230,8 @@ def _render_still(args, graph, scene, job, ex, out: Path, requested) -> None:  #
         print(f"wrote {out}", file=sys.stderr)
 
 
-def _render_frames(args, graph, scene, jobs, ex, out: Path, requested, run_frames) -> None:  # noqa: ANN001
+def _render_frames(args, graph, scene, jobs, ex, out: Path, requested, run_frames,  # noqa: ANN001
+                   shared: list[str]) -> None:
     from ..animation import write_animation
     from ..buffers import BufferSpec
     from ..imageio import write_png
@@ -211,7 +239,8 @@ def _render_frames(args, graph, scene, jobs, ex, out: Path, requested, run_frame
 
     digits = max(3, len(str(len(jobs) - 1)))
     pictures = []
-    for job, result in run_frames(graph, jobs, executor=ex, scene=scene, overrides=args.overrides,
+    # The shared shadow maps first, so the look's own --set can still say otherwise.
+    for job, result in run_frames(graph, jobs, executor=ex, scene=scene, overrides=[*shared, *args.overrides],
                                   outputs=requested):
         ref = result.plan.requested[0]
         spec = result.plan.node(ref.node).output_specs[ref.port]

@@ -52,11 +52,15 @@ class GBufferPass(Pass):
     mask = Output(MASK, doc="1 where a surface covers the pixel centre, else 0")
     uv = Output(UV, doc="texture coordinates; 0 where empty")
     tangent = Output(TANGENT_VIEW, doc="unit tangent xyz and handedness w (MikkTSpace); computed only when wired")
+    face_id = Output(OBJECT_ID, doc="index into the scene geometry's faces; -1 where empty; computed only when wired")
 
 
     @dataclass(frozen=True)
     class Params:
-        cull: str = param("back", choices=("none", "back", "front"), doc="which faces to discard")
+        # Nothing culled: an open mesh (the teapot's lid gap, a single-sided card) shows its
+        # inside, shaded as its front side (two_sided), instead of a hole onto what lies behind.
+        cull: str = param("none", choices=("none", "back", "front"),
+                          doc="which faces to discard (none: open meshes show their inside, not a hole)")
         two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
 
     def run(self, scene: Scene) -> dict[str, np.ndarray]:

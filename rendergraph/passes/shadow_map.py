@@ -14,8 +14,10 @@ from ..buffers import SCENE, SHADOW_MAP
 from ..errors import ParameterError
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
-from ..render.shadow_map import render_shadow_map
+from ..render.shadow_map import AUTO, FITS, render_shadow_map
 from ..scene.parts import shadow_channel, shadow_light_parts
+
+MIN_RESOLUTION = 64  # smallest explicit map: below it the 5-texel edge padding eats the map
 
 if TYPE_CHECKING:
     from ..scene.model import Scene
@@ -28,13 +30,17 @@ class ShadowMapPass(Pass):
     ``light`` names the light (``"sun"``), or gives its index among the shadow-casting lights
     (``0``, the default: the first).  A light that casts no shadows -- or an index past the
     scene's shadow casters -- prunes this node and what needs its map; the lighting pass then
-    treats the missing visibility as lit.  The key covers the geometry and that light's pose
-    (``light_pose:NAME``; every light's pose for an index), not its colour or the camera.
+    treats the missing visibility as lit.  The key covers the geometry, that light's pose
+    (``light_pose:NAME``; every light's pose for an index) and, with ``fit="camera"`` (the
+    default), the camera; not the light's colour.
 
-    Directional lights: orthographic, fitted to the light-space bounds of the scene; point
-    lights: one perspective frustum toward the scene's centre enclosing it (fov at most 150
-    degrees; no cube map); spot lights: one perspective frustum along the spot's axis, no
-    wider than its cone.  Cost: one rasterization at ``resolution x resolution`` (numba).
+    Fitted to what the camera sees (``fit="camera"``): the receivers inside the camera's view
+    frustum and the casters between them and the light; ``fit="scene"`` covers all of the
+    geometry.  Directional lights: orthographic; point lights: one perspective frustum (fov at
+    most 150 degrees; no cube map); spot lights: one perspective frustum along the spot's axis,
+    no wider than its cone.  ``resolution`` 0 (the default) picks about two texels per pixel,
+    along each axis, of the light-facing receivers the camera sees.  Cost: clipping the
+    triangles to the two frusta (numba) and one rasterization at ``resolution x resolution``.
     """
 
     scene = Input(SCENE, reads=("geometry", "light_poses"),
@@ -47,7 +53,13 @@ class ShadowMapPass(Pass):
         light: int | str = param(0, range=(0, 255),
                                  doc="the light's name, or its index among the shadow-casting lights (phong's "
                                      "channel); a light that casts no shadows prunes this node")
-        resolution: int = param(2048, range=(64, 8192), doc="texels per side of the square map")
+        # One number, with 0 for "auto": a sweep, table or plot over resolutions keeps a single
+        # numeric axis (`--vary sun_map.resolution=0,1024,2048`).
+        resolution: int = param(AUTO, range=(0, 8192),
+                                doc="texels per side of the square map; 0 = auto (about two texels per pixel, "
+                                    "along each axis, of the receivers the camera sees)")
+        fit: str = param("camera", choices=FITS,
+                         doc="camera: the receivers in view and their casters; scene: all of the geometry")
         # Every triangle casts, whatever its winding: single-sided geometry (a ground plane,
         # a card, an open mesh) would cast nothing from its culled side.
         cull: str = param("none", choices=("none", "back", "front"),
@@ -55,9 +67,9 @@ class ShadowMapPass(Pass):
 
     def parts_read(self, port: str) -> frozenset[str]:
         # The geometry and this light's pose; the camera too when the map is fitted to the
-        # view rather than to the whole scene.
+        # view rather than to the whole scene, or sized from what the view sees (auto).
         parts = {"geometry", *shadow_light_parts(self.params.light)}
-        if getattr(self.params, "fit", "scene") != "scene":
+        if self.params.fit != "scene" or self.params.resolution == AUTO:
             parts.add("camera")
         return frozenset(parts)
 
@@ -70,9 +82,12 @@ class ShadowMapPass(Pass):
 
     def run(self, scene: Scene) -> dict[str, Any]:
         p = self.params
+        if 0 < p.resolution < MIN_RESOLUTION:
+            raise ParameterError(f"resolution must be 0 (auto) or {MIN_RESOLUTION}..8192, got {p.resolution}",
+                                 node=self.node_id, param="resolution", hint="use 0 for auto, or at least 64")
         channel, why = shadow_channel(scene, p.light)
         if channel is None:
             raise ParameterError(f"no shadow map to render: {why}", param="light",
                                  hint="set \"casts_shadows\": true on the light (fed by a scene node, this node "
                                       "is pruned instead)")
-        return {"map": render_shadow_map(scene, channel, resolution=p.resolution, cull=p.cull)}
+        return {"map": render_shadow_map(scene, channel, resolution=p.resolution, cull=p.cull, fit=p.fit)}
