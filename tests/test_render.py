@@ -241,6 +241,15 @@ def test_camera_file_keeps_a_gltf_camera_and_auto_reframes(tmp_path):
     assert abs(_share(_model_mask(framed))[0] - DEFAULT_FILL) < 0.02
 
 
+def test_scene_files_keep_their_camera_by_default_and_model_files_are_framed(tmp_path):
+    doc = {**DOCS_PRIMITIVES, "lights": "default",
+           "camera": {"position": [0, 4, 12], "target": [0, 0.5, 0], "fov_y": 40, "near": 0.5, "far": 60}}
+    (tmp_path / "s.json").write_text(json.dumps(doc))
+    np.testing.assert_allclose(stage_model(tmp_path / "s.json").camera.position, [0, 4, 12])
+    assert not np.allclose(stage_model(tmp_path / "s.json", camera="auto").camera.position, [0, 4, 12])
+    np.testing.assert_allclose(stage_model("builtin:teapot").camera.position, load_scene("builtin:teapot").camera.position)
+
+
 def test_camera_file_without_one_frames_and_says_so(tmp_path):
     with pytest.warns(StagingWarning, match="the file has no camera of its own; framed automatically"):
         stage_model(_spider(tmp_path), camera="file")

@@ -91,8 +91,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--up", choices=("y", "z"), default=None,
                    help="the model's up axis (default: what the file declares -- glTF Y, 3MF Z, Collada its "
                         "<up_axis> -- else Y; most STL from CAD are Z)")
-    p.add_argument("--camera", choices=("auto", "file"), default="auto",
-                   help="auto: frame the model (default); file: the file's own camera, when it has one")
+    p.add_argument("--camera", choices=("auto", "file"), default=None,
+                   help="auto: frame the model (the default for model files, even with a camera of their own); "
+                        "file: the file's own camera, when it has one (the default for scene files)")
     p.add_argument("--fill", type=_fill, default=None, metavar="F",
                    help="the share of the frame the model spans with --camera auto (default 0.8)")
     p.add_argument("--ground", action=argparse.BooleanOptionalAction, default=None,

@@ -27,9 +27,12 @@ What it does, in order (``docs/scenes.md``, "Staging a model"):
 5. **Camera**: ``"auto"`` frames the model (not the ground) with
    :func:`~rendergraph.scene.framing.fit_camera`, so its projected bounds fill ``fill`` of
    the frame at the chosen view, over every turntable angle; ``"file"`` keeps the file's
-   camera when it has one (else frames, with a warning).  The default is ``"auto"``: a file's
-   camera was placed for another frame and another purpose (one engine's sample rendered
-   cropped), and a turntable needs the model at the centre.
+   camera when it has one (else frames, with a warning).  The default is ``"auto"`` for a
+   model file, even one with a camera: that camera was placed for another frame and another
+   purpose (one engine's sample rendered cropped), and a turntable needs the model at the
+   centre.  A scene file or built-in scene keeps its camera by default (``"file"``): it was
+   written for rendergraph, and framing its whole content (its own ground plane included)
+   would shrink what it shows.
 """
 
 from __future__ import annotations
@@ -64,7 +67,7 @@ class StagingWarning(SceneWarning):
     """Staging could not do what was asked exactly (``camera="file"`` for a file without one)."""
 
 
-def stage_model(source: str | Path, *, up: str | None = None, camera: str = "auto", ground: bool | None = None,
+def stage_model(source: str | Path, *, up: str | None = None, camera: str | None = None, ground: bool | None = None,
                 lights: str = "auto", fill: float = DEFAULT_FILL, size: tuple[int, int] | None = None,
                 azimuth_deg: float = DEFAULT_AZIMUTH, elevation_deg: float | None = None,
                 fov_y_deg: float = DEFAULT_FOV, orbits_deg: Sequence[float] = (0.0,),
@@ -76,7 +79,8 @@ def stage_model(source: str | Path, *, up: str | None = None, camera: str = "aut
             scene file or ``builtin:NAME``.
         up: ``"y"`` or ``"z"``: the model's up axis; ``None`` takes what the file declares,
             else Y.
-        camera: ``"auto"`` (frame the model) or ``"file"`` (the file's own camera).
+        camera: ``"auto"`` (frame the model) or ``"file"`` (the file's own camera); ``None``:
+            auto for model files, file for scene files and built-ins.
         ground: add a ground floor under the model; ``None``: for model files, not for scene
             files and built-ins (which bring their own).
         lights: ``"auto"`` (the file's lights, else the default rig) or ``"default"`` (the
@@ -96,6 +100,8 @@ def stage_model(source: str | Path, *, up: str | None = None, camera: str = "aut
     """
     loaded = load_scene_info(source, missing_textures=missing_textures, lights="default")
     is_model = not (str(source).startswith("builtin:") or Path(str(source)).suffix.lower() == ".json")
+    if camera is None:  # a scene file's own camera, when it has one; a model file framed
+        camera = "file" if not is_model and loaded.camera_from_file else "auto"
     return stage_scene(loaded, up=up, camera=camera, ground=is_model if ground is None else ground, lights=lights,
                        fill=fill, size=size, azimuth_deg=azimuth_deg, elevation_deg=elevation_deg,
                        fov_y_deg=fov_y_deg, orbits_deg=orbits_deg)
