@@ -170,37 +170,51 @@ def fit_camera(points: ArrayLike, *, width: int = 512, height: int = 512, fov_y_
     orbits = [float(o) for o in np.atleast_1d(np.asarray(orbits_deg, dtype=np.float64))]
     views = [_view_basis(azimuth_deg + o, elevation_deg) for o in orbits]
     target = (lo + hi) / 2.0
+    margin = 0.02 * extent  # nothing at the eye (a model along the axis)
+    # Per view, a point's constraint |x| <= fill tan (D - z) is two linear ones,
+    # (p - t) . (b +- r / (fill tan)) <= D, so the distance needs only the points' support
+    # h(v) = max p . v in those directions (and in +-b for the clip planes): one pass over
+    # the points for all views, whatever the target.
+    dirs = np.array([v for back, right, up in views
+                     for v in (back + right / (fill * tan_x), back - right / (fill * tan_x),
+                               back + up / (fill * tan_y), back - up / (fill * tan_y), back, -back)])
+    support = _support(p, dirs)
 
     def distance(t: np.ndarray) -> float:
-        need = 0.0
-        for back, right, up in views:
-            d = p - t
-            z = d @ back
-            need = max(need, float(np.max(np.abs(d @ right) / (fill * tan_x) + z)),
-                       float(np.max(np.abs(d @ up) / (fill * tan_y) + z)),
-                       float(z.max()) + 0.02 * extent)  # nothing at the eye (a model along the axis)
-        return need
+        need = support - dirs @ t
+        need[4::6] += margin
+        need[5::6] = -np.inf  # -b bounds the far plane, not the distance
+        return float(need.max())
 
     dist = distance(target)
     if len(views) == 1:
         back, right, up = views[0]
+        pb, pr, pu = p @ back, p @ right, p @ up  # once: each step below is three 1-D passes
         for _ in range(32):
-            d = p - target
-            depth = dist - d @ back
-            nx, ny = (d @ right) / (depth * tan_x), (d @ up) / (depth * tan_y)
+            depth = dist - (pb - target @ back)
+            nx, ny = (pr - target @ right) / (depth * tan_x), (pu - target @ up) / (depth * tan_y)
             cx, cy = (nx.max() + nx.min()) / 2.0, (ny.max() + ny.min()) / 2.0
             if max(abs(cx), abs(cy)) < 1e-4:
                 break
             target = target + right * (cx * dist * tan_x) + up * (cy * dist * tan_y)
             dist = distance(target)
     dist = max(dist, 1e-3 * extent)
-    everything = p if extra_points is None else np.concatenate([p, np.asarray(extra_points, float).reshape(-1, 3)])
-    nearest, farthest = math.inf, 0.0
-    for back, _, _ in views:
-        depth = dist - (p - target) @ back
-        nearest = min(nearest, float(depth.min()))
-        farthest = max(farthest, float((dist - (everything - target) @ back).max()))
+    offsets = dirs[4::6] @ target  # b . t per view
+    nearest = float(np.min(dist - (support[4::6] - offsets)))
+    farthest = float(np.max(dist + support[5::6] + offsets))  # dist - min (p - t) . b
+    if extra_points is not None:
+        extra = np.asarray(extra_points, dtype=np.float64).reshape(-1, 3)
+        farthest = max(farthest, float(np.max(dist - (extra @ dirs[4::6].T - offsets))))
     near = max(0.05 * nearest, 1e-4 * dist)
     far = max(1.05 * farthest, 2.0 * near)
     back = views[0][0]
     return Camera(target + dist * back, target, (0.0, 1.0, 0.0), fov_y_deg, near, far, width, height)
+
+
+def _support(points: np.ndarray, directions: np.ndarray, chunk: int = 1 << 14) -> np.ndarray:
+    """``max_i points[i] . directions[j]`` for every direction ``j``, ``(K,)``; in chunks, so a
+    million points and a 36-frame orbit's 216 directions need a few MB at a time."""
+    out = np.full(len(directions), -np.inf)
+    for start in range(0, len(points), chunk):
+        np.maximum(out, (points[start:start + chunk] @ directions.T).max(axis=0), out=out)
+    return out
