@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 from ..errors import RenderGraphError
 from ..warn import WarningPrinter
 from .errors import USER_ERRORS, report_error
+from .render import add_parsers as _add_render_and_looks
 
 if TYPE_CHECKING:
     from ..executor import Executor
@@ -26,7 +27,7 @@ if TYPE_CHECKING:
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="validate and run a graph",
                        description="Validate, prune, schedule and run a graph file.")
-    p.add_argument("graph", help="graph JSON file")
+    p.add_argument("graph", help="graph JSON file, or builtin:NAME for a shipped one (`rendergraph looks`)")
     p.add_argument("-o", "--out", metavar="FILE",
                    help="write the first requested output (PNG: sRGB 8-bit; EXR: linear float)")
     p.add_argument("--output", action="append", default=[], metavar="NODE.PORT",
@@ -73,6 +74,7 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
+    _add_render_and_looks(sub)
     p = sub.add_parser("passes", help="list the registered passes, or describe one")
     p.add_argument("name", nargs="?", help="a pass name")
     p.add_argument("--markdown", action="store_true", help="the built-in passes as Markdown (docs/passes.md)")
@@ -159,6 +161,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "run":
         return _cmd_run(args)
+    if args.command in ("render", "looks"):
+        from .render import cmd_looks, cmd_render
+
+        return cmd_render(args) if args.command == "render" else cmd_looks(args)
     if args.command == "passes":
         return _cmd_passes(args)
     if args.command == "validate":
