@@ -178,8 +178,8 @@ def test_mesh_object_from_arrays_repairs_and_plain_constructor_refuses() -> None
 
 @pytest.mark.skipif(not TEAPOT_OBJ.is_file(), reason="shared teapot.obj not present")
 def test_shared_teapot_obj_is_repaired_to_consistent_unit_normals(tmp_path: Path) -> None:
-    (tmp_path / "s.json").write_text('{"format": "rendergraph.scene", "version": 1, "objects": '
-                                     f'[{{"mesh": "{TEAPOT_OBJ}"}}]}}')
+    (tmp_path / "s.json").write_text('{"format": "rendergraph.scene", "version": 1, "lights": [], "objects": '
+                                     f'[{{"mesh": "{TEAPOT_OBJ}"}}]}}')  # no lights on purpose: no NoLightsWarning
     scene, caught = recorded(load_scene, tmp_path / "s.json")
     assert len(caught) == 1 and "normals facing against their triangles" in str(caught[0].message)
     pot = scene.objects[0]
