@@ -170,7 +170,8 @@ def test_graph_format_examples_run(tmp_path, monkeypatch):
 
 
 def _readme_commands() -> list[list[str]]:
-    """The ``rendergraph ...`` lines of README.md's ``sh`` blocks, as argument lists."""
+    """The ``rendergraph ...`` lines of README.md's ``sh`` blocks, as argument lists; a
+    ``python -c "...export('x.glb')"`` line (making a model) as ``["<python>", "x.glb"]``."""
     out = []
     for block in fenced_blocks((ROOT / "README.md").read_text()):
         if block.lang != "sh" or block.fragment:
@@ -179,6 +180,8 @@ def _readme_commands() -> list[list[str]]:
             words = shlex.split(line.split("&&")[-1], comments=True)
             if words and words[0] == "rendergraph":
                 out.append(words[1:])
+            elif words[:2] == ["python", "-c"]:
+                out += [["<python>", name] for name in re.findall(r"\.export\('([^']+)'\)", words[2])]
     return out
 
 
@@ -187,6 +190,7 @@ def test_the_readmes_commands_read_only_files_the_repository_has_or_an_earlier_c
     a command above it (``compare a.exr b.exr`` named files nobody had)."""
     from rendergraph import Graph, compile_graph
     from rendergraph.cli.main import _build_parser
+    from rendergraph.looks import look_path
 
     parser = _build_parser()
     written: set[Path] = set()
@@ -194,17 +198,28 @@ def test_the_readmes_commands_read_only_files_the_repository_has_or_an_earlier_c
     assert len(commands) >= 10
 
     def need(path: str, what: str, argv: list[str]) -> None:
+        if path.startswith("builtin:"):
+            look_path(path)  # a shipped graph: installed with the package
+            return
         p = Path(path)
         assert (ROOT / p).exists() or p in written, f"rendergraph {' '.join(argv)}: {what} {path} exists nowhere"
 
     for argv in commands:
+        if argv[0] == "<python>":
+            written.add(Path(argv[1]))
+            continue
         args = parser.parse_args(argv)
         if args.command in ("run", "validate", "show", "sweep"):
             need(args.graph, "graph", argv)
+        if args.command == "render":
+            need(args.model, "model", argv)
+            stem = Path(args.model).stem
+            written.add(Path(args.out or f"{stem}{'.gif' if args.frames > 1 else '.png'}"))
         if args.command == "run":
             if args.scene and not args.scene.startswith("builtin:"):
                 need(args.scene, "scene", argv)
-            plan = compile_graph(Graph.load(ROOT / args.graph), outputs=args.output or None)
+            graph = args.graph if args.graph.startswith("builtin:") else ROOT / args.graph
+            plan = compile_graph(Graph.load(graph), outputs=args.output or None)
             nodes = args.dump_nodes.split(",") if args.dump_nodes else [n.id for n in plan.order]
             if args.dump:
                 written |= {Path(args.dump) / f"{n}.exr" for n in nodes}
