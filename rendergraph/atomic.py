@@ -2,7 +2,21 @@
 
 Data is written to a temporary file in the destination's directory (so the final
 ``os.replace`` is a rename on one file system), flushed and fsynced, then renamed over the
-target.  If anything raises before the rename, the temporary file is removed.
+target.  If anything raises before the rename, the temporary file is removed.  A process
+killed mid-write (SIGKILL, power loss before the rename) leaves at most a hidden
+``.<name>.partial.<random>`` file beside the target, which no reader opens; the target
+itself is untouched.
+
+An operating-system error anywhere on the way (the directory cannot be created because a
+file is in the way, no space left, a file-size limit, permission denied, the target is a
+directory) is raised as a :class:`~rendergraph.errors.FileAccessError` that names the
+*target* and the cause in words -- never the temporary file, never a bare errno.
+
+``RENDERGRAPH_TEST_PAUSE`` (tests only): when set to ``"<point>:<marker file>"``, a write
+reaching that point creates the marker file and sleeps, so a test can kill the process at
+a known moment.  The points are ``atomic-before-rename`` (the data is complete in the
+temporary file, the target not yet replaced) and those :func:`pause_point` is called with
+elsewhere (``cache-mid-write``: half of a cache entry written).
 """
 
 from __future__ import annotations
@@ -10,9 +24,13 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
+
+from .errors import RenderGraphError
+from .fileerrors import file_error
 
 
 @contextlib.contextmanager
@@ -24,28 +42,50 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     libraries still see the right extension.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    # Hidden prefix and a ".partial" marker: a crash leaves a file no reader globs for.
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{target.name}.partial.",
-        suffix=target.suffix if suffix is None else suffix,
-        dir=target.parent,
-    )
+    if target.is_dir():
+        raise file_error(IsADirectoryError(21, "Is a directory"), target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        # Hidden prefix and a ".partial" marker: a crash leaves a file no reader globs for.
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{target.name}.partial.",
+            suffix=target.suffix if suffix is None else suffix,
+            dir=target.parent,
+        )
+    except OSError as exc:
+        raise file_error(exc, target) from None
     os.close(fd)
     tmp_path = Path(tmp)
-    # mkstemp creates 0600 files; give the result the permissions a plain open() would.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)
     try:
+        # mkstemp creates 0600 files; give the result the permissions a plain open() would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_path, 0o666 & ~umask)
         yield tmp_path
         with open(tmp_path, "rb+") as fh:
             os.fsync(fh.fileno())
+        pause_point("atomic-before-rename")
         os.replace(tmp_path, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp_path.unlink()
+        if isinstance(exc, OSError) and not isinstance(exc, RenderGraphError):
+            raise file_error(exc, target) from None
         raise
+
+
+def pause_point(point: str) -> None:
+    """Tests only: stop here (see the module docstring) when ``RENDERGRAPH_TEST_PAUSE`` names
+    ``point``; a no-op otherwise."""
+    setting = os.environ.get("RENDERGRAPH_TEST_PAUSE")
+    if not setting:
+        return
+    name, _, marker = setting.partition(":")
+    if name != point or not marker:
+        return
+    Path(marker).write_text(str(os.getpid()))
+    while True:  # until the test kills the process
+        time.sleep(60)
 
 
 @contextlib.contextmanager

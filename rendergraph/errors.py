@@ -187,3 +187,17 @@ class ExrError(RenderGraphError, ValueError):
 
 class CacheError(RenderGraphError, OSError):
     """An on-disk cache entry is unreadable (reported, discarded and recomputed)."""
+
+
+class FileAccessError(RenderGraphError, OSError):
+    """A file or directory the run reads or writes cannot be used: the message names the path
+    the user gave and the cause in words (``cannot write out.png: no space left on the device``).
+
+    Attributes:
+        path: that path.
+        cause: the cause in words (also in the message).
+        errno: the operating system's error number, as on any ``OSError``.
+    """
+
+    def __str__(self) -> str:  # OSError would print "[Errno N] ..." once errno is set
+        return Exception.__str__(self)

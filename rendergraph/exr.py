@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import errno
 import io
 import os
 import sys
@@ -85,7 +86,8 @@ import numpy as np
 import OpenEXR
 
 from .atomic import atomic_path
-from .errors import ExrError
+from .errors import ExrError, FileAccessError
+from .fileerrors import cause, file_error
 
 __all__ = [
     "COMPRESSIONS",
@@ -94,6 +96,7 @@ __all__ = [
     "LOSSLESS_COMPRESSIONS",
     "ORDER_ATTRIBUTE",
     "ExrFileNotFoundError",
+    "ExrWriteError",
     "ExrImage",
     "ExrPart",
     "HeaderValue",
@@ -147,6 +150,11 @@ LOSSLESS_COMPRESSIONS = frozenset({"none", "rle", "zips", "zip", "piz", "zstd", 
 
 class ExrFileNotFoundError(ExrError, FileNotFoundError):
     """The EXR file to read does not exist."""
+
+
+class ExrWriteError(FileAccessError, ExrError):
+    """The EXR file cannot be written: no space, a file-size limit, no permission (the message
+    names the file and the cause in words)."""
 
 
 @dataclass(frozen=True)
@@ -265,8 +273,23 @@ def write_exr_parts(path: str | os.PathLike[str], parts: Iterable[ExrPart], *, c
                     OpenEXR.File([OpenEXR.Part(attrs, dict(arrays), name) for name, attrs, arrays in encoded]
                                  ).write(str(tmp))
             except Exception as exc:
-                raise ExrError(f"could not write the EXR file: {exc}{_quote(said())}", file=where,
-                               hint="check the disk space and permissions of the directory") from exc
+                # The library reports an OS error as text naming the temporary file; say it
+                # about the target, in words.
+                text = str(exc).replace(str(tmp), where)
+                code = _errno_in(text)
+                if code is not None:
+                    raise file_error(OSError(code, os.strerror(code)), where, cls=ExrWriteError) from exc
+                raise ExrError(f"could not write the EXR file: {text}{_quote(said().replace(str(tmp), where))}",
+                               file=where, hint="check the disk space and permissions of the directory") from exc
+
+
+def _errno_in(text: str) -> int | None:
+    """The errno whose C-library text (``File too large``) the library's message quotes, if any."""
+    for code in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EACCES, errno.EROFS, errno.EIO, errno.EISDIR,
+                 errno.ENOTDIR):
+        if os.strerror(code) in text:
+            return code
+    return None
 
 
 def read_exr(path: str | os.PathLike[str]) -> ExrImage:
@@ -488,11 +511,13 @@ def _check_is_exr(path: Path, where: str) -> None:
         raise ExrFileNotFoundError("no such EXR file", file=where, hint="check the path")
     if path.is_dir():
         raise ExrError("is a directory, not an EXR file", file=where)
+    if not path.is_file():  # a FIFO or device would block the reader, or never end
+        raise ExrError("is not a regular file (a pipe or a device?), so it is not read as an EXR file", file=where)
     try:
         with open(path, "rb") as fh:
             magic = fh.read(4)
     except OSError as exc:
-        raise ExrError(f"cannot open the file: {exc.strerror}", file=where) from exc
+        raise ExrError(f"cannot open the file: {cause(exc, where)}", file=where) from exc
     if not magic:
         raise ExrError("the file is empty, not an OpenEXR file", file=where, hint="write the file again")
     if magic != _MAGIC:

@@ -14,6 +14,7 @@ import numpy as np
 from PIL import Image
 
 from .atomic import atomic_path
+from .fileerrors import file_error
 from .errors import RenderGraphError
 
 __all__ = [
@@ -128,6 +129,8 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
         try:
             picture.save(tmp, format="PNG")
         except OSError as exc:
+            if exc.errno is not None:  # the file system's refusal: in words, about the target
+                raise file_error(exc, where) from None
             raise ImageFileError(f"could not write the PNG: {exc}", file=where) from exc
 
 

@@ -289,9 +289,9 @@ class _FailingFile:
 def test_failed_write_leaves_no_file_and_no_temp(tmp_path, monkeypatch):
     monkeypatch.setattr(exr.OpenEXR, "File", _FailingFile)
     path = tmp_path / "out.exr"
-    with pytest.raises(ExrError, match="could not write") as info:
+    with pytest.raises(ExrError, match="cannot write .*: no space left on the device") as info:
         write_exr(path, {"v": np.zeros((2, 2))})
-    assert str(path) in str(info.value)
+    assert str(path) in str(info.value) and ".partial" not in str(info.value)
     assert _files_in(tmp_path) == []
 
 

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import RenderGraphError
+from ..fileerrors import check_file_target, os_error_message
 from ..warn import WarningPrinter
 
 
@@ -116,17 +117,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        from ..cache import CacheWarning  # defined before RenderGraphWarning existed
-
-        with WarningPrinter(quiet=getattr(args, "quiet", False), categories=(CacheWarning,)) as printer:
+        with WarningPrinter(quiet=getattr(args, "quiet", False)) as printer:
             args.warnings = printer
-            return _dispatch(args)
+            status = _dispatch(args)
+            sys.stdout.flush()  # a full or closed stdout is reported here, not at interpreter exit
+            return status
     except RenderGraphError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
         if args.debug:
             traceback.print_exc()
         print(f"rendergraph: error: {exc}", file=sys.stderr)
@@ -137,16 +133,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         # The reader went away (`rendergraph passes | head`): not an error of ours. Point
         # stdout at /dev/null so the interpreter's final flush does not complain again.
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _silence_stdout()
         return 0
+    except OSError as exc:  # a file the command reads or writes, or stdout itself (> /dev/full)
+        if args.debug:
+            traceback.print_exc()
+        print(f"rendergraph: error: {os_error_message(exc)}", file=sys.stderr)
+        _silence_stdout()
+        return 2
+    except MemoryError:
+        if args.debug:
+            traceback.print_exc()
+        print("rendergraph: error: out of memory; lower the size or supersampling, or render in tiles when tiling "
+              "lands", file=sys.stderr)
+        return 2
     except Exception as exc:  # noqa: BLE001 - last-resort report for bugs
         if args.debug:
             traceback.print_exc()
         print(f"rendergraph: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback; "
               "please report it)", file=sys.stderr)
         return 1
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, dropping what is buffered, so nothing fails again at exit."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -181,6 +197,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .output import exr_companions, save_output
 
     html_report = _report_observer(args.report)
+    for target in (args.out, args.report):
+        if target:
+            check_file_target(target)  # a directory there, or a file in a parent's place: said before the run
     graph = Graph.load(args.graph)
     ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
