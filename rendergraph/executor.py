@@ -186,6 +186,8 @@ class Executor:
         ending = watchers[::-1]
 
         self._share_budget()
+        if self.disk is not None:
+            self.disk.begin_run()
         try:
             for o in watchers:
                 o.on_start(plan)
@@ -452,7 +454,7 @@ class Executor:
             for hook in node_ended:
                 hook(n, report, mine)
             for ref, value in produced:
-                self._store(keys.out[ref], value, n.output_specs[ref.port])
+                self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'")
             values.update(held)
             self._release(plan, n, values, held, requested)
         return values
@@ -509,21 +511,23 @@ class Executor:
             raise
 
     def _lookup(self, key: str, spec: Any, where: str) -> Any | None:
-        v = self.memory.get(key)
+        # Both caches are asked for a value of this spec: neither hands a consumer anything
+        # else (the disk cache also checks the entry was written for this very key).
+        v = self.memory.get(key, spec)
         if v is None and self.disk is not None:
             v = self.disk.get(key, spec, where=where)
             if v is not None:
                 _freeze(v)
-                self.memory.put(key, v)
+                self.memory.put(key, v, spec)
         return v
 
     def _has(self, key: str) -> bool:
         return key in self.memory or (self.disk is not None and key in self.disk)
 
-    def _store(self, key: str, value: Any, spec: Any) -> None:
-        self.memory.put(key, value)
+    def _store(self, key: str, value: Any, spec: Any, where: str = "") -> None:
+        self.memory.put(key, value, spec)
         if self.disk is not None:
-            self.disk.put(key, value, spec)
+            self.disk.put(key, value, spec, where=where)  # never raises: a cache problem is a warning
 
     @staticmethod
     def _run_node(n: PlannedNode, inst: Any, values: dict[PortRef, Any],

@@ -80,15 +80,16 @@ def test_entry_format(tmp_path):
 
 def test_interrupted_write_leaves_no_entry(tmp_path, monkeypatch):
     dc = DiskCache(tmp_path)
-    import rendergraph.cache as cache_mod
+    import rendergraph.atomic as atomic_mod
 
     def boom(*a, **k):
-        raise OSError("disk full")
+        raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(cache_mod.hashlib, "sha256", boom)
-    with pytest.raises(OSError):
-        dc.put("ef" * 32, np.zeros((1, 1, 1), np.float32), SPEC)
-    assert entries(tmp_path) == []
+    monkeypatch.setattr(atomic_mod.os, "fsync", boom)
+    with pytest.warns(CacheWarning, match="no space left on the device"):
+        assert not dc.put("ef" * 32, np.zeros((1, 1, 1), np.float32), SPEC)  # said, not raised
+    assert entries(tmp_path) == [] and list(tmp_path.rglob("*")) != []
+    assert not list(tmp_path.rglob(".*partial*"))
 
 
 def test_keys_depend_on_everything_that_matters():

@@ -98,9 +98,9 @@ def test_buffers_are_released_after_last_consumer():
     refs = {}
 
     class Spy(Executor):
-        def _store(self, key, value, spec):
+        def _store(self, key, value, spec, *where):
             refs[key] = weakref.ref(value)
-            super()._store(key, value, spec)
+            super()._store(key, value, spec, *where)
 
     ex = Spy(memory_cache_bytes=0)  # no cache: the executor alone holds intermediates
     r = ex.run(chain_graph(3))

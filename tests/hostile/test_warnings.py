@@ -18,8 +18,7 @@ from .conftest import run_cli
 from .corpus import TRI_OBJ
 
 #: Warning classes that cannot derive from RenderGraphWarning yet, and why (still shown as ours).
-NOT_YET = {"rendergraph.cache.CacheWarning": "cache.py is being reworked on another branch; the CLI passes it to "
-                                            "WarningPrinter(categories=...)"}
+NOT_YET: dict[str, str] = {}
 
 
 def _warning_classes() -> list[type[Warning]]:
