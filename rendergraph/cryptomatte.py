@@ -30,6 +30,9 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ExrError
+from .jsonfile import parse_json
+
 __all__ = [
     "CONVERSION",
     "HASH",
@@ -122,20 +125,48 @@ def header_attributes(typename: str, names: Iterable[str]) -> dict[str, str]:
             f"cryptomatte/{key}/manifest": json.dumps(manifest(names), ensure_ascii=False, separators=(",", ":"))}
 
 
-def find_layers(attributes: Mapping[str, Any]) -> dict[str, dict[str, str]]:
+def find_layers(attributes: Mapping[str, Any], *, file: str | None = None) -> dict[str, dict[str, str]]:
     """``{typename: manifest}`` of every Cryptomatte layer named in EXR ``attributes``
-    (an empty manifest where the file carries none in its header)."""
+    (an empty manifest where the file carries none in its header).
+
+    Raises:
+        ExrError: a layer's ``manifest`` is not a JSON object of names to 8 hex digits
+            (``file`` names the file in the message).
+    """
     by_key: dict[str, dict[str, Any]] = {}
     for attr, value in attributes.items():
         parts = attr.split("/")
         if len(parts) == 3 and parts[0] == "cryptomatte":
             by_key.setdefault(parts[1], {})[parts[2]] = value
     out = {}
-    for entry in by_key.values():
+    for key, entry in by_key.items():
         if isinstance(entry.get("name"), str):
             text = entry.get("manifest")
-            out[entry["name"]] = json.loads(text) if isinstance(text, str) and text.strip() else {}
+            out[entry["name"]] = _manifest(text, key, entry["name"], file) \
+                if isinstance(text, str) and text.strip() else {}
     return out
+
+
+def _manifest(text: str, key: str, typename: str, file: str | None) -> dict[str, str]:
+    what = f"the Cryptomatte manifest of layer '{typename}' (cryptomatte/{key}/manifest)"
+    try:
+        found = parse_json(text, source=None, error=ExrError)
+    except ExrError as exc:
+        raise ExrError(f"{what} is not valid JSON: {exc.message}", file=file,
+                       hint="the file was edited; write it again") from None
+    if not isinstance(found, dict) or not all(isinstance(v, str) and len(v) == 8 and _is_hex(v)
+                                              for v in found.values()):
+        raise ExrError(f"{what} is not a JSON object of names to 8 hex digits", file=file,
+                       hint="the file was edited; write it again")
+    return found
+
+
+def _is_hex(text: str) -> bool:
+    try:
+        int(text, 16)
+    except ValueError:
+        return False
+    return True
 
 
 def decode_matte(channels: Mapping[str, np.ndarray], typename: str, name: str) -> np.ndarray:

@@ -52,8 +52,10 @@ import numpy as np
 from .buffers import CHANNEL_NAMES, BufferSpec, ResourceSpec, TypeSpec, spec_from_json
 from .errors import ExrError, RenderGraphError
 from .exr import ExrPart, read_exr_parts, write_exr, write_exr_parts
+from .fileerrors import check_directory_target, check_file_target, ensure_directory
 from .graph import PortRef
 from .imageio import linear_to_srgb, srgb_to_linear
+from .jsonfile import parse_json
 
 if TYPE_CHECKING:
     from .compile import Plan, PlannedNode
@@ -361,8 +363,12 @@ class DirectoryDump(Dump):
     def _prefix(self, node_id: str) -> str:
         return ""
 
+    def start(self, plan: Plan, graph: Graph) -> set[PortRef]:
+        check_directory_target(self.directory, "write dumps to")  # before anything runs
+        return super().start(plan, graph)
+
     def _add(self, node: PlannedNode, layers: list[Layer], skipped: list[str], key: str) -> None:
-        self.directory.mkdir(parents=True, exist_ok=True)
+        ensure_directory(self.directory, "write dumps to")
         for i, group in enumerate(_groups(layers)):
             std, custom = _camera_parts(group[0].camera)
             channels: dict[str, np.ndarray] = {}
@@ -390,6 +396,10 @@ class MultiLayerDump(Dump):
         super().__init__(**kwargs)
         self.path = Path(path)
         self._layers: list[tuple[PlannedNode, Layer, list[str], str]] = []
+
+    def start(self, plan: Plan, graph: Graph) -> set[PortRef]:
+        check_file_target(self.path)  # before anything runs
+        return super().start(plan, graph)
 
     def _prefix(self, node_id: str) -> str:
         return f"{node_id}."
@@ -468,7 +478,12 @@ def read_dump(path: str | Path, resources: Mapping[str, ResourceSpec] | None = N
         other group ``float32xN scalar``.
 
     Raises:
-        ExrError: a multi-layer file and ``node`` is missing or not in it.
+        ExrError: the file cannot be read as a dump -- not an EXR, truncated, a multi-layer
+            file and ``node`` is missing or not in it, or its header does not describe its
+            channels (a ``ports`` header that is not a JSON object, names an unknown dtype or
+            resource, lists channels the file lacks or of different sizes, values its type
+            forbids, a Cryptomatte or payload that does not decode).  The message names the
+            file, the port and what is wrong.
     """
     where = str(path)
     parts = read_exr_parts(path)
@@ -487,11 +502,16 @@ def read_dump(path: str | Path, resources: Mapping[str, ResourceSpec] | None = N
                            hint=f"it holds: {', '.join(nodes)}")
         ports: dict[str, Any] = {}
         header: dict[str, Any] = {"node": node}
+        found = False
         for part in parts:
             if f"{node}/ports" in part.header:
-                ports.update(json.loads(str(part.header[f"{node}/ports"])))
+                found = True
+                ports.update(_ports_json(part.header[f"{node}/ports"], where, f"header '{node}/ports'"))
                 header.update({k[len(node) + 1:]: v for k, v in part.header.items() if k.startswith(f"{node}/")})
                 header.update({k: v for k, v in part.header.items() if "/" not in k and k != "nodes"})
+        if not found:
+            raise ExrError(f"the file lists node '{node}' but has no '{node}/ports' header for it", file=where,
+                           hint="the file was edited or written incompletely; dump it again")
         header["ports"] = json.dumps(ports, sort_keys=True)
         return (*_decode_ports(ports, channels, resources, where), header)
     if node is not None:
@@ -500,9 +520,48 @@ def read_dump(path: str | Path, resources: Mapping[str, ResourceSpec] | None = N
     header = dict(parts[0].header)
     ports_json = header.get("ports")
     if isinstance(ports_json, str) and ports_json.strip():
-        return (*_decode_ports(json.loads(ports_json), channels, resources, where), header)
+        return (*_decode_ports(_ports_json(ports_json, where, "header 'ports'"), channels, resources, where), header)
+    if ports_json is not None and not isinstance(ports_json, str):
+        raise ExrError(f"its header 'ports' is a {type(ports_json).__name__}, not JSON text", file=where,
+                       hint="the file was edited; dump it again")
     specs, values = _read_generic(channels)
     return specs, values, header
+
+
+def _ports_json(text: Any, where: str, what: str) -> dict[str, Any]:
+    """The ``ports`` header as a dict of port -> dict, or an :class:`ExrError` saying why not."""
+    if not isinstance(text, str):
+        raise ExrError(f"its {what} is a {type(text).__name__}, not JSON text", file=where,
+                       hint="the file was edited; dump it again")
+    try:
+        ports = parse_json(text, source=None, error=ExrError)
+    except ExrError as exc:
+        raise ExrError(f"its {what} is not valid JSON: {exc.message}", file=where,
+                       hint="the file was edited; dump it again") from None
+    if not isinstance(ports, dict):
+        raise ExrError(f"its {what} must be a JSON object of ports, got {_json_kind(ports)}", file=where,
+                       hint="the file was edited; dump it again")
+    for port, info in ports.items():
+        if not isinstance(info, dict) or not isinstance(info.get("spec"), dict):
+            raise ExrError(f"its {what} describes port '{port}' as {_json_kind(info)} without a 'spec' object",
+                           file=where, port=port, hint="the file was edited; dump it again")
+        names = info.get("channels")
+        if not isinstance(names, list) or not names or not all(isinstance(c, str) for c in names):
+            raise ExrError(f"its {what} gives port '{port}' no list of channel names", file=where, port=port,
+                           hint="the file was edited; dump it again")
+    return ports
+
+
+def _json_kind(value: Any) -> str:
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, bool) or value is None:
+        return json.dumps(value)
+    return "a number"
 
 
 def _multi_layer_nodes(parts: list[Any]) -> list[str]:
@@ -520,44 +579,101 @@ def _decode_ports(ports: Mapping[str, Any], channels: Mapping[str, np.ndarray],
     specs: dict[str, TypeSpec] = {}
     values: dict[str, Any] = {}
     for port, info in ports.items():
-        spec = spec_from_json(info["spec"], dict(resources or {}))
+        try:
+            spec = spec_from_json(info["spec"], dict(resources or {}))
+        except (KeyError, TypeError, ValueError) as exc:
+            text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+            raise ExrError(f"port '{port}' has a type this version cannot read: {text}", file=where, port=port,
+                           hint="the file was edited, or written by a plugin that is not installed") from None
         missing = [c for c in info["channels"] if c not in channels]
         if missing:
             raise ExrError(f"port '{port}' lists channel(s) the file lacks: {', '.join(missing)}", file=where,
-                           hint="the file was edited or truncated; dump it again")
-        if isinstance(spec, BufferSpec):
-            values[port] = _decode_buffer(spec, info, channels)
-        elif "exr" in info:
-            values[port] = spec.type.from_exr({c: channels[c] for c in info["channels"]}, info["exr"])
-        else:
-            arrays = {}
-            for aname, layout in info["arrays"].items():
-                if isinstance(layout, dict):
-                    cols, shape = [channels[c] for c in layout["channels"]], layout["shape"]
-                else:  # before the layout was recorded: channels "<port>.<array>.<i>", shape alone
-                    cols, shape = [channels[c] for c in info["channels"] if c.startswith(f"{port}.{aname}.")], layout
-                arrays[aname] = np.stack(cols, axis=-1).reshape(shape)
-            values[port] = spec.type.from_payload(arrays, info["payload"])
+                           port=port, hint="the file was edited or truncated; dump it again")
+        sizes = {channels[c].shape for c in info["channels"]}
+        if len(sizes) > 1:
+            raise ExrError(f"port '{port}' has channels of different sizes ({', '.join(sorted(map(str, sizes)))})",
+                           file=where, port=port, hint="the file was edited; dump it again")
+        try:
+            value = _decode_value(port, spec, info, channels)
+        except ExrError as exc:
+            raise ExrError(f"port '{port}' ({spec.describe()}): {exc.message}", file=where, port=port,
+                           hint=exc.hint or "the file was edited; dump it again") from None
+        except Exception as exc:  # noqa: BLE001 - the header describes channels it does not hold
+            raise ExrError(f"port '{port}' ({spec.describe()}) does not decode: {type(exc).__name__}: {exc}",
+                           file=where, port=port, hint="the file was edited; dump it again") from None
+        why = spec.check_array(value)
+        if why:
+            raise ExrError(f"port '{port}' does not hold a valid {spec.describe()}: {why}", file=where, port=port,
+                           hint="the file was edited; dump it again")
+        values[port] = value
         specs[port] = spec
     return specs, values
 
 
+def _decode_value(port: str, spec: TypeSpec, info: Mapping[str, Any], channels: Mapping[str, np.ndarray]) -> Any:
+    """One port's value from its channels, as its ``ports`` entry describes them."""
+    if isinstance(spec, BufferSpec):
+        if spec.channels is not None and info.get("encoding") != "float_int_hi_lo" \
+                and len(info["channels"]) != spec.channels:
+            raise ExrError(f"port '{port}' is a {spec.describe()} but lists {len(info['channels'])} channel(s)")
+        return _decode_buffer(spec, info, channels)
+    if not spec.serializable and not hasattr(spec.type, "from_exr"):
+        raise ExrError(f"port '{port}' claims a {spec.describe()}, which cannot be read from a file")
+    if "exr" in info:
+        return spec.type.from_exr({c: channels[c] for c in info["channels"]}, info["exr"])
+    arrays = {}
+    for aname, layout in info["arrays"].items():
+        if isinstance(layout, dict):
+            cols, shape = [channels[c] for c in layout["channels"]], layout["shape"]
+        else:  # before the layout was recorded: channels "<port>.<array>.<i>", shape alone
+            cols, shape = [channels[c] for c in info["channels"] if c.startswith(f"{port}.{aname}.")], layout
+        arrays[aname] = np.stack(cols, axis=-1).reshape(shape)
+    return spec.type.from_payload(arrays, info["payload"])
+
+
+#: The ``encoding`` values of a buffer's ``ports`` entry (``""``: dumps of older versions).
+ENCODINGS = ("", "float", "half", "srgb8_linear", "float_int", "float_int_hi_lo")
+
+
 def _decode_buffer(spec: BufferSpec, info: Mapping[str, Any], channels: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The buffer a ``ports`` entry describes; an :class:`ExrError` when the stored values
+    cannot be what the encoding wrote (ids that are not integers or out of their dtype's
+    range, sRGB outside [0, 1])."""
     encoding = info.get("encoding", "")
+    if encoding not in ENCODINGS:
+        raise ExrError(f"unknown encoding {encoding!r}", hint=f"this version reads {', '.join(ENCODINGS[1:])}")
     if encoding == "float_int_hi_lo":
-        hi = np.stack([channels[c] for c in info["hi"]], axis=-1).astype(np.int64)
-        lo = np.stack([channels[c] for c in info["lo"]], axis=-1).astype(np.int64)
-        return (hi * _HI_LO + lo).astype(spec.dtype)
+        hi = _integers(np.stack([channels[c] for c in info["hi"]], axis=-1))
+        lo = _integers(np.stack([channels[c] for c in info["lo"]], axis=-1))
+        return _in_range((hi * _HI_LO + lo), spec)
     stack = np.stack([channels[c] for c in info["channels"]], axis=-1)
     if encoding == "srgb8_linear":
         linear = stack.astype(np.float64)
+        if linear.size and not (np.isfinite(linear).all() and linear.min() >= 0.0 and linear.max() <= 1.0):
+            raise ExrError("sRGB colour stored as linear values outside [0, 1]")
         codes = np.floor(255.0 * linear_to_srgb(linear) + 0.5)
         if stack.shape[2] in (2, 4):
             codes[..., -1] = np.floor(255.0 * linear[..., -1] + 0.5)
         return np.clip(codes, 0, 255).astype(np.uint8)
-    if encoding == "float_int":
-        return np.rint(stack.astype(np.float64)).astype(spec.dtype)
-    return stack.astype(spec.dtype, copy=False)  # float / half, or UINT ids of older dumps
+    if encoding == "float_int" or (spec.dtype not in ("float32", "float16") and stack.dtype.kind == "f"):
+        return _in_range(_integers(stack), spec)
+    if spec.dtype not in ("float32", "float16"):
+        return _in_range(stack.astype(np.int64), spec)  # UINT ids of older dumps
+    return stack.astype(spec.dtype, copy=False)  # float / half
+
+
+def _integers(stack: np.ndarray) -> np.ndarray:
+    wide = stack.astype(np.float64)
+    if wide.size and not (np.isfinite(wide).all() and (np.rint(wide) == wide).all()):
+        raise ExrError("integer ids stored as values that are not integers")
+    return wide.astype(np.int64)
+
+
+def _in_range(values: np.ndarray, spec: BufferSpec) -> np.ndarray:
+    info = np.iinfo(np.dtype(spec.dtype))
+    if values.size and (values.min() < info.min or values.max() > info.max):
+        raise ExrError(f"ids in [{int(values.min())}, {int(values.max())}] do not fit {spec.dtype}")
+    return values.astype(spec.dtype)
 
 
 def _read_generic(channels: Mapping[str, np.ndarray]) -> tuple[dict[str, TypeSpec], dict[str, Any]]:

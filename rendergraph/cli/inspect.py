@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..cryptomatte import decode_matte, find_layers
-from ..errors import RenderGraphError
+from ..errors import ExrError, RenderGraphError
 from ..exr import ExrImage
 from ..stats import ChannelStats, stats_of
 
@@ -101,7 +101,7 @@ def format_file(parts: Sequence[ExrImage], path: str | os.PathLike[str]) -> str:
         if standard:
             lines.append("attributes:")
             lines += [f"  {key} = {_standard(value)}" for key, value in sorted(standard.items())]
-        for typename, names in find_layers(part.attributes).items():
+        for typename, names in find_layers(part.attributes, file=os.fspath(path)).items():
             shown = ", ".join(list(names)[:20]) + (f", ... ({len(names)} names)" if len(names) > 20 else "")
             lines.append(f"cryptomatte: {typename} ({len(names)} names: {shown})")
         if i + 1 < len(parts):
@@ -123,10 +123,18 @@ def matte_of(parts: Sequence[ExrImage], name: str, path: str | os.PathLike[str])
     from the first part whose Cryptomatte manifest lists the name."""
     known = []
     for part in parts:
-        for typename, names in find_layers(part.attributes).items():
+        for typename, names in find_layers(part.attributes, file=os.fspath(path)).items():
             known += list(names)
             if name in names:
-                cover = decode_matte(part.channels, typename, name)
+                try:
+                    cover = decode_matte(part.channels, typename, name)
+                except KeyError:
+                    raise ExrError(f"its header names Cryptomatte layer '{typename}', but the file has no "
+                                   f"'{typename}00' channels", file=os.fspath(path),
+                                   hint="the file was edited; write it again") from None
+                if not np.isfinite(cover).all():
+                    raise ExrError(f"the coverage channels of Cryptomatte layer '{typename}' hold NaN or "
+                                   "infinite values", file=os.fspath(path), hint="the file was edited; write it again")
                 return np.round(np.clip(cover, 0.0, 1.0) * 255.0).astype(np.uint8)
     raise RenderGraphError(f"no Cryptomatte layer of {os.fspath(path)} lists '{name}'",
                            hint=f"its names are: {', '.join(known)}" if known else

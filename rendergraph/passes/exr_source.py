@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 from ..context import RunContext
 from ..dump import read_dump
 from ..errors import ExrError
+from ..fileerrors import cause
 from ..passdef import Output, Pass, param
 from ..registry import register_pass
 from ..resources import known_resources
@@ -56,7 +57,11 @@ class ExrSourcePass(Pass):
         return outs
 
     def cache_token(self) -> str:
-        return hashlib.sha256(self._path(self.params, self.context).read_bytes()).hexdigest()
+        path = self._path(self.params, self.context)
+        try:
+            return hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError as exc:  # it was read a moment ago to resolve the outputs: changed since
+            raise ExrError(f"cannot read the file: {cause(exc, path)}", file=str(path), param="path") from None
 
     def run(self) -> dict[str, Any]:
         _, values, _ = read_dump(self._path(self.params, self.context), _resources(), node=self.params.node or None)
