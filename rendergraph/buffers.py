@@ -210,6 +210,11 @@ class ResourceSpec:
     doc: str = field(default="", compare=False)
     parts: tuple[str, ...] = field(default=(), compare=False)
     qualified: tuple[str, ...] = field(default=(), compare=False)
+    #: For the memory estimate (:mod:`rendergraph.estimate`): bytes per pixel of the frame a
+    #: value of this kind covers (a shadow map's float32 depth: 4), and whether the frame of a
+    #: value is the frame of the images rendered from it (the scene: its camera's resolution).
+    bytes_per_pixel: float = field(default=0.0, compare=False)
+    gives_frame: bool = field(default=False, compare=False)
 
     kind: ClassVar[str] = "resource"
     is_concrete: ClassVar[bool] = True
@@ -311,8 +316,8 @@ COVERAGE = BufferSpec("float32", 1, "any", "any")
 #: projection, resolution); ``light:NAME`` and ``light_pose:NAME`` are one light's.
 SCENE = ResourceSpec("scene", "rendergraph.scene.model:Scene", doc="camera, lights, materials and meshes",
                      parts=("geometry", "materials", "lights", "light_poses", "camera"),
-                     qualified=("light", "light_pose"))
+                     qualified=("light", "light_pose"), gives_frame=True)
 SHADOW_MAP = ResourceSpec("shadow_map", "rendergraph.render.shadow_map:ShadowMap",
-                          doc="light-space linear depth (R, R) and the light's view and projection")
+                          doc="light-space linear depth (R, R) and the light's view and projection", bytes_per_pixel=4.0)
 CRYPTOMATTE = ResourceSpec("cryptomatte", "rendergraph.render.cryptomatte:Cryptomatte",
                            doc="ranked (id, coverage) pairs of object or material names (Cryptomatte)")

@@ -67,6 +67,7 @@ from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
 from .dump import make_dump
+from .estimate import MemoryEstimate, check_memory, estimate_plan
 from .buffers import ResourceSpec
 from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
@@ -120,6 +121,10 @@ class Executor:
             0 disables the output cache, and leaves the memo on the bound it had.
         measure_memory: trace Python-side allocations per node (``tracemalloc``) for the
             report's ``peak_bytes``.  Arrays allocated inside numba kernels are not seen.
+        memory_limit: bytes a run may use; a run whose up-front estimate exceeds it is refused
+            before anything runs (:class:`~rendergraph.estimate.MemoryEstimateError`).  ``None``
+            (the default): the ``RENDERGRAPH_MEMORY_LIMIT`` environment variable, else the
+            memory available (:func:`rendergraph.estimate.available_memory`); 0: no check.
 
     Re-running the same graph with one parameter changed recomputes only that node and its
     descendants::
@@ -131,11 +136,12 @@ class Executor:
     """
 
     def __init__(self, *, cache_dir: str | Path | None = None, memory_cache_bytes: int = 2 << 30,
-                 measure_memory: bool = False) -> None:
+                 measure_memory: bool = False, memory_limit: int | None = None) -> None:
         self.budget = MemoryBudget(memory_cache_bytes)
         self.memory = MemoryCache(budget=self.budget)
         self.disk = DiskCache(cache_dir) if cache_dir is not None else None
         self.measure_memory = measure_memory
+        self.memory_limit = memory_limit
         self._plan_cache: tuple[str, Plan] | None = None
 
     def run(
@@ -194,6 +200,7 @@ class Executor:
             wanted = {ref for o in watchers for ref in o.needs()}
             keys = self._plan_keys(plan, instances)
             plan = self._prune_by_data(plan, keys, instances)
+            self._check_memory(plan, instances)  # before anything runs: refuse a frame that cannot fit
             for o in watchers:
                 o.on_plan(plan)
             lookup = self._look_up(plan, keys, wanted, set(force))
@@ -482,6 +489,22 @@ class Executor:
         keys = self._plan_keys(plan, instances)
         plan = self._prune_by_data(plan, keys, instances)
         return {n.id: keys.node[n.id] for n in plan.order}
+
+    def estimate(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
+                 overrides: Iterable[str | tuple[str, str, Any]] = (),
+                 scene: str | os.PathLike[str] | Any | None = None) -> MemoryEstimate:
+        """The up-front estimate of the peak memory :meth:`run` would need (see
+        :mod:`rendergraph.estimate`), computed without running any pass."""
+        plan, instances = self._prepare(graph, outputs, overrides, scene)
+        self._share_budget()
+        keys = self._plan_keys(plan, instances)
+        plan = self._prune_by_data(plan, keys, instances)
+        return estimate_plan(plan, instances, cache_bytes=self.budget.max_bytes)
+
+    def _check_memory(self, plan: Plan, instances: dict[str, Any]) -> None:
+        """The pre-run estimate phase: raise before anything runs when the run cannot fit."""
+        check_memory(estimate_plan(plan, instances, cache_bytes=self.budget.max_bytes), limit=self.memory_limit,
+                     file=plan.graph.source)
 
     # -- pieces ------------------------------------------------------------------------------
 

@@ -97,6 +97,7 @@ __all__ = [
     "ORDER_ATTRIBUTE",
     "ExrFileNotFoundError",
     "ExrWriteError",
+    "exr_frame",
     "ExrImage",
     "ExrPart",
     "HeaderValue",
@@ -311,6 +312,20 @@ def read_exr(path: str | os.PathLike[str]) -> ExrImage:
                        hint="read it with rendergraph.exr.read_exr_parts, or pick a node with the exr "
                             "pass's 'node' parameter")
     return parts[0]
+
+
+def exr_frame(path: str | os.PathLike[str]) -> tuple[int, int] | None:
+    """``(H, W)`` of the largest part of an EXR file, from its header alone (for the memory
+    estimate); ``None`` when the header cannot be read (reading the file says why)."""
+    where = os.fspath(path)
+    try:
+        _check_is_exr(Path(where), where)
+        with _native_output():
+            with OpenEXR.File(where, header_only=True) as exr_file:
+                shapes = [_data_window_shape(dict(part.header)) for part in exr_file.parts]
+    except Exception:  # noqa: BLE001 - an estimate only: the read proper reports the problem
+        return None
+    return max(shapes, key=lambda s: s[0] * s[1]) if shapes else None
 
 
 def read_exr_parts(path: str | os.PathLike[str]) -> list[ExrImage]:

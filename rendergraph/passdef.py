@@ -296,6 +296,11 @@ class Pass:
     is_source: ClassVar[bool] = False
     #: Set True when outputs depend on parameters (see :meth:`resolve_outputs`).
     dynamic_outputs: ClassVar[bool] = False
+    #: Memory :meth:`run` needs while it runs, beyond its outputs, per pixel of its largest
+    #: output frame (the rasterizer's depth, triangle and barycentric buffers); used by the
+    #: up-front memory estimate (:mod:`rendergraph.estimate`), measured per pass by
+    #: ``benchmarks/memory_estimate.py``.
+    working_bytes_per_pixel: ClassVar[float] = 0.0
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -352,6 +357,45 @@ class Pass:
         """
         return None
 
+    def output_frames(self, frames: Mapping[str, tuple[int, int] | None]) -> Mapping[str, tuple[int, int] | None]:
+        """``(H, W)`` of each output's frame, from the frames of the inputs (``frames``: input
+        port -> ``(H, W)`` or ``None`` when unknown or unconnected), for the memory estimate
+        made before anything runs (:mod:`rendergraph.estimate`).
+
+        By default every output has the largest frame among the buffer inputs, or, with none,
+        among the resource inputs that give one (the scene: its camera's resolution).  Passes
+        that change the size override it (``resolve`` divides by its factor, ``shadow_map`` is
+        ``resolution`` square, a source gives its own).  Return ``None`` for an output whose
+        frame cannot be told: it is left out of the estimate.
+        """
+        buffers = [f for port, f in frames.items()
+                   if f is not None and isinstance(self.inputs[port].spec, BufferSpec)]
+        if not buffers:
+            buffers = [f for port, f in frames.items() if f is not None
+                       and isinstance(self.inputs[port].spec, ResourceSpec) and self.inputs[port].spec.gives_frame]
+        frame = max(buffers, key=lambda f: f[0] * f[1]) if buffers else None
+        return {port: frame for port in self.demanded}
+
+    def output_bytes(self, port: str, spec: TypeSpec, frame: tuple[int, int] | None) -> int:
+        """Bytes of output ``port`` (of type ``spec``) over ``frame`` for the memory estimate:
+        pixels times ``channels * itemsize`` for a buffer, times the spec's ``bytes_per_pixel``
+        for a resource."""
+        if frame is None:
+            return 0
+        pixels = frame[0] * frame[1]
+        if isinstance(spec, BufferSpec):
+            return pixels * (spec.channels or 1) * _ITEMSIZE[spec.dtype]
+        if isinstance(spec, ResourceSpec):
+            return int(pixels * spec.bytes_per_pixel)
+        return 0
+
+    def working_bytes(self, frame: tuple[int, int] | None, known: Mapping[str, Any] | None = None) -> int:
+        """Memory :meth:`run` needs beyond its outputs over its largest output ``frame``:
+        :attr:`working_bytes_per_pixel` times its pixels, unless a pass says otherwise.
+        ``known`` holds the inputs a source already produced (the loaded scene), as in
+        :meth:`prune_reason`, for a pass whose need depends on them."""
+        return 0 if frame is None else int(frame[0] * frame[1] * self.working_bytes_per_pixel)
+
     @classmethod
     def resolve_outputs(cls, params: Any, context: Any) -> dict[str, Output]:
         """Output ports for these parameters; override when they depend on a file (EXR source)."""
@@ -382,6 +426,9 @@ class Pass:
     def params_from_mapping(cls, values: Mapping[str, Any]) -> Any:
         """Build ``Params`` from already-validated values."""
         return cls.Params(**values)
+
+
+_ITEMSIZE = {"float32": 4, "float16": 2, "uint8": 1, "int32": 4, "uint32": 4}
 
 
 def _fail(cls: type, message: str) -> None:

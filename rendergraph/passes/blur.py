@@ -5,7 +5,7 @@ The math lives in :mod:`rendergraph.render.blur`; this module only declares the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW, VISIBILITY
 from ..errors import ConnectionError_
@@ -24,6 +24,9 @@ class BlurPass(Pass):
     ``normal``) neither contribute nor change.  Cost: box, 2 x (size + 1) taps per pixel (numpy,
     separable); bilateral, (size + 1)^2 taps per pixel (numba).
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): float64 copies of the input and the running sums; measured up to 44.
+    working_bytes_per_pixel: ClassVar[float] = 56.0
 
     ao_in = Input(AO, optional=True, default="not blurred", doc="AO to blur (gives output ao)")
     visibility_in = Input(VISIBILITY, optional=True, default="not blurred",

@@ -32,6 +32,9 @@ class ConstantPass(Pass):
         height: int = param(512, range=(1, 16384), doc="pixels")
         fill: float = param(0.0, range=(-_FLOAT32_MAX, _FLOAT32_MAX), doc="the value of every pixel")
 
+    def output_frames(self, frames):  # noqa: ANN001, ANN201 - see Pass.output_frames
+        return {"value": (self.params.height, self.params.width)}
+
     def run(self) -> dict[str, np.ndarray]:
         p = self.params
         return {"value": constant_image(p.width, p.height, p.fill)}

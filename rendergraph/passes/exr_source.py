@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 from ..context import RunContext
 from ..dump import read_dump
 from ..errors import ExrError
+from ..exr import exr_frame
 from ..fileerrors import cause
 from ..passdef import Output, Pass, param
 from ..registry import register_pass
@@ -55,6 +56,11 @@ class ExrSourcePass(Pass):
             o.name = port
             outs[port] = o
         return outs
+
+    def output_frames(self, frames: Any) -> dict[str, Any]:
+        # The file's largest part (read when the outputs were resolved: its header only here).
+        shape = exr_frame(self._path(self.params, self.context))
+        return {port: shape for port in self.demanded}
 
     def cache_token(self) -> str:
         path = self._path(self.params, self.context)

@@ -24,11 +24,16 @@ from ..buffers import (
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.gbuffer import render_gbuffer
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from ..scene.model import Scene
     import numpy as np
+
+
+#: Memory estimate: what texture lookups add to the G-buffer's working memory, per pixel.
+TEXTURED_WORKING_BYTES_PER_PIXEL = 48.0
 
 
 @register_pass("gbuffer")
@@ -38,6 +43,9 @@ class GBufferPass(Pass):
     Cost: one rasterization (numba) plus one gather per demanded output; only the outputs
     the graph consumes are computed.
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): the rasterizer's float64 depth, int32 triangle and float32 barycentric buffers (24 B) and the gathers' temporaries; measured up to 45 (depth alone).
+    working_bytes_per_pixel: ClassVar[float] = 48.0
 
     scene = Input(SCENE, reads=("geometry", "materials", "camera"))
     position = Output(POSITION_VIEW, doc="view-space position; 0 where empty")
@@ -58,6 +66,15 @@ class GBufferPass(Pass):
     class Params:
         cull: str = param("back", choices=("none", "back", "front"), doc="which faces to discard")
         two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
+
+    def working_bytes(self, frame: tuple[int, int] | None, known: Mapping[str, Any] | None = None) -> int:
+        # Texture lookups add per-pixel uv derivatives, mip levels and filter weights (float64):
+        # measured 85-88 bytes per pixel on graphs/textured.json, 30-45 without textures.
+        scene = (known or {}).get("scene")
+        textured = scene is not None and any(m.diffuse_texture is not None or m.normal_texture is not None
+                                             for m in scene.materials)
+        per_pixel = self.working_bytes_per_pixel + (TEXTURED_WORKING_BYTES_PER_PIXEL if textured else 0.0)
+        return 0 if frame is None else int(frame[0] * frame[1] * per_pixel)
 
     def run(self, scene: Scene) -> dict[str, np.ndarray]:
         p = self.params

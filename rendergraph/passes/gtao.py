@@ -8,7 +8,7 @@ graph swaps one for the other by changing the pass name.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW, SCENE
 from ..passdef import Input, Output, Pass, param
@@ -61,6 +61,9 @@ class GTAOPass(Pass):
     on one thread the ratio is about 0.9 (this kernel also hands rows to threads
     interleaved, which balances them better).
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): float64 view positions and per-slice horizons; measured up to 32.
+    working_bytes_per_pixel: ClassVar[float] = 40.0
 
     scene = Input(SCENE, reads=("camera",), doc="the camera's projection")
     position = Input(POSITION_VIEW, doc="view-space positions")

@@ -5,7 +5,7 @@ The math lives in :mod:`rendergraph.render.line_art`; this module only declares 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, ClassVar
 
 from ..buffers import COLOR, COLOR_RANGE, DEPTH, SCENE
 from ..passdef import Input, Output, Pass, param
@@ -24,6 +24,9 @@ class LineArtPass(Pass):
     Cost: the outline pass's (one hull rasterization), plus one depth-only G-buffer
     rasterization when no ``depth`` is connected.
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): its own depth raster and edge buffers; measured up to 30.
+    working_bytes_per_pixel: ClassVar[float] = 40.0
 
     scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry and camera")
     depth = Input(DEPTH, optional=True, default="rendered here (front faces)",

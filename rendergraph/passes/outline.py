@@ -5,7 +5,7 @@ The math lives in :mod:`rendergraph.render.outline`; this module only declares t
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -27,6 +27,9 @@ class OutlinePass(Pass):
     Cost: the welding and noise once per scene and parameters (cached), one push per
     vertex, one rasterization of the hull (back faces only) and one depth interpolation.
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): the hull's raster state; measured up to 36 (at 2048x2048).
+    working_bytes_per_pixel: ClassVar[float] = 48.0
 
     scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry and camera")
     surface_depth = Input(DEPTH, optional=True, default="no surfaces: the whole hull shows",

@@ -5,7 +5,7 @@ The math lives in :mod:`rendergraph.render.raytraced_ao`; this module only decla
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, ClassVar
 
 from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW, SCENE
 from ..passdef import Input, Output, Pass, param
@@ -26,6 +26,9 @@ class RaytracedAOPass(Pass):
     Cost: ``H * W * samples`` rays; about 2-3 Mrays/s with the numba BVH and 6-7 Mrays/s with
     Embree on 2 cores (teapot, ``radius`` 0.5; see docs/ao.md).
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): float64 points, normals and per-pixel shifts, plus one batch of rays (about 50 MB); measured 193 at 1024x1024.
+    working_bytes_per_pixel: ClassVar[float] = 200.0
 
     scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry to cast rays against, and the camera")
     position = Input(POSITION_VIEW, doc="view-space positions")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from collections.abc import Mapping
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, ClassVar
 
 from ..buffers import MASK, NORMAL_VIEW, POSITION_VIEW, SCENE, VISIBILITY
 from ..errors import ParameterError
@@ -29,6 +29,9 @@ class RaytracedShadowPass(Pass):
     covered pixel facing the light (:func:`rendergraph.render.raytrace.cast_any_hit`: a BVH built
     once per scene geometry, rays split across threads).
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): float64 points and normals, plus one batch of shadow rays; measured up to 138.
+    working_bytes_per_pixel: ClassVar[float] = 160.0
 
     scene = Input(SCENE, reads=("geometry", "light_poses", "camera"),
                   doc="camera, the light's pose and the occluding geometry")

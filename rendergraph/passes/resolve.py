@@ -35,5 +35,15 @@ class ResolvePass(Pass):
         factor: int = param(2, choices=(1, 2, 4, 8, 16), doc="samples per pixel along each axis")
         filter: str = param("box", choices=("box", "tent"), doc="reconstruction filter")
 
+    def working_bytes(self, frame, known=None):  # noqa: ANN001, ANN201 - see Pass.working_bytes
+        # A float64 copy of the input (and, for tent, its padded copy): up to 48 bytes per
+        # *input* pixel, factor**2 of them per output pixel; measured 35 for box.
+        k = self.params.factor
+        return 0 if frame is None else frame[0] * frame[1] * k * k * 48
+
+    def output_frames(self, frames):  # noqa: ANN001, ANN201 - see Pass.output_frames
+        f, k = frames.get("color"), self.params.factor
+        return {"out": None if f is None else (f[0] // k, f[1] // k)}
+
     def run(self, color) -> dict[str, np.ndarray]:
         return {"out": resolve(color, self.params.factor, self.params.filter)}

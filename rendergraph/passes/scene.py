@@ -112,6 +112,11 @@ class ScenePass(Pass):
     def cache_token(self) -> str:
         return self._load().content_key()
 
+    def output_frames(self, frames: Any) -> dict[str, tuple[int, int]]:
+        # The frame of every image rendered from the scene: its camera's (supersampled) size.
+        camera = self._load().camera
+        return {"scene": (camera.height, camera.width)}
+
     def early_output(self, port: str) -> Scene:
         # Loaded to key it: consumers are keyed by the parts they read of it.
         return self._load()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from collections.abc import Mapping
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, ClassVar
 
 from ..buffers import SCENE, SHADOW_MAP
 from ..errors import ParameterError
@@ -36,6 +36,9 @@ class ShadowMapPass(Pass):
     degrees; no cube map); spot lights: one perspective frustum along the spot's axis, no
     wider than its cone.  Cost: one rasterization at ``resolution x resolution`` (numba).
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): per texel of the map: the light-space raster's depth and triangle buffers; measured 8.
+    working_bytes_per_pixel: ClassVar[float] = 12.0
 
     scene = Input(SCENE, reads=("geometry", "light_poses"),
                   doc="the geometry that casts shadows and the light's pose (its colour is not read)")
@@ -67,6 +70,10 @@ class ShadowMapPass(Pass):
             return None
         channel, why = shadow_channel(scene, self.params.light)
         return why if channel is None else None
+
+    def output_frames(self, frames: Any) -> dict[str, tuple[int, int]]:
+        r = self.params.resolution
+        return {"map": (r, r)}
 
     def run(self, scene: Scene) -> dict[str, Any]:
         p = self.params

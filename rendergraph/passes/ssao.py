@@ -5,7 +5,7 @@ The math lives in :mod:`rendergraph.render.ssao`; this module only declares the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, ClassVar
 
 from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW, SCENE
 from ..passdef import Input, Output, Pass, param
@@ -25,6 +25,9 @@ class SSAOPass(Pass):
     swaps one for the other by changing the pass name (drop ``noise_size``,
     ``range_check`` and ``lookup``). Cost: one parallel pass, linear in pixels x samples (numba).
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): float64 view positions and the kernel's samples; measured up to 32.
+    working_bytes_per_pixel: ClassVar[float] = 40.0
 
     scene = Input(SCENE, reads=("camera",), doc="the camera's projection")
     position = Input(POSITION_VIEW, doc="view-space positions")

@@ -5,7 +5,7 @@ The math lives in :mod:`rendergraph.render.wireframe`; this module only declares
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -27,6 +27,9 @@ class WireframePass(Pass):
     Cost: edge deduplication once per scene (cached), one projection per vertex and one
     numba loop over the visible pixels of the segments; no Python loop over edges.
     """
+
+    #: Memory estimate (benchmarks/memory_estimate.py): line coverage temporaries; measured up to 2.5.
+    working_bytes_per_pixel: ClassVar[float] = 8.0
 
     scene = Input(SCENE, reads=("geometry", "camera"), doc="geometry and camera")
     depth = Input(DEPTH, optional=True, default="no hidden-line removal",

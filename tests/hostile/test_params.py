@@ -113,14 +113,8 @@ SCENE_DEPENDENT = {
     ("scene", "elevation_deg", -179.0): r"elevation would be .* outside \(-90, 90\); use a smaller elevation_deg",
     ("scene", "elevation_deg", 179.0): r"elevation would be .* outside \(-90, 90\); use a smaller elevation_deg",
 }
-#: Ends not run here, and why.
-SKIPPED = {
-    ("scene", "width"): "16384 x 16384 needs gigabytes: bounding a frame by memory is the executor's up-front "
-                        "estimate (issue 10), not a parameter range",
-    ("scene", "height"): "as width",
-    ("constant", "width"): "as scene.width",
-    ("constant", "height"): "as scene.width",
-}
+#: A range end reached on one axis runs (16384 x 8 is cheap); both axes at 16384 are the
+#: up-front memory estimate's to refuse: see test_the_largest_frames_are_refused_up_front.
 
 
 def _cases() -> list[tuple[str, str, Any, bool]]:
@@ -152,8 +146,6 @@ def _id(case: tuple[str, str, Any, bool]) -> str:
 @pytest.mark.parametrize("case", CASES, ids=[_id(c) for c in CASES])
 def test_param_range_end(case: tuple[str, str, Any, bool], executor: Executor) -> None:
     name, pname, value, inside = case
-    if (name, pname) in SKIPPED and inside and isinstance(value, int) and value > 1024:
-        pytest.skip(SKIPPED[(name, pname)])
     graph, node = _graph(name)
     graph.set_param(node, pname, value)
     small = [] if name == "constant" else ["scene.width=8", "scene.height=8"]
@@ -180,3 +172,37 @@ def test_param_range_end(case: tuple[str, str, Any, bool], executor: Executor) -
             if key.endswith(".depth") or key.endswith("_depth"):
                 bad &= ~np.isposinf(buf)  # depth is +inf where there is no surface, by convention
             assert not bad.any(), f"{key} has {int(bad.sum())} non-finite values"
+
+
+#: The documented maximum on both axes (and with supersampling), each refused before it runs.
+LARGEST = [("phong.json", ["scene.width=16384", "scene.height=16384"]),
+           ("deferred.json", ["scene.width=16384", "scene.height=16384"]),
+           ("cryptomatte.json", ["scene.width=16384", "scene.height=16384"]),
+           ("phong.json", ["scene.width=16384", "scene.height=16384", "scene.supersample=16"]),
+           ("shadow.json", ["scene.width=16384", "scene.height=16384", "sun_map.resolution=8192"])]
+
+
+@pytest.mark.parametrize(("file", "overrides"), LARGEST, ids=[f"{f}:{' '.join(o)}" for f, o in LARGEST])
+def test_the_largest_frames_are_refused_up_front(file: str, overrides: list[str], tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    # Rule: a frame that cannot fit is refused with the estimate and the fix before any pass
+    # runs, allocating nothing of the frame -- not after 20 s of rendering by MemoryError.  The budget is fixed (8 GiB) so the outcome does not depend on
+    # the machine; test_estimate.py checks the machine's own figure.
+    import tracemalloc
+
+    from .conftest import run_cli
+
+    monkeypatch.setenv("RENDERGRAPH_MEMORY_LIMIT", "8G")
+    args = [a for o in overrides for a in ("--set", o)]
+    tracemalloc.start()
+    out = run_cli("run", GRAPHS / file, *args, "-o", tmp_path / "out.png", "-q")
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert out.rc == 2 and len(out.error_lines) == 1, out.stderr
+    line = out.error_lines[0]
+    assert str(GRAPHS / file) in line and "nothing was run" in line, line
+    assert re.search(r"the run would need about [\d.]+ (GB|TB) at its peak, while node '\w+' \(\w+\) runs at "
+                     r"\d+x\d+ pixels.*but 8\.6 GB is available \(RENDERGRAPH_MEMORY_LIMIT\)", line), line
+    assert "lower the size or supersampling, or render in tiles when tiling lands" in line, line
+    assert not (tmp_path / "out.png").exists()
+    assert peak < 64 << 20, f"the refusal allocated {peak / 1e6:.0f} MB"  # so it rendered nothing
