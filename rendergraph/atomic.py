@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import IO
 
 from .errors import RenderGraphError
-from .fileerrors import file_error
+from .fileerrors import file_error, refuse_nul
 
 
 @contextlib.contextmanager
@@ -41,6 +41,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     format inferred from the suffix).  ``suffix`` defaults to the target's suffix so such
     libraries still see the right extension.
     """
+    refuse_nul(path)
     target = Path(path)
     if target.is_dir():
         raise file_error(IsADirectoryError(21, "Is a directory"), target)
@@ -89,11 +90,12 @@ def pause_point(point: str) -> None:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]:
-    """Open a temporary file for writing; rename it over ``path`` when the block succeeds."""
+def atomic_write(path: str | os.PathLike[str], mode: str = "wb", suffix: str | None = None) -> Iterator[IO]:
+    """Open a temporary file for writing; rename it over ``path`` when the block succeeds
+    (``suffix``: of the temporary file, as for :func:`atomic_path`)."""
     if "w" not in mode:
         raise ValueError(f"atomic_write needs a write mode, got {mode!r}")
-    with atomic_path(path) as tmp:
+    with atomic_path(path, suffix=suffix) as tmp:
         with open(tmp, mode) as fh:
             yield fh
             fh.flush()

@@ -266,7 +266,7 @@ class DiskCache:
             return False
         head = _canonical(header).encode()
         try:
-            with atomic_write(path) as fh:
+            with atomic_write(path, suffix="") as fh:  # a killed writer leaves ".<key>.rgc.partial.*": no entry
                 fh.write(MAGIC)
                 fh.write(hashlib.sha256(head + payload).digest())
                 fh.write(len(head).to_bytes(4, "big"))
@@ -401,6 +401,11 @@ class DiskCache:
         """Whether the cache directory can be used at all this run (checked once per run:
         a regular file where it, or one of its parents, should be makes it unusable)."""
         if self._usable is None:
+            if "\0" in str(self.root):
+                self._usable = False
+                self._report("root", f"the disk cache {str(self.root)!r} cannot be used: the path contains a NUL "
+                                     "byte; the run goes on without it")
+                return False
             blocker = blocking_file(self.root)
             self._usable = blocker is None
             if blocker is not None:
@@ -422,6 +427,8 @@ class DiskCache:
         ``{path: problem}``; empty for a consistent cache.  Reads every entry."""
         problems: dict[str, str] = {}
         for path in sorted((self.root / _LAYOUT).glob("*/*.rgc")):
+            if path.name.startswith("."):  # a killed writer's temporary file: never read
+                continue
             try:
                 header, payload = _split(path.read_bytes())
                 if header.get("key") != path.stem:

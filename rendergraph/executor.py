@@ -73,6 +73,7 @@ from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderG
 from .graph import Graph, PortRef
 from .passdef import Pass
 from .memo import MEMO
+from .registry import registered_pass
 from .observers import (
     DumpObserver,
     MemoryObserver,
@@ -518,7 +519,11 @@ class Executor:
                                   context.graph_file, context.graph_scene, context.scene_override],
                                  sort_keys=True, default=str)
         if self._plan_cache is not None and self._plan_cache[0] == fingerprint:
-            return self._plan_cache[1]
+            plan = self._plan_cache[1]
+            # A pass redefined since (a notebook cell run again) must not run from the old
+            # plan, with its old output types: the cached values would match those.
+            if all(registered_pass(n.pass_cls.name) is n.pass_cls for n in plan.order):
+                return plan
         plan = compile_graph(graph, outputs=outputs, context=context)
         if not any(n.pass_cls.dynamic_outputs for n in plan.order):
             self._plan_cache = (fingerprint, plan)

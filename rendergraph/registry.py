@@ -157,6 +157,11 @@ def get_pass(name: str) -> type[Pass]:
     raise UnknownPassError(f"unknown pass '{name}'", hint=hint, pass_name=None, unknown=name)
 
 
+def registered_pass(name: str) -> type[Pass] | None:
+    """The class registered as ``name`` right now, or ``None`` (no loading, no did-you-mean)."""
+    return _registry.get(name)
+
+
 def available_names() -> list[str]:
     """Every pass name: built-ins, plugins and anything registered at run time, sorted."""
     load_plugins()

@@ -528,3 +528,53 @@ def test_a_key_collision_across_specs_is_a_miss_in_memory() -> None:
     assert mc.get("k", SRGB8) is None
     mc.put("k", np.zeros((2, 2, 3), np.float32), NORMAL_VIEW)
     assert mc.get("k", NORMAL_VIEW) is not None and mc.get("k") is not None
+
+
+def test_a_redefined_pass_with_a_pinned_version_is_not_served_its_old_type(tmp_path: Path) -> None:
+    # A notebook redefines a pass (same name and qualname) and changes its output's type but not
+    # its hand-set version: the key is unchanged, and neither cache may hand the old value on.
+    from dataclasses import dataclass as _dataclass
+
+    from rendergraph import Output, Pass, param, register_pass
+    from rendergraph.buffers import BufferSpec
+    from rendergraph.registry import unregister_pass
+
+    def define(channels: int) -> type:
+        @register_pass("hostile_pinned")
+        class Pinned(Pass):
+            version = "1"
+            out = Output(BufferSpec("float32", channels, "scalar"))
+
+            @_dataclass(frozen=True)
+            class Params:
+                size: int = param(4, range=(1, 64))
+
+            def run(self) -> dict[str, Any]:
+                return {"out": np.full((self.params.size, self.params.size, channels), 0.5, np.float32)}
+        return Pinned
+
+    graph = Graph(name="pinned")
+    graph.add("p", "hostile_pinned")
+    graph.request("p.out")
+    try:
+        define(1)
+        for cache_dir in (None, tmp_path / "disk"):
+            ex = Executor(cache_dir=cache_dir)
+            assert ex.run(graph)["p.out"].shape == (4, 4, 1)
+            define(3)
+            if cache_dir is not None:
+                ex = Executor(cache_dir=cache_dir)  # a new process: only the disk cache remembers
+            with pytest.warns(Warning) if cache_dir is not None else _no_warning():
+                r = ex.run(graph)
+            assert r["p.out"].shape == (4, 4, 3) and r.status("p") == "ran"
+            define(1)
+    finally:
+        unregister_pass("hostile_pinned")
+
+
+class _no_warning:  # noqa: N801 - a context manager used like pytest.warns
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None

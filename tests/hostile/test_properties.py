@@ -284,3 +284,125 @@ def test_graph_building_raises_only_rendergraph_errors(node_id, pass_name, param
     except RenderGraphError:
         return
     _run_api(graph)
+
+
+# -- cache entries, EXR headers and paths: the executor, cache and dump paths ------------------
+
+from rendergraph.cache import DiskCache, output_key  # noqa: E402
+from rendergraph.dump import read_dump  # noqa: E402
+from rendergraph.errors import ExrError  # noqa: E402
+from rendergraph.resources import known_resources  # noqa: E402
+
+from .test_cache_entries import read_entry, write_entry  # noqa: E402
+from .test_exr_dumps import rewrite  # noqa: E402
+
+_TINY = Graph.from_json(TINY_GRAPH)
+
+
+@pytest.fixture(scope="module")
+def cached_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, bytes, np.ndarray]:
+    """A cache of the tiny graph: its folder, the bytes of the tm.image entry, the image."""
+    root = tmp_path_factory.mktemp("cache")
+    image = Executor(cache_dir=root).run(_TINY)["tm.image"].copy()
+    entry = DiskCache(root).path(output_key(Executor().keys(_TINY)["tm"], "image"))
+    return entry, entry.read_bytes(), image
+
+
+def _run_on_damaged_cache(entry: Path, raw: bytes, image: np.ndarray) -> None:
+    entry.parent.mkdir(parents=True, exist_ok=True)
+    entry.write_bytes(raw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # a damaged entry is reported: the outcome is what counts
+        result = Executor(cache_dir=entry.parents[2]).run(_TINY)  # never raises: the cache is an optimisation
+    np.testing.assert_array_equal(result["tm.image"], image)
+
+
+@examples(80)
+@given(st.data())
+def test_mutated_cache_entry_bytes_never_change_the_output(cached_run: tuple[Path, bytes, np.ndarray],
+                                                           data: st.DataObject) -> None:
+    entry, raw, image = cached_run
+    _run_on_damaged_cache(entry, data.draw(mutated_bytes(raw)), image)
+
+
+@examples(80)
+@given(st.data())
+def test_mutated_cache_entry_headers_never_change_the_output(cached_run: tuple[Path, bytes, np.ndarray],
+                                                             data: st.DataObject) -> None:
+    # Re-signed after the edit, so the checks behind the checksum are what is tested.
+    entry, raw, image = cached_run
+    entry.write_bytes(raw)
+    header, payload = read_entry(entry)
+    mutated = data.draw(mutated_json(header, keep=("key",)))
+    write_entry(entry, None, payload, header_bytes=dumps(mutated))
+    _run_on_damaged_cache(entry, entry.read_bytes(), image)
+
+
+@pytest.fixture(scope="module")
+def dump_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("dump")
+    Executor(memory_cache_bytes=0).run(_TINY, outputs=["tm.image", "gb.depth", "gb.object_id"], dump_dir=d,
+                                       dump_nodes=["gb"])
+    return d / "gb.exr"
+
+
+def _read_or_exr_error(path: Path) -> None:
+    try:
+        specs, values, _ = read_dump(path, known_resources())
+    except RenderGraphError as exc:
+        assert isinstance(exc, ExrError) and exc.file == str(path), exc
+        return
+    for port, value in values.items():
+        assert specs[port].check_array(value) is None, port  # nothing its type forbids is handed on
+
+
+@examples(80)
+@given(st.data())
+def test_mutated_dump_headers_read_or_raise_an_exr_error(dump_file: Path, tmp_path_factory: pytest.TempPathFactory,
+                                                         data: st.DataObject) -> None:
+    ports = json.loads(read_dump(dump_file, known_resources())[2]["ports"])
+    mutated = data.draw(mutated_json(ports))
+    path = tmp_path_factory.mktemp("h") / "gb.exr"
+
+    def edit(p: Any) -> None:
+        p.first["header"]["ports"] = dumps(mutated).decode("utf-8", "surrogatepass").encode(
+            "utf-8", "replace").decode()
+
+    rewrite(dump_file, path, edit)
+    _read_or_exr_error(path)
+
+
+@examples(60)
+@given(st.data())
+def test_mutated_dump_bytes_read_or_raise_an_exr_error(dump_file: Path, tmp_path_factory: pytest.TempPathFactory,
+                                                       data: st.DataObject) -> None:
+    path = tmp_path_factory.mktemp("b") / "gb.exr"
+    path.write_bytes(data.draw(mutated_bytes(dump_file.read_bytes())))
+    _read_or_exr_error(path)
+
+
+_PATHS = st.sampled_from(["{file}", "{file}/sub", "{file}/a/b", "{dir}", "{dir}/new", "{t}/" + "n" * 300, "",
+                          "{t}/a\x00b", "{t}/fresh/dir", "/proc/version/x", "{t}/link-loop/x"])
+
+
+@examples(60)
+@given(_PATHS, st.sampled_from(["cache_dir", "dump_dir", "dump_file"]))
+def test_hostile_paths_through_the_api(tmp_path_factory: pytest.TempPathFactory, template: str, role: str) -> None:
+    # Rule: whatever path the API is given for its cache or its dumps, the outcome is a result
+    # (the cache degrades with a warning) or a RenderGraphError -- never an OSError or ValueError.
+    t = tmp_path_factory.mktemp("p")
+    (t / "plain").write_text("x")
+    (t / "folder").mkdir()
+    if not (t / "link-loop").is_symlink():
+        (t / "link-loop").symlink_to("link-loop")
+    path = template.format(file=t / "plain", dir=t / "folder", t=t)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        try:
+            if role == "cache_dir":
+                result = Executor(cache_dir=path).run(_TINY)
+            else:
+                result = Executor().run(_TINY, **{role: path})
+        except RenderGraphError:
+            return
+    assert result["tm.image"].shape == (8, 8, 3)
