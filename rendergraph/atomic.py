@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import IO
 
 from .errors import RenderGraphError
-from .fileerrors import file_error, refuse_nul
+from .fileerrors import check_name, file_error
 
 
 @contextlib.contextmanager
@@ -41,7 +41,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     format inferred from the suffix).  ``suffix`` defaults to the target's suffix so such
     libraries still see the right extension.
     """
-    refuse_nul(path)
+    check_name(path)
     target = Path(path)
     if target.is_dir():
         raise file_error(IsADirectoryError(21, "Is a directory"), target)

@@ -44,7 +44,7 @@ import numpy as np
 from .atomic import atomic_write, pause_point
 from .budget import MemoryBudget, stamp
 from .buffers import BufferSpec, ResourceSpec, TypeSpec, spec_from_json
-from .fileerrors import blocking_file, cause, is_whole_device
+from .fileerrors import blocking_file, cause, is_whole_device, name_problem
 from .warn import RenderGraphWarning
 
 #: The first bytes of every entry of the current layout.
@@ -216,6 +216,7 @@ class DiskCache:
     """
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
+        self._given = os.fspath(root)
         self.root = Path(root)
         self.events: list[str] = []
         self._reported: set[str] = set()  # entry paths (and causes) already reported this run
@@ -401,10 +402,11 @@ class DiskCache:
         """Whether the cache directory can be used at all this run (checked once per run:
         a regular file where it, or one of its parents, should be makes it unusable)."""
         if self._usable is None:
-            if "\0" in str(self.root):
+            why = name_problem(self._given)
+            if why is not None:
                 self._usable = False
-                self._report("root", f"the disk cache {str(self.root)!r} cannot be used: the path contains a NUL "
-                                     "byte; the run goes on without it")
+                self._report("root", f"the disk cache {self._given!r} cannot be used: {why}; the run goes on "
+                                     "without it")
                 return False
             blocker = blocking_file(self.root)
             self._usable = blocker is None

@@ -52,7 +52,7 @@ import numpy as np
 from .buffers import CHANNEL_NAMES, BufferSpec, ResourceSpec, TypeSpec, spec_from_json
 from .errors import ExrError, RenderGraphError
 from .exr import ExrPart, read_exr_parts, write_exr, write_exr_parts
-from .fileerrors import check_directory_target, check_file_target, ensure_directory
+from .fileerrors import check_directory_target, check_file_target, check_name, ensure_directory
 from .graph import PortRef
 from .imageio import linear_to_srgb, srgb_to_linear
 from .jsonfile import parse_json
@@ -451,8 +451,10 @@ def make_dump(*, dump_dir: str | Path | None = None, dump_file: str | Path | Non
     if nodes is not None and dump_dir is None and dump_file is None:
         raise RenderGraphError("--dump-nodes needs --dump DIR or --dump-file FILE", hint="add --dump DIR")
     if dump_dir is not None:
+        check_name(dump_dir, "write dumps to")  # "" would be the current directory
         return DirectoryDump(dump_dir, nodes=nodes, precision=precision)
     if dump_file is not None:
+        check_name(dump_file)
         return MultiLayerDump(dump_file, nodes=nodes, precision=precision)
     return None
 

@@ -20,7 +20,8 @@ from pathlib import Path
 from .errors import FileAccessError
 
 __all__ = ["blocking_file", "cause", "ensure_directory", "file_error", "is_whole_device", "os_error_message",
-           "check_file_target", "check_directory_target", "refuse_nul"]
+           "check_file_target", "check_directory_target", "check_name",
+           "name_problem"]
 
 #: Causes in words, by errno.  Anything else uses the C library's text, lower-cased.
 _WORDS = {
@@ -110,16 +111,28 @@ def _hint(exc: OSError) -> str | None:
     return None
 
 
-def refuse_nul(path: str | os.PathLike[str], what: str = "write") -> None:
-    """A path with a NUL byte names no file (the operating system would raise ``ValueError``)."""
-    if "\0" in os.fspath(path):
-        raise FileAccessError(f"cannot {what} {os.fspath(path)!r}: the path contains a NUL byte",
-                              hint="give a path without one", path=os.fspath(path), cause="the path contains a NUL byte")
+def name_problem(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` names no file at all: empty (``Path("")`` would be the current directory),
+    or holding a NUL byte (the operating system would raise ``ValueError``); else ``None``."""
+    text = os.fspath(path)
+    if text == "":
+        return "an empty path names no file or directory"
+    if "\0" in text:
+        return "the path contains a NUL byte"
+    return None
+
+
+def check_name(path: str | os.PathLike[str], what: str = "write") -> None:
+    """Raise a :class:`FileAccessError` for a path that names no file (:func:`name_problem`)."""
+    why = name_problem(path)
+    if why is not None:
+        raise FileAccessError(f"cannot {what} {os.fspath(path)!r}: {why}", hint="give a file or directory name",
+                              path=os.fspath(path), cause=why)
 
 
 def ensure_directory(path: str | os.PathLike[str], what: str = "create the directory") -> Path:
     """``mkdir -p path``; an OS error becomes a :class:`FileAccessError` naming ``path``."""
-    refuse_nul(path, what)
+    check_name(path, what)
     p = Path(path)
     try:
         p.mkdir(parents=True, exist_ok=True)
@@ -149,7 +162,7 @@ def check_file_target(path: str | os.PathLike[str], what: str = "write") -> None
     """Before a long run: refuse a file target that cannot be written whatever happens -- a
     directory of that name, or a regular file where one of its parent directories should be
     (permissions and space are found out by the write itself)."""
-    refuse_nul(path, what)
+    check_name(path, what)
     p = Path(path)
     try:
         is_dir = p.is_dir()
@@ -165,7 +178,7 @@ def check_file_target(path: str | os.PathLike[str], what: str = "write") -> None
 def check_directory_target(path: str | os.PathLike[str], what: str = "create the directory") -> None:
     """As :func:`check_file_target`, for a directory to be created: a regular file of that
     name, or in place of one of its parents, is refused."""
-    refuse_nul(path, what)
+    check_name(path, what)
     blocker = blocking_file(path)
     if blocker is not None:
         raise file_error(NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR)), path, what)
