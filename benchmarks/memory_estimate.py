@@ -9,7 +9,7 @@ node's *measured* need is its peak minus the resident memory when it started; it
 memory is that less the bytes of the outputs it returned, per pixel of its largest output.
 The run's measured peak is the highest of those high-water marks less the resident memory
 before the run.  Printed per node: pass, frame, outputs, measured working bytes per pixel and the
-pass's declared ``working_bytes_per_pixel``; per graph: the estimate
+estimate's (``Pass.working_bytes``); per graph: the estimate
 (:meth:`rendergraph.Executor.estimate`) and the measured peak.  Linux only.
 """
 
@@ -66,7 +66,8 @@ def child(graph_name: str, size: int) -> None:
             self.rows.append({"node": node.id, "pass": node.pass_cls.name, "status": report.status,
                               "pixels": pixels, "output_bytes": out, "measured_bytes": peak,
                               "working_per_pixel": round(max(0, peak - out) / pixels, 1) if pixels else None,
-                              "declared_per_pixel": node.pass_cls.working_bytes_per_pixel})
+                              "estimated_per_pixel": round(estimate.node(node.id).working_bytes / pixels, 1)
+                              if pixels else None})
 
     overrides = [f"scene.width={size}", f"scene.height={size}"]
     # Every Cryptomatte too (the shipped graph requests only the image unless asked).
@@ -107,7 +108,8 @@ def main() -> None:
         if not args.markdown:
             print(json.dumps(result))
     if args.markdown:
-        print(f"{args.size}x{args.size}, `python benchmarks/memory_estimate.py --size {args.size} --markdown`\n")
+        which = f" --graphs {args.graphs}" if args.graphs else ""
+        print(f"{args.size}x{args.size}, `python benchmarks/memory_estimate.py --size {args.size}{which} --markdown`\n")
         print("| graph | estimate | measured peak | estimate / measured |\n| --- | --- | --- | --- |")
         for r in results:
             print(f"| {r['graph']} | {r['estimate_bytes'] / 1e6:.0f} MB | {r['measured_bytes'] / 1e6:.0f} MB | "
@@ -116,11 +118,11 @@ def main() -> None:
         for r in results:
             for n in r["nodes"]:
                 if n["status"] == "ran" and n["working_per_pixel"] is not None:
-                    seen = worst.get(n["pass"], (0.0, n["declared_per_pixel"]))
-                    worst[n["pass"]] = (max(seen[0], n["working_per_pixel"]), n["declared_per_pixel"])
-        print("\n| pass | measured working bytes per pixel (largest) | declared |\n| --- | --- | --- |")
-        for name, (got, declared) in sorted(worst.items()):
-            print(f"| {name} | {got:.1f} | {declared:g} |")
+                    seen = worst.get(n["pass"], (0.0, 0.0))
+                    worst[n["pass"]] = (max(seen[0], n["working_per_pixel"]), max(seen[1], n["estimated_per_pixel"]))
+        print("\n| pass | working bytes per output pixel: measured (largest) | estimated |\n| --- | --- | --- |")
+        for name, (got, estimated) in sorted(worst.items()):
+            print(f"| {name} | {got:.1f} | {estimated:.1f} |")
 
 
 if __name__ == "__main__":
