@@ -101,7 +101,12 @@ def format_file(parts: Sequence[ExrImage], path: str | os.PathLike[str]) -> str:
         if standard:
             lines.append("attributes:")
             lines += [f"  {key} = {_standard(value)}" for key, value in sorted(standard.items())]
-        for typename, names in find_layers(part.attributes, file=os.fspath(path)).items():
+        try:
+            found = find_layers(part.attributes, file=os.fspath(path))
+        except ExrError as exc:  # a report of a damaged file still shows what can be shown
+            lines.append(f"cryptomatte: {exc.message}")
+            found = {}
+        for typename, names in found.items():
             shown = ", ".join(list(names)[:20]) + (f", ... ({len(names)} names)" if len(names) > 20 else "")
             lines.append(f"cryptomatte: {typename} ({len(names)} names: {shown})")
         if i + 1 < len(parts):

@@ -430,3 +430,13 @@ def test_read_dump_raises_only_exr_errors_for_any_header(bases: dict[str, Path],
             read_dump(path, known_resources())
         except RenderGraphError as exc:
             assert isinstance(exc, ExrError) and exc.file == str(path), exc
+
+
+def test_inspect_reports_a_lying_manifest_and_still_shows_the_file(bases: dict[str, Path], tmp_path: Path) -> None:
+    # inspect is how a person looks at a damaged file: it says what is wrong and shows the rest.
+    path = tmp_path / "lying.exr"
+    rewrite(bases["crypto"], path, _crypto_attr("manifest", "{teapot"))
+    out = run_cli("inspect", path)
+    assert out.rc == 0 and "Traceback" not in out.stderr, out.stderr
+    assert "cryptomatte: the Cryptomatte manifest of layer 'CryptoObject'" in out.stdout
+    assert "CryptoObject00.R" in out.stdout
