@@ -21,7 +21,7 @@ from .errors import FileAccessError
 
 __all__ = ["blocking_file", "cause", "ensure_directory", "file_error", "is_whole_device", "os_error_message",
            "check_file_target", "check_directory_target", "check_name",
-           "name_problem"]
+           "name_problem", "is_stdout_error"]
 
 #: Causes in words, by errno.  Anything else uses the C library's text, lower-cased.
 _WORDS = {
@@ -148,14 +148,14 @@ def os_error_message(exc: OSError) -> str:
         return str(exc)
     path = exc.filename
     if path is None:
-        return f"cannot write to standard output: {cause(exc)}" if _is_stdout_error(exc) else cause(exc)
+        return f"cannot write to standard output: {cause(exc)}" if is_stdout_error(exc) else cause(exc)
     return f"{os.fsdecode(path)}: {cause(exc, os.fsdecode(path))}"
 
 
-def _is_stdout_error(exc: OSError) -> bool:
+def is_stdout_error(exc: OSError) -> bool:
     """Whether ``exc`` most likely came from writing standard output (no file name, a write
     error such as ENOSPC or EIO)."""
-    return exc.errno in (errno.ENOSPC, errno.EIO, errno.EFBIG, errno.EDQUOT, errno.EPIPE)
+    return not isinstance(exc, FileAccessError) and exc.filename is None and exc.errno in (errno.ENOSPC, errno.EIO, errno.EFBIG, errno.EDQUOT, errno.EPIPE)
 
 
 def check_file_target(path: str | os.PathLike[str], what: str = "write") -> None:

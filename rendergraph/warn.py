@@ -80,6 +80,10 @@ class WarningPrinter:
         assert self._catch is not None
         self._catch.__exit__(exc_type, exc, tb)  # restores showwarning and the filters
 
+    def forget(self) -> None:
+        """Forget what was shown, so it shows again (each run of ``--watch`` says its own)."""
+        self._seen.clear()
+
     def seen(self, message: Any) -> bool:
         """Whether this message was already shown (for callers that also report it themselves)."""
         return one_line(message) in self._seen

@@ -8,21 +8,27 @@ traceback).  An unexpected exception exits with status 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
-import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..errors import RenderGraphError
-from ..fileerrors import check_file_target, os_error_message
+from ..fileerrors import check_file_target, is_stdout_error
 from ..warn import WarningPrinter
+from .errors import USER_ERRORS, report_error
+from .render import add_parsers as _add_render_and_looks
+
+if TYPE_CHECKING:
+    from ..executor import Executor
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="validate and run a graph",
                        description="Validate, prune, schedule and run a graph file.")
-    p.add_argument("graph", help="graph JSON file")
+    p.add_argument("graph", help="graph JSON file, or builtin:NAME for a shipped one (`rendergraph looks`)")
     p.add_argument("-o", "--out", metavar="FILE",
                    help="write the first requested output (PNG: sRGB 8-bit; EXR: linear float)")
     p.add_argument("--output", action="append", default=[], metavar="NODE.PORT",
@@ -42,6 +48,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                         "and the scene")
     p.add_argument("--exposure", type=_exposure, default=0.0, metavar="STOPS",
                    help=f"exposure in stops for -o PNG of a linear colour, in [{_EXPOSURE[0]:g}, {_EXPOSURE[1]:g}]")
+    p.add_argument("--watch", action="store_true",
+                   help="run again whenever the graph, the scene or any file they read changes (Ctrl-C stops)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
 
 
@@ -67,6 +75,7 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
+    _add_render_and_looks(sub)
     p = sub.add_parser("passes", help="list the registered passes, or describe one")
     p.add_argument("name", nargs="?", help="a pass name")
     p.add_argument("--markdown", action="store_true", help="the built-in passes as Markdown (docs/passes.md)")
@@ -101,6 +110,7 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="fixed override for both graphs")
     p.add_argument("--repeat", type=int, default=3, help="timed runs per setting (median)")
     p.add_argument("-o", "--out", default="sweep", metavar="DIR", help="where sweep.csv/.md/.png go")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, per-setting lines or warnings")
     p = sub.add_parser("bake-normals", help="bake a normal-map PNG of a scene or mesh from its depth (seed method)")
     p.add_argument("scene", help="scene .json, mesh file, .gltf/.glb or builtin:NAME")
     p.add_argument("-o", "--out", required=True, metavar="OUT.png")
@@ -110,7 +120,18 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schema", help="print or write the JSON Schema of graph files")
     p.add_argument("-o", "--out", metavar="FILE")
     p.add_argument("--builtin", action="store_true", help="only the built-in passes (as in docs/graph.schema.json)")
+    _debug_after_the_command(parser)
     return parser
+
+
+def _debug_after_the_command(parser: argparse.ArgumentParser) -> None:
+    """``--debug`` after the subcommand too (``rendergraph run g.json --debug``): every
+    subcommand gets the flag, defaulting to "not given" so it never undoes one given before."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in {id(p): p for p in action.choices.values()}.values():
+                sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                                 help="show tracebacks")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -122,37 +143,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             status = _dispatch(args)
             sys.stdout.flush()  # a full or closed stdout is reported here, not at interpreter exit
             return status
-    except RenderGraphError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("rendergraph: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
         # The reader went away (`rendergraph passes | head`): not an error of ours. Point
         # stdout at /dev/null so the interpreter's final flush does not complain again.
         _silence_stdout()
         return 0
-    except OSError as exc:  # a file the command reads or writes, or stdout itself (> /dev/full)
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: error: {os_error_message(exc)}", file=sys.stderr)
-        _silence_stdout()
-        return 2
-    except MemoryError:
-        if args.debug:
-            traceback.print_exc()
-        print("rendergraph: error: out of memory; lower the size or supersampling, or render in tiles when tiling "
-              "lands", file=sys.stderr)
-        return 2
+    except USER_ERRORS as exc:  # OSError among them: a file the command writes, or stdout itself
+        status = report_error(exc, debug=args.debug)
+        if isinstance(exc, OSError) and is_stdout_error(exc):
+            _silence_stdout()  # what is still buffered for it would fail again at exit
+        return status
+    except KeyboardInterrupt:
+        print("rendergraph: interrupted", file=sys.stderr)
+        return 130
     except Exception as exc:  # noqa: BLE001 - last-resort report for bugs
-        if args.debug:
-            traceback.print_exc()
-        print(f"rendergraph: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback; "
-              "please report it)", file=sys.stderr)
-        return 1
+        return report_error(exc, debug=args.debug)
 
 
 def _silence_stdout() -> None:
@@ -168,6 +173,10 @@ def _silence_stdout() -> None:
 def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "run":
         return _cmd_run(args)
+    if args.command in ("render", "looks"):
+        from .render import cmd_looks, cmd_render
+
+        return cmd_render(args) if args.command == "render" else cmd_looks(args)
     if args.command == "passes":
         return _cmd_passes(args)
     if args.command == "validate":
@@ -192,26 +201,49 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ..executor import Executor, terminal_progress, write_report
+    from ..executor import Executor
+
+    ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
+    if not args.watch:
+        _run_graph(args, ex, set())
+        return 0
+    from .watch import watch
+
+    def once(files: set[str]) -> None:
+        if getattr(args, "warnings", None) is not None:
+            args.warnings.forget()  # each run says its own warnings again
+        _run_graph(args, ex, files)
+
+    return watch(once,
+                 always=[args.graph] + ([args.scene] if args.scene and not args.scene.startswith("builtin:") else []),
+                 on_error=lambda exc: report_error(exc, debug=args.debug), say=None if args.quiet else _to_stderr)
+
+
+def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
+    """One ``run``: load the graph, run it on ``ex``, write ``-o``, the report and the summary;
+    every file read goes into ``files`` as it is known (for ``--watch``)."""
+    from ..executor import terminal_progress, write_report
     from ..graph import Graph
     from .output import exr_companions, save_output
+    from .watch import FilesObserver
 
+    files.add(args.graph)
     html_report = _report_observer(args.report)
     for target in (args.out, args.report):
         if target:
             check_file_target(target)  # a directory there, or a file in a parent's place: said before the run
     graph = Graph.load(args.graph)
-    ex = Executor(cache_dir=args.cache, measure_memory=bool(args.report))
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
     if dump_nodes is not None and args.dump is None and args.dump_file is None:
         raise RenderGraphError("--dump-nodes needs --dump DIR or --dump-file FILE.exr", hint="add --dump DIR")
     requested = args.output or [str(r) for r in graph.outputs]
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
-    result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
-                    overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
-                    dump_file=args.dump_file, dump_precision=args.dump_precision,
-                    progress=None if args.quiet else terminal_progress(),
-                    observers=[html_report] if html_report is not None else ())
+    progress = None if args.quiet else terminal_progress()
+    with _warnings_above(args, progress.line if progress is not None else None):
+        result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
+                        overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
+                        dump_file=args.dump_file, dump_precision=args.dump_precision, progress=progress,
+                        observers=[FilesObserver(files)] + ([html_report] if html_report is not None else []))
     for msg in result.cache_events:  # each was also issued as a CacheWarning: shown once
         args.warnings.note(msg)
     if args.out:
@@ -238,7 +270,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if result.dumped:
             print(f"dumped to {args.dump_file}" if args.dump_file else
                   f"dumped {len(result.dumped)} file(s) to {args.dump}", file=sys.stderr)
-    return 0
+
+
+@contextlib.contextmanager
+def _warnings_above(args: argparse.Namespace, line: Any) -> Iterator[None]:
+    """While ``line`` (a progress :class:`~rendergraph.progress.StatusLine`, or ``None``) is on
+    the terminal, print warnings above it rather than into it."""
+    printer = getattr(args, "warnings", None)
+    if line is None or printer is None:
+        yield
+        return
+    printer.stream = line.messages
+    try:
+        yield
+    finally:
+        printer.stream = None
 
 
 def _report_observer(path: str | None):  # noqa: ANN202 - HtmlReport | None, imported lazily
@@ -386,12 +432,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from ..graph import Graph
     from .sweep import sweep, write_outputs
 
-    result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
-                   reference_port=args.reference_port, mask=args.mask, overrides=args.overrides, repeat=args.repeat)
+    from ..progress import status_line
+
+    line = None if args.quiet else status_line()
+    with line if line is not None else contextlib.nullcontext(), _warnings_above(args, line):
+        result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
+                       reference_port=args.reference_port, mask=args.mask, overrides=args.overrides,
+                       repeat=args.repeat, status=line, log=None if args.quiet else _to_stderr)
     sys.stdout.write(result.to_markdown())
     for path in write_outputs(result, args.out):
         print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:

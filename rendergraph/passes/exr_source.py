@@ -69,6 +69,9 @@ class ExrSourcePass(Pass):
         except OSError as exc:  # it was read a moment ago to resolve the outputs: changed since
             raise ExrError(f"cannot read the file: {cause(exc, path)}", file=str(path), param="path") from None
 
+    def files_read(self) -> list[str]:
+        return [str(self._path(self.params, self.context))]
+
     def run(self) -> dict[str, Any]:
         _, values, _ = read_dump(self._path(self.params, self.context), _resources(), node=self.params.node or None)
         return {port: v for port, v in values.items() if port in self.demanded}
