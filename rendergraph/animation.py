@@ -14,6 +14,7 @@ import numpy as np
 from PIL import Image
 
 from .atomic import atomic_path
+from .fileerrors import file_error
 from .imageio import ImageFileError
 
 __all__ = ["ANIMATION_SUFFIXES", "write_animation"]
@@ -61,4 +62,6 @@ def write_animation(path: str | os.PathLike[str], frames: Sequence[np.ndarray], 
         try:
             pictures[0].save(tmp, format="GIF" if suffix == ".gif" else "PNG", **options)
         except OSError as exc:
+            if exc.errno is not None:  # the file system's refusal: in words, about the target
+                raise file_error(exc, where) from None
             raise ImageFileError(f"cannot write the animation: {exc}", file=where) from None
