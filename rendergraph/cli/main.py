@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import RenderGraphError
+from ..fileerrors import check_file_target, is_stdout_error
 from ..warn import WarningPrinter
 from .errors import USER_ERRORS, report_error
 from .render import add_parsers as _add_render_and_looks
@@ -137,25 +138,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        from ..cache import CacheWarning  # defined before RenderGraphWarning existed
-
-        with WarningPrinter(quiet=getattr(args, "quiet", False), categories=(CacheWarning,)) as printer:
+        with WarningPrinter(quiet=getattr(args, "quiet", False)) as printer:
             args.warnings = printer
-            return _dispatch(args)
-    except USER_ERRORS as exc:
-        return report_error(exc, debug=args.debug)
-    except KeyboardInterrupt:
-        print("rendergraph: interrupted", file=sys.stderr)
-        return 130
+            status = _dispatch(args)
+            sys.stdout.flush()  # a full or closed stdout is reported here, not at interpreter exit
+            return status
     except BrokenPipeError:
         # The reader went away (`rendergraph passes | head`): not an error of ours. Point
         # stdout at /dev/null so the interpreter's final flush does not complain again.
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _silence_stdout()
         return 0
+    except USER_ERRORS as exc:  # OSError among them: a file the command writes, or stdout itself
+        status = report_error(exc, debug=args.debug)
+        if isinstance(exc, OSError) and is_stdout_error(exc):
+            _silence_stdout()  # what is still buffered for it would fail again at exit
+        return status
+    except KeyboardInterrupt:
+        print("rendergraph: interrupted", file=sys.stderr)
+        return 130
     except Exception as exc:  # noqa: BLE001 - last-resort report for bugs
         return report_error(exc, debug=args.debug)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, dropping what is buffered, so nothing fails again at exit."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -218,6 +230,9 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
 
     files.add(args.graph)
     html_report = _report_observer(args.report)
+    for target in (args.out, args.report):
+        if target:
+            check_file_target(target)  # a directory there, or a file in a parent's place: said before the run
     graph = Graph.load(args.graph)
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
     if dump_nodes is not None and args.dump is None and args.dump_file is None:

@@ -9,6 +9,8 @@ from typing import Any, ClassVar
 from ..context import RunContext
 from ..dump import read_dump
 from ..errors import ExrError
+from ..exr import exr_frame
+from ..fileerrors import cause
 from ..passdef import Output, Pass, param
 from ..registry import register_pass
 from ..resources import known_resources
@@ -55,8 +57,17 @@ class ExrSourcePass(Pass):
             outs[port] = o
         return outs
 
+    def output_frames(self, frames: Any) -> dict[str, Any]:
+        # The file's largest part (read when the outputs were resolved: its header only here).
+        shape = exr_frame(self._path(self.params, self.context))
+        return {port: shape for port in self.demanded}
+
     def cache_token(self) -> str:
-        return hashlib.sha256(self._path(self.params, self.context).read_bytes()).hexdigest()
+        path = self._path(self.params, self.context)
+        try:
+            return hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError as exc:  # it was read a moment ago to resolve the outputs: changed since
+            raise ExrError(f"cannot read the file: {cause(exc, path)}", file=str(path), param="path") from None
 
     def files_read(self) -> list[str]:
         return [str(self._path(self.params, self.context))]
