@@ -445,7 +445,7 @@ class _NotRegular(Exception):
     pass
 
 
-def _read_regular(path: Path) -> bytes:
+def _read_regular(path: Path) -> memoryview | bytes:
     """The bytes of ``path`` if it is a regular file (following symlinks).  Opened without
     blocking and checked before reading: a FIFO would block forever, ``/dev/zero`` never end."""
     fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
@@ -455,13 +455,24 @@ def _read_regular(path: Path) -> bytes:
             raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
         if not stat.S_ISREG(info.st_mode):
             raise _NotRegular()
-        chunks = []
-        while True:
-            chunk = os.read(fd, max(info.st_size, 1 << 16))
+        # One copy from the page cache into memory that is not zeroed first; the arrays a
+        # read returns are views of it.
+        buf = np.empty(info.st_size, dtype=np.uint8)
+        view, got = memoryview(buf), 0
+        while got < len(buf):
+            n = os.readv(fd, [view[got:]])
+            if n == 0:
+                break
+            got += n
+        extra = []
+        while got == len(buf):  # the file grew while being read
+            chunk = os.read(fd, 1 << 16)
             if not chunk:
                 break
-            chunks.append(chunk)
-        return b"".join(chunks)
+            extra.append(chunk)
+        if extra:
+            return bytes(view) + b"".join(extra)
+        return view[:got]
     finally:
         os.close(fd)
 
@@ -477,21 +488,23 @@ def _described(spec_json: Any) -> str:
         return f"an unknown type ({_canonical(spec_json)[:80]})"
 
 
-def _split(raw: bytes) -> tuple[dict[str, Any], bytes]:
+def _split(raw: bytes | memoryview) -> tuple[dict[str, Any], memoryview]:
     """``(header, payload)`` of an entry's bytes, after its magic, length and checksum."""
-    if raw.startswith(b"RGCACHE") and not raw.startswith(MAGIC):
-        raise _Unusable(f"was written by another version of rendergraph (magic {raw[:8]!r}, expected {MAGIC!r})")
+    raw = memoryview(raw)
     fixed = len(MAGIC) + 32 + 4
-    if len(raw) < fixed or not raw.startswith(MAGIC):
+    start = bytes(raw[:fixed])
+    if start.startswith(b"RGCACHE") and not start.startswith(MAGIC):
+        raise _Unusable(f"was written by another version of rendergraph (magic {start[:8]!r}, expected {MAGIC!r})")
+    if len(raw) < fixed or not start.startswith(MAGIC):
         raise _Unusable("has no valid header (truncated or not a cache file)")
-    digest = raw[len(MAGIC):len(MAGIC) + 32]
-    size = int.from_bytes(raw[len(MAGIC) + 32:fixed], "big")
+    digest = start[len(MAGIC):len(MAGIC) + 32]
+    size = int.from_bytes(start[len(MAGIC) + 32:fixed], "big")
     if size > len(raw) - fixed:
         raise _Unusable("is truncated (its header is cut short)")
     if hashlib.sha256(raw[fixed:]).digest() != digest:
         raise _Unusable("fails its checksum (truncated or modified)")
     try:
-        header = json.loads(raw[fixed:fixed + size].decode("utf-8"))
+        header = json.loads(bytes(raw[fixed:fixed + size]).decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as exc:
         raise _Unusable(f"has a header that is not JSON ({exc})") from None
     if not isinstance(header, dict) or header.get("format") != ENTRY_FORMAT:
@@ -501,7 +514,67 @@ def _split(raw: bytes) -> tuple[dict[str, Any], bytes]:
     return header, raw[fixed + size:]
 
 
-def _arrays(header: Mapping[str, Any], payload: bytes) -> dict[str, np.ndarray]:
+class _ViewReader(io.RawIOBase):
+    """A read-only, seekable file over a buffer, without copying it (for :mod:`zipfile`)."""
+
+    def __init__(self, data: bytes | memoryview) -> None:
+        self._data = memoryview(data)
+        self._pos = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def tell(self) -> int:
+        return self._pos
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
+        base = {io.SEEK_SET: 0, io.SEEK_CUR: self._pos, io.SEEK_END: len(self._data)}[whence]
+        self._pos = max(0, base + offset)
+        return self._pos
+
+    def readinto(self, b: Any) -> int:
+        chunk = self._data[self._pos:self._pos + len(b)]
+        n = len(chunk)
+        memoryview(b).cast("B")[:n] = chunk
+        self._pos += n
+        return n
+
+
+def _stored_array(payload: bytes | memoryview, member: zipfile.ZipInfo) -> np.ndarray:
+    """The ``.npy`` array of an uncompressed zip member, as a read-only view of ``payload``
+    (no copy: a 40 MB entry decodes in microseconds rather than the 50 ms ``np.load`` takes)."""
+    local = bytes(payload[member.header_offset:member.header_offset + 30])
+    if len(local) < 30 or local[:4] != b"PK\x03\x04":
+        raise _Unusable(f"has a damaged payload (member {member.filename!r} has no local header)")
+    start = member.header_offset + 30 + int.from_bytes(local[26:28], "little") + int.from_bytes(local[28:30], "little")
+    head = io.BytesIO(bytes(payload[start:start + min(member.file_size, 1 << 16)]))
+    try:
+        version = np.lib.format.read_magic(head)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(head)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(head)
+        else:
+            raise ValueError(f".npy format {version[0]}.{version[1]} is not written by this version")
+    except ValueError as exc:
+        raise _Unusable(f"has a damaged array {member.filename!r} ({exc})") from None
+    if dtype.hasobject:
+        raise _Unusable(f"holds array {member.filename.removesuffix('.npy')!r} as Python objects (a pickle), "
+                        "which are never loaded")
+    count = int(np.prod(shape, dtype=np.int64))
+    offset = start + head.tell()
+    if offset + count * dtype.itemsize > start + member.file_size or start + member.file_size > len(payload):
+        raise _Unusable(f"has array {member.filename!r} cut short")
+    a = np.frombuffer(payload, dtype=dtype, count=count, offset=offset)
+    a = a.reshape(shape[::-1]).T if fortran else a.reshape(shape)
+    a.flags.writeable = False
+    return a
+
+
+def _arrays(header: Mapping[str, Any], payload: bytes | memoryview) -> dict[str, np.ndarray]:
     """The payload's arrays, each checked against the header's names, shapes and dtypes --
     and their declared size against the payload's, before anything is allocated."""
     declared = header.get("arrays")
@@ -519,7 +592,7 @@ def _arrays(header: Mapping[str, Any], payload: bytes) -> dict[str, np.ndarray]:
     if total > len(payload):
         raise _Unusable(f"declares {total} bytes of arrays in a payload of {len(payload)} (truncated or forged)")
     try:
-        with zipfile.ZipFile(io.BytesIO(payload)) as zf:
+        with zipfile.ZipFile(_ViewReader(payload)) as zf:  # io.BytesIO would copy the payload
             members = {i.filename: i for i in zf.infolist()}
     except zipfile.BadZipFile as exc:
         raise _Unusable(f"has a payload that is not an .npz ({exc})") from None
@@ -528,8 +601,7 @@ def _arrays(header: Mapping[str, Any], payload: bytes) -> dict[str, np.ndarray]:
                         f"{sorted(declared)}")
     if any(m.compress_type != zipfile.ZIP_STORED for m in members.values()):
         raise _Unusable("has a compressed payload (entries are stored uncompressed)")
-    with np.load(io.BytesIO(payload), allow_pickle=False) as z:
-        arrays = {name: z[name] for name in declared}
+    arrays = {name: _stored_array(payload, members[f"{name}.npy"]) for name in declared}
     for name, a in arrays.items():
         info = declared[name]
         if list(a.shape) != list(info["shape"]) or a.dtype != np.dtype(info["dtype"]):

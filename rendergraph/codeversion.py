@@ -22,7 +22,7 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-__all__ = ["module_closure", "module_version"]
+__all__ = ["closure_files", "module_closure", "module_version"]
 
 FRAMEWORK_PACKAGE = "rendergraph"
 
@@ -129,6 +129,11 @@ def module_closure(module: str) -> tuple[str, ...]:
         seen.add(name)
         stack.extend(_imports(name) - seen)
     return tuple(sorted(seen))
+
+
+def closure_files(module: str) -> list[Path]:
+    """The source files :func:`module_version` hashes for ``module``."""
+    return [p for p in (_source_path(name) for name in module_closure(module)) if p is not None]
 
 
 def module_version(module: str) -> str | None:

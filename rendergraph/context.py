@@ -17,11 +17,16 @@ class RunContext:
         scene_override: ``--scene`` (or ``Executor.run(scene=...)``): a path or
             ``builtin:NAME``, or a scene already loaded (a :data:`~rendergraph.buffers.SCENE`
             value, ``rendergraph.scene.Scene``); or ``None``.
+        disk_cache: the run's :class:`~rendergraph.cache.DiskCache` (``--cache DIR``), or
+            ``None``.  A pass that keeps derived data of its own on disk keeps it there (the
+            scene pass: the binary copies of the mesh files it loads), verified and reported
+            as the run's entries are.
     """
 
     graph_file: str | None = None
     graph_scene: str | None = None
     scene_override: str | Any | None = None
+    disk_cache: Any = None
 
     def scene_for(self, node_path: str = "") -> str | Any | None:
         """The scene a ``scene`` node loads: the override, else its own ``path``, else the

@@ -239,7 +239,8 @@ class Executor:
         scene = _scene_override(scene)
         if overrides:
             graph = apply_overrides(graph, overrides)
-        context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene)
+        context = RunContext(graph_file=graph.source, graph_scene=graph.scene, scene_override=scene,
+                             disk_cache=self.disk)
         plan = self._compile(graph, outputs, context)
         instances = {n.id: n.pass_cls(n.params, node_id=n.id, demanded=n.demanded, context=context)
                      for n in plan.order}

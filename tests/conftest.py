@@ -1,10 +1,21 @@
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+# The per-user mesh cache (rendergraph.scene.meshcache) of this test session and of every
+# subprocess it starts: a directory of its own, not the user's ~/.cache/rendergraph.
+if "RENDERGRAPH_CACHE_DIR" not in os.environ:
+    _SESSION_CACHE = tempfile.mkdtemp(prefix="rendergraph-test-cache-")
+    os.environ["RENDERGRAPH_CACHE_DIR"] = _SESSION_CACHE
+    atexit.register(shutil.rmtree, _SESSION_CACHE, ignore_errors=True)
 
 TESTS = Path(__file__).parent
 ROOT = TESTS.parent

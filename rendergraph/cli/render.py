@@ -197,7 +197,8 @@ def _render_once(args: argparse.Namespace, ex, files: set[str]) -> None:  # noqa
     scene = stage_model(args.model, up=args.up, camera=args.camera, ground=args.ground,
                         fill=DEFAULT_FILL if args.fill is None else args.fill, size=args.size,
                         azimuth_deg=DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth,
-                        elevation_deg=args.elevation, orbits_deg=angles, missing_textures=missing)
+                        elevation_deg=args.elevation, orbits_deg=angles, missing_textures=missing,
+                        mesh_cache=ex.disk)  # the run's --cache holds the mesh entries too
     files.update(path for path, _ in scene.source_files)
     jobs = turntable_jobs(args.frames, orbit, nodes=nodes) if args.frames > 1 else [FrameJob(0)]
     requested = [str(graph.outputs[0])] if graph.outputs else None

@@ -145,7 +145,8 @@ class ScenePass(Pass):
             raise SceneError("no scene to load", param="path",
                              hint='set "scene" in the graph, the node\'s "path" parameter, or pass --scene FILE')
         else:
-            scene = _loaded(source, load_scene)
+            disk = ctx.disk_cache if ctx is not None else None  # None: the per-user mesh cache
+            scene = _loaded(source, lambda s: load_scene(s, mesh_cache=disk))
         p = self.params
         if p.orbit_deg or p.elevation_deg:
             scene = scene.with_camera(orbit_camera(scene.camera, p.orbit_deg, p.elevation_deg))

@@ -119,6 +119,40 @@ def objects_key(objects: Sequence) -> str:
     return h.hexdigest()
 
 
+_IDENTITY = np.eye(4)
+
+
+def column_bounds(a: NDArray) -> tuple[NDArray, NDArray]:
+    """``(a.min(axis=0), a.max(axis=0))`` of an ``(N, C)`` array, column by column: the same
+    numbers, 20x faster for a few columns (numpy reduces an ``(N, 3)`` array along axis 0 in
+    tiny inner loops; a strided column is one loop)."""
+    lo = np.array([a[:, k].min() for k in range(a.shape[1])], dtype=a.dtype)
+    hi = np.array([a[:, k].max() for k in range(a.shape[1])], dtype=a.dtype)
+    return lo, hi
+
+
+def world_bounds(objects: Sequence) -> NDArray[np.float64]:
+    """``flatten(objects).bounds()`` without flattening: the world-space positions only (no
+    normals, no concatenation), the same numbers."""
+    if not objects or all(len(o.positions) == 0 for o in objects):
+        return np.zeros((2, 3))
+    lo, hi = [], []
+    for obj in objects:
+        if not len(obj.positions):
+            continue
+        if np.array_equal(obj.transform, _IDENTITY):
+            # transform_points by the identity gives each coordinate plus 0.0 exactly (only a
+            # -0.0 changes, to +0.0), so the bounds are the positions' own, plus 0.0.
+            p_lo, p_hi = column_bounds(obj.positions)
+            lo.append(p_lo + 0.0)
+            hi.append(p_hi + 0.0)
+        else:
+            p_lo, p_hi = column_bounds(transforms.transform_points(obj.transform, obj.positions)[:, :3])
+            lo.append(p_lo)
+            hi.append(p_hi)
+    return np.stack([np.min(lo, axis=0), np.max(hi, axis=0)])
+
+
 def flatten(objects: Sequence) -> SceneGeometry:
     """Concatenate :class:`~rendergraph.scene.model.MeshObject` s into a :class:`SceneGeometry`."""
     pos, nrm, uv, has_uv, faces, f_obj, f_mat, v_obj = [], [], [], [], [], [], [], []

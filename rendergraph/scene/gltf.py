@@ -35,7 +35,7 @@ import numpy as np
 from rendergraph.errors import SceneError
 from rendergraph.scene.textures import TexturePolicy
 from rendergraph.scene.framing import default_lights, frame_bounds
-from rendergraph.scene.geometry import flatten
+from rendergraph.scene.geometry import world_bounds
 from rendergraph.scene.gltfdoc import gltf_camera, gltf_dependencies, gltf_materials, read_gltf_json
 from rendergraph.scene.meshfile import read_mesh_file
 from rendergraph.scene.model import Camera, Material, MeshObject, Scene, file_sha256
@@ -159,7 +159,7 @@ def gltf_scene(path: str | Path, *, display: str | None = None, width: int = 512
     policy = TexturePolicy(missing_textures)
     content = read_gltf(path, display=shown, textures=policy)
     policy.warn(stacklevel=stacklevel)
-    bounds = flatten(content.objects).bounds()
+    bounds = world_bounds(content.objects)
     if content.camera is not None:
         camera = content.camera(bounds, width, height)
     else:

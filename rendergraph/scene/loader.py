@@ -28,9 +28,9 @@ from rendergraph.textfile import decode_text
 from rendergraph.scene.textures import MISSING_TEXTURE_MODES, TexturePolicy
 from rendergraph.scene.builtin import BUILTIN_PREFIX, builtin_scene
 from rendergraph.scene.framing import default_lights, default_rig_description, frame_bounds
-from rendergraph.scene.geometry import flatten
+from rendergraph.scene.geometry import world_bounds
 from rendergraph.scene.gltf import gltf_scene, read_gltf
-from rendergraph.scene.meshfile import read_mesh_file
+from rendergraph.scene.meshcache import MeshCache, load_mesh_file, resolve_mesh_cache
 from rendergraph.scene.model import (
     FALLOFF_MODELS,
     Camera,
@@ -43,7 +43,8 @@ from rendergraph.scene.model import (
 from rendergraph.scene.limits import MAX_COORDINATE, coordinate_problem, flattening_problem
 from rendergraph.scene.placement import compose
 from rendergraph.scene.primitives import PRIMITIVES, make_primitive
-from rendergraph.scene.validate import SceneWarning, prepare_mesh, warn_repairs
+from rendergraph.cache import DiskCache
+from rendergraph.scene.validate import SceneWarning, warn_repairs
 
 __all__ = ["FORMAT", "VERSION", "LoadedScene", "NoLightsWarning", "load_scene", "load_scene_file", "load_scene_info",
            "scene_from_json"]
@@ -75,7 +76,7 @@ _MAX_RESOLUTION = 16384
 
 
 def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
-               missing_textures: str | None = None) -> Scene:
+               missing_textures: str | None = None, mesh_cache: MeshCache | DiskCache | bool | None = None) -> Scene:
     """Load a scene from a JSON scene file, a model file, or ``builtin:NAME``.
 
     Args:
@@ -89,12 +90,18 @@ def load_scene(source: str | Path, *, resolution: tuple[int, int] | None = None,
             Overrides the default: a scene file's own ``missing_textures`` (default
             ``"error"``: its author named each file), ``"flat"`` for a model file (as Blender,
             MeshLab and trimesh open one).
+        mesh_cache: where the binary copies of mesh files live
+            (:mod:`rendergraph.scene.meshcache`): ``None`` (default) the per-user cache unless
+            ``$RENDERGRAPH_MESH_CACHE=0``; ``False`` none; a
+            :class:`~rendergraph.cache.DiskCache` (a run's ``--cache``) or a
+            :class:`~rendergraph.scene.meshcache.MeshCache`.
 
     Raises:
         SceneFileNotFoundError: the file, or a file it refers to, does not exist.
         SceneError: anything else wrong with the input (the message says where and how to fix).
     """
-    return load_scene_info(source, resolution=resolution, missing_textures=missing_textures).scene
+    return load_scene_info(source, resolution=resolution, missing_textures=missing_textures,
+                           mesh_cache=mesh_cache).scene
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +126,8 @@ class LoadedScene:
 
 
 def load_scene_info(source: str | Path, *, resolution: tuple[int, int] | None = None,
-                    missing_textures: str | None = None, lights: str = "warn") -> LoadedScene:
+                    missing_textures: str | None = None, lights: str = "warn",
+                    mesh_cache: MeshCache | DiskCache | bool | None = None) -> LoadedScene:
     """:func:`load_scene`, saying which parts came from the file (:class:`LoadedScene`).
 
     ``lights`` is what a scene file without a ``lights`` key gets: ``"warn"`` (none, and a
@@ -128,7 +136,7 @@ def load_scene_info(source: str | Path, *, resolution: tuple[int, int] | None = 
     """
     text = str(source)
     try:
-        loaded = _load(text, missing_textures, lights)
+        loaded = _load(text, missing_textures, lights, resolve_mesh_cache(mesh_cache))
     except SceneError as exc:
         if exc.file is None:  # e.g. the framing camera's complaint: say which scene it is about
             raise type(exc)(str(exc), file=text) from None
@@ -138,13 +146,13 @@ def load_scene_info(source: str | Path, *, resolution: tuple[int, int] | None = 
     return loaded
 
 
-def _load(text: str, missing_textures: str | None, lights: str) -> LoadedScene:
+def _load(text: str, missing_textures: str | None, lights: str, mesh_cache: MeshCache | None) -> LoadedScene:
     if text.startswith(BUILTIN_PREFIX):
         return LoadedScene(builtin_scene(text), True, True, "y")
     path = Path(text).expanduser()
     suffix = path.suffix.lower()
     if suffix == ".json":
-        builder = _scene_file_builder(path, missing_textures, lights)
+        builder = _scene_file_builder(path, missing_textures, lights, mesh_cache=mesh_cache)
         scene = builder.build(builder.data)
         return LoadedScene(scene, builder.had_camera, builder.had_lights, "y")
     if suffix in (".gltf", ".glb"):
@@ -153,7 +161,7 @@ def _load(text: str, missing_textures: str | None, lights: str) -> LoadedScene:
         scene, own_camera = gltf_scene(path, display=text, missing_textures=missing_textures or "flat", stacklevel=6)
         return LoadedScene(scene, own_camera, False, "y")
     if suffix in _MESH_SCENE_SUFFIXES:
-        scene, up = _mesh_scene(path, text, missing_textures or "flat")
+        scene, up = _mesh_scene(path, text, missing_textures or "flat", mesh_cache)
         return LoadedScene(scene, False, False, up)
     raise SceneError(f"unsupported scene format '{path.suffix or path.name}'", file=text,
                      hint="use a rendergraph scene .json, a .gltf/.glb file, a mesh file (.obj, .ply, .stl, .off, "
@@ -163,16 +171,17 @@ def _load(text: str, missing_textures: str | None, lights: str) -> LoadedScene:
 _MESH_SCENE_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".dae", ".zae", ".3mf")
 
 
-def _mesh_scene(path: Path, shown: str, missing_textures: str = "flat") -> tuple[Scene, str | None]:
+def _mesh_scene(path: Path, shown: str, missing_textures: str = "flat",
+                mesh_cache: MeshCache | None = None) -> tuple[Scene, str | None]:
     """One mesh file as a scene: its materials (or a default), a framing camera, the default
     rig; and the up axis the file declared."""
     if not path.is_file():
         raise SceneFileNotFoundError("mesh file not found", file=shown, hint="check the path")
-    builder = _Builder(path.parent, None, None, missing_textures)
+    builder = _Builder(path.parent, None, None, missing_textures, mesh_cache=mesh_cache)
     materials: list[Material] = []
     objects = builder.objects([{"name": path.stem, "mesh": path.name}], materials, {})
     builder.textures.warn(stacklevel=5)
-    scene = Scene(frame_bounds(flatten(objects).bounds()), default_lights(), tuple(objects), tuple(materials),
+    scene = Scene(frame_bounds(world_bounds(objects)), default_lights(), tuple(objects), tuple(materials),
                   tuple(builder.files), name=path.stem)
     return scene, builder.up_axes[0] if builder.up_axes else None
 
@@ -181,16 +190,19 @@ class NoLightsWarning(SceneWarning):
     """A scene file has no ``lights`` key, so it renders nearly black; the message names the default rig."""
 
 
-def load_scene_file(path: str | Path, *, missing_textures: str | None = None) -> Scene:
+def load_scene_file(path: str | Path, *, missing_textures: str | None = None,
+                    mesh_cache: MeshCache | DiskCache | bool | None = None) -> Scene:
     """Read a ``rendergraph.scene`` JSON file (see ``docs/scenes.md``).
 
     ``missing_textures`` (``"error"`` / ``"flat"``) overrides the file's own setting.
     """
-    builder = _scene_file_builder(Path(path), missing_textures, "warn", shown=str(path))
+    builder = _scene_file_builder(Path(path), missing_textures, "warn", shown=str(path),
+                                  mesh_cache=resolve_mesh_cache(mesh_cache))
     return builder.build(builder.data)
 
 
-def _scene_file_builder(p: Path, missing_textures: str | None, lights: str, shown: str | None = None) -> _Builder:
+def _scene_file_builder(p: Path, missing_textures: str | None, lights: str, shown: str | None = None, *,
+                        mesh_cache: MeshCache | None = None) -> _Builder:
     """The builder of a scene file, its JSON parsed (``builder.data``) but nothing built yet."""
     shown = shown or str(p)
     try:
@@ -201,13 +213,14 @@ def _scene_file_builder(p: Path, missing_textures: str | None, lights: str, show
         raise SceneError(f"cannot read the scene file: {exc}", file=shown) from None
     text = decode_text(raw, "scene", shown, SceneError, suffix="json")
     data = parse_json(text, source=shown, error=SceneError)
-    builder = _Builder(p.parent, shown, file_sha256(p), missing_textures, lights=lights)
+    builder = _Builder(p.parent, shown, file_sha256(p), missing_textures, lights=lights, mesh_cache=mesh_cache)
     builder.data = data
     return builder
 
 
 def scene_from_json(data: Any, *, base_dir: str | Path = ".", source: str | None = None,
-                    source_sha256: str | None = None, missing_textures: str | None = None) -> Scene:
+                    source_sha256: str | None = None, missing_textures: str | None = None,
+                mesh_cache: MeshCache | DiskCache | bool | None = None) -> Scene:
     """Build a scene from parsed JSON.
 
     Args:
@@ -217,7 +230,8 @@ def scene_from_json(data: Any, *, base_dir: str | Path = ".", source: str | None
         source_sha256: the scene file's digest, recorded first in ``source_files``.
         missing_textures: ``"error"`` / ``"flat"``, overriding ``data["missing_textures"]``.
     """
-    return _Builder(Path(base_dir), source, source_sha256, missing_textures).build(data)
+    return _Builder(Path(base_dir), source, source_sha256, missing_textures,
+                    mesh_cache=resolve_mesh_cache(mesh_cache)).build(data)
 
 
 # -- value checks --------------------------------------------------------------------------
@@ -236,8 +250,10 @@ def mesh_search_path() -> list[Path]:
 
 class _Builder:
     def __init__(self, base_dir: Path, source: str | None, source_sha256: str | None,
-                 missing_textures: str | None = None, *, lights: str = "warn") -> None:
+                 missing_textures: str | None = None, *, lights: str = "warn",
+                 mesh_cache: MeshCache | None = None) -> None:
         self.base_dir = base_dir
+        self.mesh_cache = mesh_cache
         self.source = source
         self.missing_override = missing_textures
         self.textures = TexturePolicy(missing_textures or "error")
@@ -337,10 +353,14 @@ class _Builder:
                                      hint=hint, where=where)
 
     def record(self, paths: Iterable[Path]) -> None:
+        self.record_digests((p, None) for p in paths)
+
+    def record_digests(self, files: Iterable[tuple[Path, str | None]]) -> None:
+        """Record files read, with their SHA-256 when known already (else hashed here)."""
         seen = {p for p, _ in self.files}
-        for p in paths:
+        for p, digest in files:
             if str(p) not in seen:
-                self.files.append((str(p), file_sha256(p)))
+                self.files.append((str(p), digest or file_sha256(p)))
                 seen.add(str(p))
 
     # sections -------------------------------------------------------------------------
@@ -381,7 +401,7 @@ class _Builder:
         lights = self.scene_lights(data.get("lights"), bool(objects))
         self.had_camera = camera is not None or gltf_camera is not None
         if camera is None:
-            bounds = flatten(objects).bounds()
+            bounds = world_bounds(objects)
             camera = gltf_camera(bounds, 512, None) if gltf_camera is not None else frame_bounds(bounds)
         self.textures.warn(stacklevel=5)
         return Scene(camera, tuple(lights), tuple(objects), tuple(materials), tuple(self.files),
@@ -657,8 +677,9 @@ class _Builder:
 
             path = self.file(obj["mesh"], f"{where}.mesh", "mesh file")
             shown = str(path)
-            mesh_file = read_mesh_file(path, display=shown, textures=self.textures)
-            self.record(mesh_file.files)
+            mesh_file = load_mesh_file(path, display=shown, textures=self.textures, object_name=name,
+                                       cache=self.mesh_cache)
+            self.record_digests(mesh_file.files)
             self.up_axes.append(mesh_file.up_axis)
             multi = len(mesh_file.parts) > 1
             repairs = list(mesh_file.repairs)
@@ -675,12 +696,10 @@ class _Builder:
                     index = by_name[key]
                 else:
                     index = default()
-                m = prepare_mesh(part.positions, part.faces, part.normals, part.uv, name=part_name, file=shown,
-                                 warn=False)
-                if m.repairs:
-                    repairs.append(f"mesh '{part_name}': " + "; ".join(m.repairs))
-                out.append(MeshObject(part_name, m.positions, m.faces, m.normals, m.uv, transform @ part.transform,
-                                      index, shown))
+                if part.repairs:
+                    repairs.append(f"mesh '{part_name}': " + "; ".join(part.repairs))
+                out.append(MeshObject(part_name, part.positions, part.faces, part.normals, part.uv,
+                                      transform @ part.transform, index, shown))
                 taken.add(part_name)
             warn_repairs(shown, repairs, stacklevel=3)  # one warning per file, however many parts
         return out

@@ -40,6 +40,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +72,7 @@ def stage_model(source: str | Path, *, up: str | None = None, camera: str | None
                 lights: str = "auto", fill: float = DEFAULT_FILL, size: tuple[int, int] | None = None,
                 azimuth_deg: float = DEFAULT_AZIMUTH, elevation_deg: float | None = None,
                 fov_y_deg: float = DEFAULT_FOV, orbits_deg: Sequence[float] = (0.0,),
-                missing_textures: str | None = None) -> Scene:
+                missing_textures: str | None = None, mesh_cache: Any = None) -> Scene:
     """A model file staged for a picture (see the module docstring).
 
     Args:
@@ -94,11 +95,12 @@ def stage_model(source: str | Path, *, up: str | None = None, camera: str | None
         orbits_deg: the turntable angles the frames will turn the camera by (the scene
             pass's ``orbit_deg``): ``"auto"`` framing keeps the model within ``fill`` in all.
         missing_textures: ``"error"`` or ``"flat"`` (see :func:`~rendergraph.scene.load_scene`).
+        mesh_cache: where mesh files' binary copies live (see :func:`~rendergraph.scene.load_scene`).
 
     Raises:
         SceneError: the file cannot be read, or a value is out of range.
     """
-    loaded = load_scene_info(source, missing_textures=missing_textures, lights="default")
+    loaded = load_scene_info(source, missing_textures=missing_textures, lights="default", mesh_cache=mesh_cache)
     is_model = not (str(source).startswith("builtin:") or Path(str(source)).suffix.lower() == ".json")
     if camera is None:  # a scene file's own camera, when it has one; a model file framed
         camera = "file" if not is_model and loaded.camera_from_file else "auto"
