@@ -397,7 +397,7 @@ def test_resolve_row_matches_reference():
     t = tbuf.copy()
     got = np.full((height, width, 3), np.nan, np.float32)
     for r in range(height):
-        kernels._resolve_row(r, t, got, faces, pieces, piece_src, piece_bary, XY, SF)
+        kernels._resolve_row(r, 0, 0, t, got, faces, pieces, piece_src, piece_bary, XY, SF)
     np.testing.assert_array_equal(t, face_id)
     np.testing.assert_array_equal(got, bary)
     np.testing.assert_allclose(got, exact, rtol=0, atol=1e-6)  # float32 of the exact value

@@ -151,36 +151,41 @@ def _ceil_div(a, b):
 
 
 @njit(cache=True, inline="always")
-def _pixel_range(a, b, c, limit):
-    # Pixels whose centre (i*S + H) lies in [min, max] of a, b, c, clamped to [0, limit).
+def _pixel_range(a, b, c, first, limit):
+    # Pixels whose centre (i*S + H) lies in [min, max] of a, b, c, clamped to [first, limit).
     lo = _ceil_div(min(a, b, c) - _HALF, SUBPIXEL)
     hi = (max(a, b, c) - _HALF) // SUBPIXEL
-    return max(lo, 0), min(hi, limit - 1)
+    return max(lo, first), min(hi, limit - 1)
 
 
-def triangle_setup(tris, code, XY, width, height, cull):
+def triangle_setup(tris, code, XY, width, height, cull, window=None):
     """Per-triangle triage: cull, reject, or find the rows it may cover.
 
     Args:
         tris: ``(T, 3) int64`` vertex indices (already range-checked by the caller).
         code, XY: from :func:`vertex_stage`.
         cull: ``CULL_NONE``, ``CULL_BACK`` or ``CULL_FRONT``.
+        window: ``(x0, y0, w, h)`` the pixels drawn (default: the whole image); rows and
+            columns outside it count as not covered.
 
     Returns:
-        rows: ``(T, 2) int32`` first and last row whose pixel centres the bounding box
-            spans; first > last when the triangle draws nothing.
+        rows: ``(T, 2) int32`` first and last row (image rows, not window rows) whose pixel
+            centres the bounding box spans within the window; first > last when the
+            triangle draws nothing there.
         state: ``(T,) uint8``, ``STATE_CLIP`` for triangles that cross a clip plane (their
             rows are empty: clipping replaces them by pieces), else ``STATE_DRAW``.
     """
     n = tris.shape[0]
     rows = np.empty((n, 2), dtype=np.int32)
     state = np.empty(n, dtype=np.uint8)
-    for_blocks(_setup_rows, n, tris, code, XY, int(width), int(height), int(cull), rows, state, block=_VERTEX_BLOCK)
+    x0, y0, w, h = (0, 0, width, height) if window is None else window
+    for_blocks(_setup_rows, n, tris, code, XY, int(x0), int(y0), int(x0 + w), int(y0 + h), int(cull), rows, state,
+               block=_VERTEX_BLOCK)
     return rows, state
 
 
 @njit(**_NJIT)
-def _setup_rows(t0, t1, tris, code, XY, width, height, cull, rows, state):  # pragma: no cover - compiled
+def _setup_rows(t0, t1, tris, code, XY, col0, row0, col1, row1, cull, rows, state):  # pragma: no cover - compiled
     for t in range(t0, t1):
         i0 = tris[t, 0]
         i1 = tris[t, 1]
@@ -208,8 +213,8 @@ def _setup_rows(t0, t1, tris, code, XY, width, height, cull, rows, state):  # pr
         front = area < 0
         if (cull == CULL_BACK and not front) or (cull == CULL_FRONT and front):
             continue
-        ca, cb = _pixel_range(x0, x1, x2, width)
-        ra, rb = _pixel_range(y0, y1, y2, height)
+        ca, cb = _pixel_range(x0, x1, x2, col0, col1)
+        ra, rb = _pixel_range(y0, y1, y2, row0, row1)
         if ca > cb or ra > rb:
             continue
         rows[t, 0] = ra
@@ -268,8 +273,9 @@ def _attribute_frame(i0, i1, i2, XY, SF):
 
 
 @njit(**_NJIT)
-def _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF):
-    """Barycentrics of row ``r``'s visible fragments; ``tbuf[r]`` becomes original face ids.
+def _resolve_row(r, wx, wy, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF):
+    """Barycentrics of row ``r``'s visible fragments; ``tbuf[r]`` becomes original face ids
+    (buffer row ``r`` and column ``c`` are image pixel ``(wx + c, wy + r)``).
 
     Evaluates, once per covered pixel, the winning triangle's screen-space barycentrics
     ``b_k`` at the pixel centre on its attribute frame, clamped to >= 0 (a centre covered
@@ -278,7 +284,7 @@ def _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF):
     pieces map theirs back to the original face through ``piece_bary``.
     """
     n_faces = faces.shape[0]
-    py = r + 0.5
+    py = (r + wy) + 0.5
     for c in range(tbuf.shape[1]):
         t = tbuf[r, c]
         if t < 0:
@@ -288,7 +294,7 @@ def _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF):
             continue
         i0, i1, i2 = _corner_ids(t, faces, pieces)
         ax, ay, bx, by, cx, cy, det = _attribute_frame(i0, i1, i2, XY, SF)
-        px = c + 0.5
+        px = (c + wx) + 0.5
         s0 = max(((cx - bx) * (py - by) - (cy - by) * (px - bx)) / det, 0.0)
         s1 = max(((ax - cx) * (py - cy) - (ay - cy) * (px - cx)) / det, 0.0)
         s2 = max(((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / det, 0.0)
@@ -396,7 +402,7 @@ def _bin(live_rows, block_rows, start, items, fill):  # pragma: no cover - compi
 
 
 @njit(cache=True, inline="always")
-def _edges(t, faces, pieces, XY, SF, width):
+def _edges(t, faces, pieces, XY, SF, col0, col1):
     """Edge functions' setup, column range and NDC-z plane of working triangle ``t``."""
     i0, i1, i2 = _corner_ids(t, faces, pieces)
     x0 = XY[i0, 0]
@@ -405,7 +411,7 @@ def _edges(t, faces, pieces, XY, SF, width):
     y0 = XY[i0, 1]
     y1 = XY[i1, 1]
     y2 = XY[i2, 1]
-    c0, c1 = _pixel_range(x0, x1, x2, width)
+    c0, c1 = _pixel_range(x0, x1, x2, col0, col1)
     # Edge k is opposite vertex k; E_k(p) = (b - a) x (p - a) for edge a->b.
     dx0 = x2 - x1
     dy0 = y2 - y1
@@ -429,9 +435,15 @@ def _edges(t, faces, pieces, XY, SF, width):
 
 
 @njit(**_NJIT)
-def _raster_blocks(k0, k1, start, items, live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width,
-                   height, block_rows, count_overdraw, want_bary, zbuf, tbuf, bary, overdraw):  # pragma: no cover
-    """Draw and resolve blocks ``k0 .. k1 - 1`` of rows (see :func:`raster`)."""
+def _raster_blocks(k0, k1, start, items, live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, wx, wy,
+                   width, height, block_rows, count_overdraw, want_bary, zbuf, tbuf, bary,
+                   overdraw):  # pragma: no cover
+    """Draw and resolve blocks ``k0 .. k1 - 1`` of rows (see :func:`raster`).
+
+    The buffers are the window's (``height`` x ``width``, its top-left pixel at image pixel
+    ``(wx, wy)``); ``live_rows`` and the blocks count window rows; every edge function, depth
+    and barycentric is evaluated at the image pixel's centre, as without a window.
+    """
     n_faces = faces.shape[0]
     S = SUBPIXEL
     H = _HALF
@@ -449,10 +461,10 @@ def _raster_blocks(k0, k1, start, items, live, live_rows, faces, pieces, piece_s
             ra = max(live_rows[j, 0], top)
             rb = min(live_rows[j, 1], bottom)
             (x0, y0, x1, y1, x2, y2, c0, c1, dx0, dy0, dx1, dy1, dx2, dy2, b0, b1, b2, ax, ay, z0, zx,
-             zy) = _edges(t, faces, pieces, XY, SF, width)
+             zy) = _edges(t, faces, pieces, XY, SF, wx, wx + width)
             src = _source_face(t, n_faces, piece_src)
             px = c0 * S + H
-            py = ra * S + H
+            py = (ra + wy) * S + H
             e0_row = dx0 * (py - y1) - dy0 * (px - x1)
             e1_row = dx1 * (py - y2) - dy1 * (px - x2)
             e2_row = dx2 * (py - y0) - dy2 * (px - x0)
@@ -460,11 +472,12 @@ def _raster_blocks(k0, k1, start, items, live, live_rows, faces, pieces, piece_s
                 e0 = e0_row
                 e1 = e1_row
                 e2 = e2_row
-                z_row = z0 + zy * ((r + 0.5) - ay)
-                for c in range(c0, c1 + 1):
+                z_row = z0 + zy * (((r + wy) + 0.5) - ay)
+                for gc in range(c0, c1 + 1):
+                    c = gc - wx
                     # e + bias >= 0 is "e > 0, or e == 0 on a top or left edge".
                     if ((e0 + b0) | (e1 + b1) | (e2 + b2)) >= 0:
-                        z = z_row + zx * ((c + 0.5) - ax)
+                        z = z_row + zx * ((gc + 0.5) - ax)
                         if z <= 1.0:
                             if z < -1.0:  # just past the (clipped) near plane
                                 z = -1.0
@@ -484,7 +497,7 @@ def _raster_blocks(k0, k1, start, items, live, live_rows, faces, pieces, piece_s
                 e2_row += dx2 * S
         for r in range(top, bottom + 1):
             if want_bary:
-                _resolve_row(r, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF)
+                _resolve_row(r, wx, wy, tbuf, bary, faces, pieces, piece_src, piece_bary, XY, SF)
             else:
                 for c in range(width):
                     if tbuf[r, c] >= n_faces:
@@ -492,7 +505,7 @@ def _raster_blocks(k0, k1, start, items, live, live_rows, faces, pieces, piece_s
 
 
 def raster(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width, height, count_overdraw,
-           n_workers=None, block_rows=None, want_bary=True):
+           n_workers=None, block_rows=None, want_bary=True, window=None):
     """Coverage, far-plane discard and depth test of the working triangles ``live``, then
     the resolve of the winners' barycentrics.
 
@@ -519,16 +532,23 @@ def raster(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width,
 
     With ``want_bary`` false (depth-only passes such as shadow maps) ``bary`` is
     ``(0, 0, 3)`` and only the face ids of clipped pieces are mapped back.
+
+    With ``window`` ``(x0, y0, w, h)`` (``live_rows`` then from :func:`triangle_setup` with
+    the same window) the buffers are ``(h, w)``: the window's pixels, each exactly as the
+    whole image has it (the same integer edge functions at the same image pixel centre, the
+    same float depth and barycentric formulas).
     """
+    wx, wy, width, height = (0, 0, width, height) if window is None else (int(v) for v in window)
     n_threads = threads() if n_workers is None else int(n_workers)
-    block_rows, start, items = bin_triangles(live_rows, height, n_threads, block_rows)
+    local_rows = live_rows - np.int32(wy) if wy else live_rows
+    block_rows, start, items = bin_triangles(local_rows, height, n_threads, block_rows)
     n_blocks = start.shape[0] - 1
     zbuf = np.empty((height, width), dtype=np.float64)
     tbuf = np.empty((height, width), dtype=np.int32)
     bary = np.empty((height, width, 3) if want_bary else (0, 0, 3), dtype=np.float32)
     overdraw = np.empty((height, width) if count_overdraw else (0, 0), dtype=np.int32)
-    for_blocks(_raster_blocks, n_blocks, start, items, live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF,
-               width, height, block_rows, bool(count_overdraw), bool(want_bary), zbuf, tbuf, bary, overdraw,
+    for_blocks(_raster_blocks, n_blocks, start, items, live, local_rows, faces, pieces, piece_src, piece_bary, XY, SF,
+               wx, wy, width, height, block_rows, bool(count_overdraw), bool(want_bary), zbuf, tbuf, bary, overdraw,
                threads_=n_threads)
     return zbuf, tbuf, bary, overdraw
 
@@ -550,7 +570,7 @@ def _depth_blocks(k0, k1, start, items, live, live_rows, faces, pieces, XY, SF, 
             ra = max(live_rows[j, 0], top)
             rb = min(live_rows[j, 1], bottom)
             (x0, y0, x1, y1, x2, y2, c0, c1, dx0, dy0, dx1, dy1, dx2, dy2, b0, b1, b2, ax, ay, z0, zx,
-             zy) = _edges(t, faces, pieces, XY, SF, width)
+             zy) = _edges(t, faces, pieces, XY, SF, 0, width)
             px = c0 * S + H
             py = ra * S + H
             e0_row = dx0 * (py - y1) - dy0 * (px - x1)

@@ -79,6 +79,7 @@ def rasterize(
     cull: str = "back",
     overdraw: bool = False,
     barycentrics: bool = True,
+    window: tuple[int, int, int, int] | None = None,
 ) -> Fragments:
     """Rasterize a triangle list given in clip space.
 
@@ -91,9 +92,15 @@ def rasterize(
         overdraw: also count the fragments per pixel (see :class:`Fragments`).
         barycentrics: resolve the winners' barycentrics; depth-only passes (shadow maps)
             pass ``False`` and get a ``(0, 0, 3)`` ``bary``, saving its memory and time.
+        window: ``(x0, y0, w, h)``: rasterize only these pixels of the ``width`` x
+            ``height`` image (a screen tile), each exactly as the whole image has it --
+            ``rasterize(..., window=(x0, y0, w, h)).face_id`` equals
+            ``rasterize(...).face_id[y0:y0 + h, x0:x0 + w]`` bit for bit, and so do ``bary``,
+            ``ndc_z`` and ``overdraw``.  The viewport, the guard band and the snapping are
+            the whole image's.
 
     Returns:
-        :class:`Fragments` of shape ``(height, width)``.
+        :class:`Fragments` of shape ``(height, width)``, or ``(h, w)`` with a window.
 
     Triangles are clipped against the near plane (``z + w >= 0``) before the divide;
     fragments beyond the far plane (NDC z > 1) are discarded.  Works for perspective and
@@ -101,8 +108,9 @@ def rasterize(
     are the pixel centres; a centre on an edge shared by two triangles belongs to exactly
     one of them (top-left rule).  Ties in depth go to the lower face index.
     """
-    work = _prepare(clip, faces, width, height, cull)
-    zbuf, face_id, bary, odraw = kernels.raster(*work, overdraw, None, None, barycentrics)
+    window = _check_window(window, width, height)
+    work = _prepare(clip, faces, width, height, cull, window)
+    zbuf, face_id, bary, odraw = kernels.raster(*work, overdraw, None, None, barycentrics, window)
     return Fragments(face_id=face_id, bary=bary, ndc_z=zbuf, overdraw=odraw if overdraw else None)
 
 
@@ -128,7 +136,22 @@ def rasterize_depth(clip: ArrayLike, faces: ArrayLike, width: int, height: int, 
                                 bool(pm[3, 2] == 0.0))
 
 
-def _prepare(clip: ArrayLike, faces: ArrayLike, width: int, height: int, cull: str) -> tuple:
+def _check_window(window: tuple[int, int, int, int] | None, width: int, height: int) -> tuple[int, int, int, int] | None:
+    """``window`` as four ints inside the image, or a :class:`ParameterError`."""
+    if window is None:
+        return None
+    try:
+        x0, y0, w, h = (int(v) for v in window)
+    except (TypeError, ValueError):
+        raise ParameterError(f"window must be (x0, y0, width, height), got {window!r}", param="window") from None
+    if not (0 <= x0 and 0 <= y0 and w >= 1 and h >= 1 and x0 + w <= width and y0 + h <= height):
+        raise ParameterError(f"window {(x0, y0, w, h)} is not inside the {width}x{height} image",
+                             param="window", hint="x0 + w <= width and y0 + h <= height, w and h >= 1")
+    return x0, y0, w, h
+
+
+def _prepare(clip: ArrayLike, faces: ArrayLike, width: int, height: int, cull: str,
+             window: tuple[int, int, int, int] | None = None) -> tuple:
     """Stages 1-3 and the clipping: the live working triangles and everything the visibility
     kernels read, ``(live, live_rows, faces, pieces, piece_src, piece_bary, XY, SF, width, height)``."""
     clip_a, faces_a = _check_mesh(clip, faces)
@@ -144,7 +167,7 @@ def _prepare(clip: ArrayLike, faces: ArrayLike, width: int, height: int, cull: s
         first = int(np.nonzero(~np.isfinite(clip_a).all(axis=1))[0][0])
         raise ParameterError(f"clip has {n_bad} vertices with non-finite coordinates (first: {first})", param="clip")
     cull_code = _CULL[cull]
-    rows_f, state = kernels.triangle_setup(faces_a, code, XY, width, height, cull_code)
+    rows_f, state = kernels.triangle_setup(faces_a, code, XY, width, height, cull_code, window)
 
     pieces = np.zeros((0, 3), dtype=np.int64)
     piece_src = np.zeros(0, dtype=np.int64)
@@ -166,7 +189,7 @@ def _prepare(clip: ArrayLike, faces: ArrayLike, width: int, height: int, cull: s
         code = np.concatenate([code, n_code])
         XY = np.concatenate([XY, n_XY])
         SF = np.concatenate([SF, n_SF])
-        rows_p, _ = kernels.triangle_setup(pieces, code, XY, width, height, cull_code)
+        rows_p, _ = kernels.triangle_setup(pieces, code, XY, width, height, cull_code, window)
     else:
         rows_p = np.zeros((0, 2), dtype=np.int32)
 
