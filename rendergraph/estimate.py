@@ -51,12 +51,12 @@ if TYPE_CHECKING:
     from .compile import Plan
 
 __all__ = ["LIMIT_VARIABLE", "FIX", "MemoryEstimate", "MemoryEstimateError", "NodeFootprint", "available_memory",
-           "check_memory", "estimate_plan", "format_bytes", "parse_bytes"]
+           "check_memory", "exceeds", "estimate_plan", "format_bytes", "parse_bytes"]
 
 #: The environment variable that sets the memory budget of every run.
 LIMIT_VARIABLE = "RENDERGRAPH_MEMORY_LIMIT"
 #: What to do when a frame does not fit.
-FIX = "lower the size or supersampling, or render in tiles when tiling lands"
+FIX = "lower the size or supersampling, or let it render in screen tiles (docs/performance.md#tiles)"
 #: Below this estimate no run is refused, and available memory is not even looked up.
 NEGLIGIBLE = 256 << 20
 #: Added to every estimate: the allocator's slack (freed temporaries smaller than glibc's
@@ -317,15 +317,28 @@ def memory_limit(explicit: int | None = None) -> tuple[int | None, str]:
     return available_memory()
 
 
-def check_memory(estimate: MemoryEstimate, *, limit: int | None = None, file: str | None = None) -> None:
+def exceeds(estimate: MemoryEstimate, *, limit: int | None = None) -> tuple[bool, int | None]:
+    """``(whether estimate exceeds the budget, the budget)`` (see :func:`memory_limit`;
+    ``limit`` is an explicit one; ``None``: no budget).  An estimate under :data:`NEGLIGIBLE`
+    never exceeds the memory available."""
+    if estimate.peak_bytes <= NEGLIGIBLE and limit is None:
+        return False, None
+    budget, _ = memory_limit(limit)
+    return (budget is not None and estimate.peak_bytes > budget), budget
+
+
+def check_memory(estimate: MemoryEstimate, *, limit: int | None = None, file: str | None = None,
+                 note: str = "") -> None:
     """Raise :class:`MemoryEstimateError` when ``estimate`` exceeds the budget (see
-    :func:`memory_limit`; ``limit`` is an explicit one)."""
+    :func:`memory_limit`; ``limit`` is an explicit one); ``note`` (why the run is not
+    rendered in tiles) joins the message."""
     if estimate.peak_bytes <= NEGLIGIBLE and limit is None:
         return
     budget, source = memory_limit(limit)
     if budget is None or estimate.peak_bytes <= budget:
         return
     raise MemoryEstimateError(
-        f"the run would need {estimate.describe()}, but {format_bytes(budget)} is available ({source}); nothing "
-        "was run", file=file, node=None, hint=f"{FIX} (or set {LIMIT_VARIABLE} to a budget you know is there)",
+        f"the run would need {estimate.describe()}, but {format_bytes(budget)} is available ({source}); "
+        f"{note + '; ' if note else ''}nothing was run", file=file, node=None,
+        hint=f"{FIX} (or set {LIMIT_VARIABLE} to a budget you know is there)",
         estimate=estimate, available=budget, source=source)

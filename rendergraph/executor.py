@@ -68,7 +68,8 @@ from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
 from .dump import make_dump
-from .estimate import MemoryEstimate, check_memory, estimate_plan
+from .estimate import MemoryEstimate, check_memory, estimate_plan, exceeds
+from .tiling import TilingRecord, assemble, find_region, tiles_for
 from .buffers import ResourceSpec
 from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
@@ -130,6 +131,12 @@ class Executor:
             before anything runs (:class:`~rendergraph.estimate.MemoryEstimateError`).  ``None``
             (the default): the ``RENDERGRAPH_MEMORY_LIMIT`` environment variable, else the
             memory available (:func:`rendergraph.estimate.available_memory`); 0: no check.
+            A run that exceeds it is rendered in screen tiles instead when its graph allows
+            (:mod:`rendergraph.tiling`), each tile as large as fits; only a run that cannot be
+            tiled, or whose smallest tiles do not fit, is refused.
+        tile_size: render every run whose graph allows it in tiles of this many display
+            pixels square, whatever the estimate (for tests and measurements); ``None``: tile
+            only when the estimate exceeds ``memory_limit``.
 
     Re-running the same graph with one parameter changed recomputes only that node and its
     descendants::
@@ -142,7 +149,7 @@ class Executor:
 
     def __init__(self, *, cache_dir: str | Path | None = None, memory_cache_bytes: int = 2 << 30,
                  measure_memory: bool = False, reuse_memory: bool = True,
-                 memory_limit: int | None = None) -> None:
+                 memory_limit: int | None = None, tile_size: int | None = None) -> None:
         if reuse_memory:
             reuse_freed_memory()
         self.budget = MemoryBudget(memory_cache_bytes)
@@ -150,6 +157,8 @@ class Executor:
         self.disk = DiskCache(cache_dir) if cache_dir is not None else None
         self.measure_memory = measure_memory
         self.memory_limit = memory_limit
+        self.tile_size = tile_size
+        self._tiles = True  # False in the executor that renders one tile: tiles are not tiled again
         self._plan_cache: tuple[str, Plan] | None = None
 
     def run(
@@ -187,6 +196,7 @@ class Executor:
                 :mod:`rendergraph.observers`).
         """
         t0 = time.perf_counter()
+        overrides = list(overrides)
         plan, instances = self._prepare(graph, outputs, overrides, scene)
         dumper = make_dump(dump_dir=dump_dir, dump_file=dump_file, nodes=dump_nodes, precision=dump_precision)
         report = ReportObserver()
@@ -208,19 +218,24 @@ class Executor:
             wanted = {ref for o in watchers for ref in o.needs()}
             keys = self._plan_keys(plan, instances)
             plan = self._prune_by_data(plan, keys, instances)
-            self._check_memory(plan, instances)  # before anything runs: refuse a frame that cannot fit
+            # Before anything runs: tile a frame that does not fit, refuse one that cannot be tiled.
+            tiling = self._plan_tiling(graph, plan, instances, wanted, overrides, scene)
             for o in watchers:
                 o.on_plan(plan)
             lookup = self._look_up(plan, keys, wanted, set(force))
+            tiled = None
+            if tiling.tiled:
+                tiled = _TiledRun(tiling, self._tile_runner(graph, tiling, overrides, scene))
             values = self._run_nodes(plan, instances, keys, lookup, _hooks(watchers, "on_node_start"),
-                                     _hooks(ending, "on_node_end"), _hooks(watchers, "on_node_progress"))
+                                     _hooks(ending, "on_node_end"), _hooks(watchers, "on_node_progress"), tiled)
         except BaseException as exc:
             for o in ending:
                 o.on_abort(exc)
             raise
         result = RunResult(outputs={str(ref): values[ref] for ref in plan.requested}, nodes=report.node_reports(),
                            plan=plan, seconds=time.perf_counter() - t0,
-                           cache_events=list(self.disk.events) if self.disk else [], memo=report.memo_stats())
+                           cache_events=list(self.disk.events) if self.disk else [], memo=report.memo_stats(),
+                           tiling=tiling)
         for i, o in enumerate(ending):
             try:
                 o.on_end(result)  # the dump observer writes a multi-layer file here and fills in dumped
@@ -443,12 +458,17 @@ class Executor:
 
     def _run_nodes(self, plan: Plan, instances: dict[str, Any], keys: _Keys, lookup: _Lookup,
                    node_started: list[Callable[..., None]], node_ended: list[Callable[..., None]],
-                   node_progress: list[Callable[..., None]] = ()) -> dict[PortRef, Any]:
+                   node_progress: list[Callable[..., None]] = (), tiled: _TiledRun | None = None
+                   ) -> dict[PortRef, Any]:
         """In schedule order: run (or serve) each node, tell the observers (and, while a pass
         runs, what it reports of its progress), store its outputs, release what its last
-        consumer has used.  Returns the requested outputs."""
+        consumer has used.  Returns the requested outputs.
+
+        With ``tiled``, the nodes of its region do not run here: the first resolve that must
+        run renders all of them tile by tile and hands out the assembled outputs."""
         values: dict[PortRef, Any] = {}
         requested = set(plan.requested)
+        region = tiled.record.region if tiled is not None else None
         for n in plan.order:
             inst = instances[n.id]
             report = NodeReport(n.id, n.pass_cls.name, "skipped", key=keys.node[n.id],
@@ -457,7 +477,29 @@ class Executor:
             for hook in node_started:
                 hook(n)
             produced: list[tuple[PortRef, Any]] = []
-            if n.id in lookup.must_run:
+            if region is not None and n.id in region.nodes and n.id not in region.resolves:
+                # Run inside the tiles, by the resolve below; nothing of it is held at full size.
+                if any(r in lookup.must_run for r in region.resolves):
+                    report.status = "ran"
+                    report.reason = f"per screen tile ({tiled.record.tiles} tiles), inside the resolve"
+                else:
+                    report.reason = "outputs not needed: the resolve after it was served from the cache"
+                for hook in node_ended:
+                    hook(n, report, {})
+                continue
+            if region is not None and n.id in region.resolves and n.id in lookup.must_run:
+                if node_progress:
+                    inst._progress_sink = _forward_progress(n, node_progress)
+                try:
+                    result, seconds = tiled.outputs(n, inst)
+                finally:
+                    inst._progress_sink = None
+                report.seconds += seconds
+                report.status = "ran"
+                report.reason = f"assembled from {tiled.record.tiles} screen tiles of {tiled.record.tile_size} pixels"
+                produced = [(PortRef(n.id, port), v) for port, v in result.items()]
+                held = {ref: v for ref, v in produced if ref in lookup.needed}
+            elif n.id in lookup.must_run:
                 if node_progress:
                     inst._progress_sink = _forward_progress(n, node_progress)
                 try:
@@ -518,10 +560,70 @@ class Executor:
         plan = self._prune_by_data(plan, keys, instances)
         return estimate_plan(plan, instances, cache_bytes=self.budget.max_bytes)
 
-    def _check_memory(self, plan: Plan, instances: dict[str, Any]) -> None:
-        """The pre-run estimate phase: raise before anything runs when the run cannot fit."""
-        check_memory(estimate_plan(plan, instances, cache_bytes=self.budget.max_bytes), limit=self.memory_limit,
-                     file=plan.graph.source)
+    def _plan_tiling(self, graph: Graph, plan: Plan, instances: dict[str, Any], wanted: set[PortRef],
+                     overrides: list[Any], scene: Any) -> TilingRecord:
+        """The pre-run estimate phase: whether to render in tiles (and how large), or to refuse
+        before anything runs when the run cannot fit (:class:`MemoryEstimateError`)."""
+        estimate = estimate_plan(plan, instances, cache_bytes=self.budget.max_bytes)
+        record = TilingRecord(estimate_bytes=estimate.peak_bytes)
+        over, budget = exceeds(estimate, limit=self.memory_limit)
+        forced = self.tile_size is not None and self._tiles
+        if not (over or forced) or not self._tiles:
+            record.reason = "the frame fits the memory budget" if self._tiles else "one tile of a tiled run"
+            return record
+        region = find_region(plan, instances, wanted)
+        if isinstance(region, str):
+            record.reason = f"not tiled: {region}"
+        else:
+            child = self._tile_executor()
+            outputs = [str(r) for r in region.outputs]
+            # What the assembled outputs hold while the tiles render.
+            held = sum(int(instances[r.node].output_bytes(r.port, plan.node(r.node).output_specs[r.port],
+                                                          (region.frame[0] // region.factor,
+                                                           region.frame[1] // region.factor)))
+                       for r in region.outputs)
+            tile_bytes: dict[tuple, int] = {}
+
+            def fits(window: tuple[int, int, int, int]) -> bool:
+                e = child.estimate(graph, outputs=outputs, scene=scene,
+                                   overrides=[*overrides, (region.source, region.param, list(window))])
+                tile_bytes[window] = e.peak_bytes + held
+                return budget is None or e.peak_bytes + held <= budget
+
+            chosen = tiles_for(region.frame, region.factor, region.apron, fits,
+                               tile=self.tile_size if forced else None)
+            if chosen is not None:
+                side, tiles = chosen
+                record.tiled, record.tiles, record.tile_size, record.apron = True, len(tiles), side, region.apron
+                record.tile_estimate_bytes = tile_bytes.get(max(tiles, key=lambda t: t.window[2] * t.window[3]).window,
+                                                            0)
+                record.region, record.grid = region, tiles
+                record.reason = ("tile_size set" if forced else
+                                 f"the whole frame would need about {estimate.peak_bytes / 1e6:.0f} MB")
+                return record
+            record.reason = "not tiled: even the smallest tiles exceed the memory budget"
+        check_memory(estimate, limit=self.memory_limit, file=plan.graph.source, note=record.reason)
+        return record
+
+    def _tile_executor(self) -> Executor:
+        """The executor that renders one tile: it keeps nothing between tiles (no output cache,
+        no disk cache: a tile's buffers are never wanted again) and never tiles again."""
+        child = Executor(memory_cache_bytes=0, reuse_memory=False, memory_limit=self.memory_limit)
+        child._tiles = False
+        return child
+
+    def _tile_runner(self, graph: Graph, record: TilingRecord, overrides: list[Any], scene: Any
+                     ) -> Callable[[tuple[int, int, int, int]], dict[PortRef, Any]]:
+        region = record.region
+        child = self._tile_executor()
+        outputs = [str(r) for r in region.outputs]
+
+        def run_tile(window: tuple[int, int, int, int]) -> dict[PortRef, Any]:
+            result = child.run(graph, outputs=outputs, scene=scene,
+                               overrides=[*overrides, (region.source, region.param, list(window))])
+            return {r: result.outputs[str(r)] for r in region.outputs}
+
+        return run_tile
 
     # -- pieces ------------------------------------------------------------------------------
 
@@ -617,6 +719,38 @@ class Executor:
             _freeze(value)
             checked[port] = value
         return checked, seconds
+
+
+class _TiledRun:
+    """The tiles of one run, rendered when the first resolve of the region is reached."""
+
+    def __init__(self, record: TilingRecord, run_tile: Callable[[tuple[int, int, int, int]], dict[PortRef, Any]]
+                 ) -> None:
+        self.record = record
+        self.run_tile = run_tile
+        self.values: dict[PortRef, Any] | None = None
+        self.seconds = 0.0
+
+    def outputs(self, n: PlannedNode, inst: Any) -> tuple[dict[str, Any], float]:
+        """The assembled outputs of resolve ``n``, checked against its declaration as a run
+        of it would be, and the seconds the tiles took (counted once, on the first resolve)."""
+        seconds = 0.0
+        if self.values is None:
+            t = time.perf_counter()
+            self.values = assemble(self.record.region, self.record.grid, self.run_tile,
+                                   progress=lambda f: inst.report_progress(f, 1.0))
+            seconds = time.perf_counter() - t
+        out = {}
+        for port in n.demanded:
+            value = self.values[PortRef(n.id, port)]
+            spec = n.output_specs[port]
+            why = spec.check_array(value)
+            if why:
+                raise PassExecutionError(f"assembled tiles of output '{port}' are not a valid {spec.describe()}: "
+                                         f"{why}", node=n.id, port=port, pass_name=n.pass_cls.name)
+            _freeze(value)
+            out[port] = value
+        return out, seconds
 
 
 def _scene_override(scene: Any) -> str | Any | None:

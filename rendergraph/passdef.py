@@ -431,6 +431,22 @@ class Pass:
         return 0 if frame is None else int(frame[0] * frame[1] * self.working_bytes_per_pixel)
 
     @classmethod
+    def apron(cls, params: Any) -> int | None:
+        """The neighbourhood, in pixels, this pass reads to compute one output pixel, for
+        rendering in screen tiles (:mod:`rendergraph.tiling`); ``None`` (the default) when it
+        cannot be bounded, which keeps any graph that runs it per tile from being tiled.
+
+        Return ``r`` when the output at every pixel depends only on the inputs within ``r``
+        pixels of it (a square: ``|dx|, |dy| <= r``) and on the pixel's own image
+        coordinates, never on the buffer's size or where the buffer starts: run on a window
+        that reaches at least ``r`` pixels beyond a tile, the tile comes out exactly as in the
+        whole image.  ``0`` for a per-pixel pass (shading, tonemapping); a blur its radius.
+        Outputs that are not frame buffers (a shadow map) must not depend on the window at
+        all.  ``docs/writing-a-pass.md`` has the rules and an example.
+        """
+        return None
+
+    @classmethod
     def plan_warnings(cls, node: Any, plan: Any) -> Iterable[str]:
         """What looks wrong about how ``plan`` uses ``node`` (this pass's
         :class:`~rendergraph.compile.PlannedNode`, with its parameters) although the graph is

@@ -70,6 +70,8 @@ class RunResult:
         memo: the process memo during the run, per kind of entry: ``{"scene": {"hits",
             "misses", "entries", "bytes"}}`` -- hits and misses counted during this run,
             entries and bytes held at its end.  Kinds the run did not touch are left out.
+        tiling: whether the run was rendered in screen tiles, how, or why not
+            (:class:`~rendergraph.tiling.TilingRecord`).
     """
 
     outputs: dict[str, Any]
@@ -79,6 +81,8 @@ class RunResult:
     cache_events: list[str] = field(default_factory=list)
     dumped: list[str] = field(default_factory=list)
     memo: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: How the run was or was not rendered in screen tiles (:class:`rendergraph.tiling.TilingRecord`).
+    tiling: Any = None
 
     def __getitem__(self, ref: str | PortRef) -> Any:
         return self.outputs[str(ref)]
@@ -134,6 +138,7 @@ class RunResult:
             "cache_events": self.cache_events,
             "dumped": self.dumped,
             "memo": self.memo,
+            **({"tiling": self.tiling.to_json()} if self.tiling is not None else {}),
             "nodes": [n.to_json() for n in self.nodes],
         }
 

@@ -49,6 +49,12 @@ class BlurPass(Pass):
                                    doc="edge, bilateral: plane-distance tolerance, fraction of view depth")
         normal_power: float = param(8.0, range=(0.0, 256.0), doc="edge, bilateral: exponent on max(n_p . n_q, 0)")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # The taps reach size // 2 pixels each way (render.blur.box_taps); taps past the
+        # buffer's border count as empty, which the apron keeps away from the tile.
+        return 0 if params.mode == "none" else params.size // 2
+
     def run(self, ao_in, visibility_in, position, normal, depth) -> dict[str, Any]:
         p = self.params
         out: dict[str, Any] = {}

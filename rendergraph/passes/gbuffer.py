@@ -71,6 +71,11 @@ class GBufferPass(Pass):
                           doc="which faces to discard (none: open meshes show their inside, not a hole)")
         two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Per pixel: a windowed camera rasterizes and gathers each pixel at its place in the image.
+        return 0
+
     def working_bytes(self, frame: tuple[int, int] | None, known: Mapping[str, Any] | None = None) -> int:
         # Texture lookups add per-pixel uv derivatives, mip levels and filter weights (float64):
         # measured 85-88 bytes per pixel on graphs/textured.json, 30-45 without textures.

@@ -65,9 +65,16 @@ class HalftonePass(Pass):
         def __post_init__(self) -> None:
             check_band_params(self, "halftone")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Per pixel: the dot screen is placed by the pixel's image coordinates (the camera's
+        # window origin), so a tile's dots are the whole image's.
+        return 0
+
     def run(self, scene: Scene, position, normal, albedo, mask, ao, visibility) -> dict[str, Any]:
         p = self.params
         color = halftone(position, normal, albedo, scene.lights, scene.camera.view_matrix(), mask=mask, ao=ao,
                          visibility=visibility, cell=p.cell, angle=p.angle, antialias=p.antialias,
-                         thresholds=p.thresholds, shades=p.shades, white=p.white, background=p.background)
+                         thresholds=p.thresholds, shades=p.shades, white=p.white, background=p.background,
+                         origin=scene.camera.frame[:2])
         return {"color": color}

@@ -57,6 +57,11 @@ class PhongPass(Pass):
         background: tuple[float, float, float] = param((0.0, 0.0, 0.0), range=COLOR_RANGE,
                                                        doc="linear RGB where mask is 0")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Per pixel: shading reads the pixel's own G-buffer texels.
+        return 0
+
     def run(self, scene: Scene, position, normal, albedo, specular, shininess, ambient, mask, ao,
             visibility) -> dict[str, Any]:
         p = self.params

@@ -38,6 +38,12 @@ class ResolvePass(Pass):
         factor: int = param(2, choices=(1, 2, 4, 8, 16), doc="samples per pixel along each axis")
         filter: str = param("box", choices=("box", "tent"), doc="reconstruction filter")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # In input samples: the box reads its own block; the tent half a block beyond it on
+        # each side (render.resolve.filter_weights), edge-clamped only at the image border.
+        return 0 if params.filter == "box" or params.factor == 1 else params.factor // 2
+
     def working_bytes(self, frame, known=None):  # noqa: ANN001, ANN201 - see Pass.working_bytes
         # A float64 copy of the input (and, for tent, its padded copy): up to 48 bytes per
         # *input* pixel, factor**2 of them per output pixel; measured 35 for box.

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from ..buffers import SCENE, BufferSpec
-from ..errors import SceneError
+from ..errors import ParameterError, SceneError
 from ..memo import MEMO, estimate_nbytes
 from ..passdef import Output, Pass, param
 from ..registry import register_pass
@@ -71,6 +71,9 @@ class ScenePass(Pass):
 
     scene = Output(SCENE, doc="the loaded scene")
     is_source: ClassVar[bool] = True
+    #: The parameter that renders only a window of the frame: the tiling driver
+    #: (:mod:`rendergraph.tiling`) sets it per screen tile.
+    windows_frame: ClassVar[str] = "window"
 
     @dataclass(frozen=True)
     class Params:
@@ -86,6 +89,10 @@ class ScenePass(Pass):
         elevation_deg: float = param(0.0, range=(-179.0, 179.0),
                                      doc="raise the camera this many degrees on the sphere about its target; "
                                          "its elevation must stay within (-90, 90) (0 = keep)")
+        window: tuple[int, int, int, int] = param(
+            (0, 0, 0, 0), range=(0, 16384 * 16),
+            doc="render only these pixels (x0, y0, width, height) of the (supersampled) image, each exactly "
+                "as in the whole image; (0, 0, 0, 0) = all.  The tiling driver sets it per screen tile")
 
     @classmethod
     def plan_warnings(cls, node: Any, plan: Any) -> list[str]:
@@ -153,6 +160,15 @@ class ScenePass(Pass):
         if p.width or p.height or p.supersample != 1:
             w, h = p.width or scene.camera.width, p.height or scene.camera.height
             scene = scene.with_resolution(w * p.supersample, h * p.supersample)
+        if p.window[2] or p.window[3]:
+            cam = scene.camera
+            x0, y0, w, h = p.window
+            if not (w >= 1 and h >= 1 and x0 + w <= cam.width and y0 + h <= cam.height):
+                raise ParameterError(f"window {tuple(p.window)} is not inside the {cam.width}x{cam.height} image "
+                                     f"(supersample {p.supersample} included)", param="window",
+                                     hint="x0 + width and y0 + height at most the image's size, sizes >= 1; "
+                                          "(0, 0, 0, 0) renders all of it")
+            scene = scene.with_window(tuple(p.window))
         self._scene = scene
         return scene
 
@@ -161,8 +177,8 @@ class ScenePass(Pass):
 
     def output_frames(self, frames: Any) -> dict[str, tuple[int, int]]:
         # The frame of every image rendered from the scene: its camera's (supersampled) size.
-        camera = self._load().camera
-        return {"scene": (camera.height, camera.width)}
+        _, _, w, h = self._load().camera.frame
+        return {"scene": (h, w)}
 
     def files_read(self) -> list[str]:
         # The scene file first, then its meshes, MTL libraries, textures, glTF buffers.

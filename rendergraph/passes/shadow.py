@@ -44,6 +44,11 @@ class ShadowPass(Pass):
         pcf: int = param(3, choices=PCF_SIZES, doc="PCF kernel side in texels (1 = hard shadow)")
         receiver_plane: bool = param(True, doc="compare texels with the receiver's tangent plane along their ray")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Per pixel: each pixel looks up the shadow map at its own surface point.
+        return 0
+
     def run(self, scene: Scene, shadow_map: ShadowMap, position, normal, mask) -> dict[str, Any]:
         p = self.params
         vis = shadow_visibility(position, normal, shadow_map, scene.camera.view_matrix(), mask=mask, bias=p.bias,

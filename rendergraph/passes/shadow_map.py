@@ -68,6 +68,12 @@ class ShadowMapPass(Pass):
         cull: str = param("none", choices=("none", "back", "front"),
                           doc="faces not drawn into the map, seen from the light")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Not a frame buffer: fitted to the camera's whole view (its pose, projection and full
+        # resolution), never to its window, so every tile gets the same map.
+        return 0
+
     def parts_read(self, port: str) -> frozenset[str]:
         # The geometry and this light's pose; the camera too when the map is fitted to the
         # view rather than to the whole scene, or sized from what the view sees (auto).

@@ -33,5 +33,10 @@ class TonemapPass(Pass):
         exposure: float = param(0.0, range=(-20.0, 20.0), doc="stops")
         operator: str = param("clip", choices=("clip", "reinhard"), doc="highlight handling")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Per pixel.
+        return 0
+
     def run(self, color) -> dict[str, np.ndarray]:
         return {"image": tonemap(color, exposure=self.params.exposure, operator=self.params.operator)}

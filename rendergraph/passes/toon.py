@@ -64,6 +64,11 @@ class ToonPass(Pass):
         def __post_init__(self) -> None:
             check_band_params(self, "toon")
 
+    @classmethod
+    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Per pixel: banded shading reads the pixel's own G-buffer texels.
+        return 0
+
     def run(self, scene: Scene, position, normal, albedo, mask, ao, visibility) -> dict[str, Any]:
         p = self.params
         color = shade_toon(position, normal, albedo, scene.lights, scene.camera.view_matrix(), mask=mask, ao=ao,

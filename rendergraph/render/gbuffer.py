@@ -62,7 +62,8 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     """Rasterize ``scene`` from its camera into the requested G-buffer channels.
 
     Args:
-        scene: the scene; its camera sets the view, projection and resolution.
+        scene: the scene; its camera sets the view, projection and resolution, and its
+            window (:attr:`~rendergraph.scene.model.Camera.window`) which pixels are rendered.
         outputs: which of :data:`GBUFFER_PORTS` to compute.
         cull: ``"none"`` (default: every face is drawn, so an open mesh shows its inside
             rather than a hole), ``"back"`` or ``"front"`` (see
@@ -71,7 +72,8 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
             camera so it is lit like the front side.
 
     Returns:
-        A dict with the requested entries, each ``(H, W, C)``:
+        A dict with the requested entries, each ``(H, W, C)`` (the window's size when the
+        camera has one):
 
         * ``position`` float32x3, view space; 0 where empty.
         * ``normal`` float32x3, view space, unit length (interpolated vertex normals,
@@ -104,7 +106,11 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
     proj = cam.projection_matrix()
     pos_view = transform_points(view, geo.positions)[:, :3]
     clip = transform_points(proj, pos_view)
-    frags = rasterize(clip, geo.faces, w, h, cull=cull)
+    # A window (a screen tile) rasterizes and gathers only its pixels, each at its place in the
+    # whole image: the result is bit for bit the crop of the whole image's buffers.
+    win = cam.window
+    frags = rasterize(clip, geo.faces, w, h, cull=cull, window=win)
+    frame = None if win is None else (win[0], win[1], w, h)
     fid, bary, faces = frags.face_id, frags.bary, geo.faces
     out: dict[str, np.ndarray] = {}
 
@@ -134,7 +140,7 @@ def render_gbuffer(scene: Scene, *, outputs: Iterable[str] = GBUFFER_PORTS, cull
                              axis=1)
     # The view matrix is rigid, so normals transform by its rotation (its own inverse transpose).
     buffers = surface_buffers(fid, bary, faces, geo.normals @ view[:3, :3].T, pos_view, proj, geo.face_material,
-                              columns, swept, two_sided=two_sided)
+                              columns, swept, two_sided=two_sided, window=frame)
     if frames_on:
         normal, position = buffers["normal"], buffers["position"]
         kw: dict[str, Any] = {}

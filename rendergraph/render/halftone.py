@@ -183,19 +183,22 @@ def dot_radius(darkness: np.ndarray, table: np.ndarray) -> np.ndarray:
     return table[k] + (x - k) * (table[k + 1] - table[k])
 
 
-def dot_coverage_reference(darkness: np.ndarray, cell: float, angle: float, antialias: bool) -> np.ndarray:
+def dot_coverage_reference(darkness: np.ndarray, cell: float, angle: float, antialias: bool, *,
+                           origin: tuple[int, int] = (0, 0)) -> np.ndarray:
     """Ink coverage in [0, 1] of each pixel for a per-pixel darkness (numpy, float64).
 
     Args:
         darkness: ``(H, W)`` in [0, 1]; 0 = no dot, 1 = the whole cell.
         cell, angle, antialias: the screen (see the module docstring).
+        origin: ``(x0, y0)``, the image coordinates of the buffer's top-left pixel (a screen
+            tile's): the dots stay where they are in the whole image.
 
     Returns:
         ``(H, W) float64``: 0 or 1 without ``antialias``, the ramp with it.
     """
     h, w = darkness.shape
     d = np.asarray(darkness, dtype=np.float64)
-    rho = screen_distance(h, w, cell, angle)
+    rho = screen_distance(h, w, cell, angle, row0=int(origin[1]), col0=int(origin[0]))
     r = dot_radius(d, dot_radius_table(float(cell), float(angle), bool(antialias)))
     if antialias:
         cov = np.clip(r - rho + 0.5, 0.0, 1.0)
@@ -250,6 +253,7 @@ def halftone_reference(
     shades: Sequence[float] = DEFAULT_SHADES,
     white: float = 1.0,
     background: Sequence[float] = (1.0, 1.0, 1.0),
+    origin: tuple[int, int] = (0, 0),
 ) -> np.ndarray:
     """Halftone shading as whole-buffer float64 numpy (the reference of :func:`halftone`).
 
@@ -269,6 +273,8 @@ def halftone_reference(
             ``toon``).
         white: lighting value shown as bare paper (tone 1), > 0.
         background: paper colour, linear RGB: between the dots and where ``mask`` is 0.
+        origin: ``(x0, y0)``, the image coordinates of the buffers' top-left pixel (a screen
+            tile's; the camera's window): the dot screen is fixed to the whole image.
 
     Returns:
         ``(H, W, 3) float32`` linear colour, finite.
@@ -280,7 +286,7 @@ def halftone_reference(
     packed = pack_lights(lights, view)
     tone = np.clip(lighting_value_reference(position, normal, packed, ao=ao, visibility=visibility) / white,
                    0.0, 1.0)
-    cov = dot_coverage_reference(1.0 - tone, cell, angle, antialias)[..., None]
+    cov = dot_coverage_reference(1.0 - tone, cell, angle, antialias, origin=origin)[..., None]
     ink = albedo.astype(np.float64) * np.asarray(shades, dtype=np.float64)[band_index(tone, thresholds)][..., None]
     paper = np.asarray(background, dtype=np.float64)
     color = paper + cov * (ink - paper)
@@ -304,7 +310,7 @@ def _check_screen(thresholds: Sequence[float], shades: Sequence[float], cell: fl
 
 def halftone(position, normal, albedo, lights, view, *, mask=None, ao=None, visibility=None, cell=8.0, angle=45.0,
              antialias=True, thresholds=DEFAULT_THRESHOLDS, shades=DEFAULT_SHADES, white=1.0,
-             background=(1.0, 1.0, 1.0)) -> np.ndarray:
+             background=(1.0, 1.0, 1.0), origin=(0, 0)) -> np.ndarray:
     """Same contract as :func:`halftone_reference`, one fused parallel pass (numba)."""
     _check_screen(thresholds, shades, cell, angle, white)
     h, w = normal.shape[:2]
@@ -320,5 +326,5 @@ def halftone(position, normal, albedo, lights, view, *, mask=None, ao=None, visi
                np.asarray(thresholds, dtype=np.float64).reshape(-1), np.asarray(shades, dtype=np.float64),
                float(white), float(cell), ca, sa, radii, bool(antialias),
                np.asarray(background, dtype=np.float64), mask is not None, ao is not None,
-               visibility is not None, out, block=8)
+               visibility is not None, int(origin[0]), int(origin[1]), out, block=8)
     return out

@@ -405,9 +405,10 @@ def toon_kernel(r0, r1, position, normal, albedo, mask, ao, visibility, lights, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def halftone_kernel(r0, r1, position, normal, albedo, mask, ao, visibility, lights, ambient_lum, lum, thresholds,
-                    shades, white, cell, ca, sa, radii, antialias, paper, has_mask, has_ao, has_vis,
+                    shades, white, cell, ca, sa, radii, antialias, paper, has_mask, has_ao, has_vis, x0, y0,
                     out):  # pragma: no cover - compiled
-    """:func:`rendergraph.render.halftone.halftone`'s fused pass (``lum``: each light's luminance)."""
+    """:func:`rendergraph.render.halftone.halftone`'s fused pass (``lum``: each light's luminance;
+    ``x0, y0``: the image coordinates of the buffers' top-left pixel, which place the screen)."""
     h, w = normal.shape[0], normal.shape[1]
     # Unpacked outside the row loop: see PackedLights.
     kinds, params, channel = lights.kinds, lights.params, lights.shadow_channel
@@ -415,7 +416,7 @@ def halftone_kernel(r0, r1, position, normal, albedo, mask, ao, visibility, ligh
     n_edges = thresholds.shape[0]
     n_tab = radii.shape[0]
     for i in range(r0, r1):
-        y = i + 0.5
+        y = (i + y0) + 0.5
         for j in range(w):
             if has_mask and not mask[i, j, 0] > 0.0:
                 for c in range(3):
@@ -434,7 +435,7 @@ def halftone_kernel(r0, r1, position, normal, albedo, mask, ao, visibility, ligh
             tone = min(max((ambient_lum * a + direct) / white, 0.0), 1.0)
             dark = 1.0 - tone
             # The dot: distance to the own cell's centre, radius from the table.
-            x = j + 0.5
+            x = (j + x0) + 0.5
             u = x * ca - y * sa
             v = x * sa + y * ca
             fu = u - np.floor(u) - 0.5

@@ -99,6 +99,10 @@ class Camera:
         fov_y_deg: vertical field of view in degrees, in ``(0, 180)``.
         near, far: view-depth clip distances, ``0 < near < far < inf``.
         width, height: image resolution in pixels, ``>= 1``.
+        window: ``(x0, y0, w, h)``, the pixels of the ``width x height`` image to render
+            (a screen tile), or ``None`` for all of them.  Pose and projection are the whole
+            image's: a windowed render is, pixel for pixel, the crop of the whole one, and
+            whatever is fitted to the view (a shadow map) is fitted to the whole view.
     """
 
     position: NDArray[np.float64]
@@ -109,6 +113,7 @@ class Camera:
     far: float = 100.0
     width: int = 512
     height: int = 512
+    window: tuple[int, int, int, int] | None = None
 
     def __post_init__(self) -> None:
         for name in ("position", "target", "up"):
@@ -152,6 +157,15 @@ class Camera:
         _set(self, "far", far)
         _set(self, "width", int(self.width))
         _set(self, "height", int(self.height))
+        if self.window is not None:
+            try:
+                x0, y0, w, h = (int(v) for v in self.window)
+            except (TypeError, ValueError):
+                raise SceneError(f"camera window must be (x0, y0, width, height), got {self.window!r}") from None
+            if not (x0 >= 0 and y0 >= 0 and w >= 1 and h >= 1 and x0 + w <= self.width and y0 + h <= self.height):
+                raise SceneError(f"camera window {(x0, y0, w, h)} is not inside the {self.width}x{self.height} image",
+                                 hint="x0 + width <= the camera's width, y0 + height <= its height, sizes >= 1")
+            _set(self, "window", (x0, y0, w, h))
 
     @property
     def aspect(self) -> float:
@@ -176,15 +190,26 @@ class Camera:
         """``projection_matrix() @ view_matrix()``."""
         return self.projection_matrix() @ self.view_matrix()
 
+    @property
+    def frame(self) -> tuple[int, int, int, int]:
+        """``(x0, y0, w, h)``: the pixels rendered, the whole image unless a window is set."""
+        return self.window if self.window is not None else (0, 0, self.width, self.height)
+
     def with_resolution(self, width: int, height: int) -> Camera:
-        """The same camera rendering ``width x height`` pixels (the vertical fov is kept)."""
-        return dataclasses.replace(self, width=width, height=height)
+        """The same camera rendering ``width x height`` pixels (the vertical fov is kept; a
+        window is dropped, since it counted the old pixels)."""
+        return dataclasses.replace(self, width=width, height=height, window=None)
+
+    def with_window(self, window: tuple[int, int, int, int] | None) -> Camera:
+        """The same camera rendering only the pixels ``window = (x0, y0, w, h)`` of its image."""
+        return dataclasses.replace(self, window=window)
 
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able description (used by :meth:`Scene.content_key`)."""
         return {"position": self.position.tolist(), "target": self.target.tolist(), "up": self.up.tolist(),
                 "fov_y": self.fov_y_deg, "near": self.near, "far": self.far,
-                "resolution": [self.width, self.height]}
+                "resolution": [self.width, self.height],
+                **({} if self.window is None else {"window": list(self.window)})}
 
 
 @dataclass(frozen=True, eq=False)
@@ -639,6 +664,11 @@ class Scene:
     def with_resolution(self, width: int, height: int) -> Scene:
         """This scene rendered at ``width x height`` pixels."""
         return self._derive(camera=self.camera.with_resolution(width, height))
+
+    def with_window(self, window: tuple[int, int, int, int] | None) -> Scene:
+        """This scene rendering only the pixels ``window = (x0, y0, w, h)`` of its camera's
+        image (a screen tile; :attr:`Camera.window`)."""
+        return self._derive(camera=self.camera.with_window(window))
 
     def with_lights(self, lights: tuple[Light, ...] | list[Light]) -> Scene:
         """This scene with ``lights`` instead of its own."""

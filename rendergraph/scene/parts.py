@@ -18,8 +18,9 @@ part               covers
 ``lights``         every field of every light, in order
 ``light_poses``    every light's name, kind, position, direction, cone and ``casts_shadows``
                    (not its colour, intensity or falloff), in order
-``camera``         position, target, up, field of view, near, far and resolution (the scene
-                   pass's supersampling and camera overrides are applied to it)
+``camera``         position, target, up, field of view, near, far, resolution and window (the
+                   scene pass's supersampling, camera overrides and tile window are applied
+                   to it; a screen tile never shares a key with another or the whole frame)
 ``light:NAME``     every field of the light named NAME, and every light's name and
                    ``casts_shadows`` (which number the shadow channels)
 ``light_pose:NAME`` the pose of the light named NAME, and every light's name and ``casts_shadows``

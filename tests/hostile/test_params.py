@@ -177,7 +177,8 @@ def test_param_range_end(case: tuple[str, str, Any, bool], executor: Executor) -
 #: The documented maximum on both axes (and with supersampling), each refused before it runs.
 LARGEST = [("phong.json", ["scene.width=16384", "scene.height=16384"]),
            ("deferred.json", ["scene.width=16384", "scene.height=16384"]),
-           ("cryptomatte.json", ["scene.width=16384", "scene.height=16384"]),
+           # (cryptomatte.json, supersample 4 with a resolve, is no longer refused: it renders in
+           # screen tiles, tests/test_tiling.py.)
            ("phong.json", ["scene.width=16384", "scene.height=16384", "scene.supersample=16"]),
            ("shadow.json", ["scene.width=16384", "scene.height=16384", "sun_map.resolution=8192"])]
 
@@ -203,6 +204,7 @@ def test_the_largest_frames_are_refused_up_front(file: str, overrides: list[str]
     assert str(GRAPHS / file) in line and "nothing was run" in line, line
     assert re.search(r"the run would need about [\d.]+ (GB|TB) at its peak, while node '\w+' \(\w+\) runs at "
                      r"\d+x\d+ pixels.*but 8\.6 GB is available \(RENDERGRAPH_MEMORY_LIMIT\)", line), line
-    assert "lower the size or supersampling, or render in tiles when tiling lands" in line, line
+    assert "not tiled: " in line, line  # and why: these graphs have no resolve, or a pass with no apron
+    assert "lower the size or supersampling, or let it render in screen tiles" in line, line
     assert not (tmp_path / "out.png").exists()
     assert peak < 64 << 20, f"the refusal allocated {peak / 1e6:.0f} MB"  # so it rendered nothing

@@ -143,12 +143,13 @@ def _plane_point(proj, x, y, ax, ay, az, gx, gy, gz):  # pragma: no cover - comp
 
 
 @njit(cache=True, inline="always")
-def _surface_point(f, i, j, bary, faces, positions, proj, width, height, gx, gy, gz):  # pragma: no cover
-    """Pixel ``(i, j)``'s point on face ``f`` (view space): on the face's plane along the pixel's
-    eye ray, or interpolated with the barycentrics where the ray grazes the plane."""
+def _surface_point(f, i, j, bary, faces, positions, proj, x0, y0, width, height, gx, gy, gz):  # pragma: no cover
+    """Buffer pixel ``(i, j)``'s point on face ``f`` (view space): on the face's plane along the
+    eye ray through image pixel ``(i + y0, j + x0)`` of the ``width x height`` image, or
+    interpolated with the barycentrics where the ray grazes the plane."""
     a, b, d = faces[f, 0], faces[f, 1], faces[f, 2]
-    x = (2.0 * j + 1.0) / width - 1.0
-    y = 1.0 - (2.0 * i + 1.0) / height
+    x = (2.0 * (j + x0) + 1.0) / width - 1.0
+    y = 1.0 - (2.0 * (i + y0) + 1.0) / height
     px, py, pz, ok = _plane_point(proj, x, y, positions[a, 0], positions[a, 1], positions[a, 2], gx, gy, gz)
     if ok:
         return px, py, pz
@@ -172,8 +173,9 @@ def _face_normal(f, faces, positions):  # pragma: no cover - compiled
 
 
 @njit(**_NJIT)
-def _positions(r0, r1, face_id, bary, faces, positions, proj, out):  # pragma: no cover - compiled
+def _positions(r0, r1, face_id, bary, faces, positions, proj, frame, out):  # pragma: no cover - compiled
     h, w = face_id.shape
+    x0, y0, width, height = frame[0], frame[1], frame[2], frame[3]
     for i in range(r0, r1):
         for j in range(w):
             f = face_id[i, j]
@@ -182,14 +184,14 @@ def _positions(r0, r1, face_id, bary, faces, positions, proj, out):  # pragma: n
                     out[i, j, k] = 0.0
                 continue
             gx, gy, gz = _face_normal(f, faces, positions)
-            px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, w, h, gx, gy, gz)
+            px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, x0, y0, width, height, gx, gy, gz)
             out[i, j, 0] = px
             out[i, j, 1] = py
             out[i, j, 2] = pz
 
 
 def view_positions(face_id: NDArray, bary: NDArray, faces: NDArray, positions: ArrayLike,
-                   projection: ArrayLike) -> NDArray[np.float32]:
+                   projection: ArrayLike, *, window: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
     """Each covered pixel's view-space surface point: its eye ray met with its face's plane.
 
     Args:
@@ -197,6 +199,9 @@ def view_positions(face_id: NDArray, bary: NDArray, faces: NDArray, positions: A
         faces: ``(F, 3)`` vertex indices.
         positions: ``(V, 3)`` view-space vertex positions (float64 is kept).
         projection: ``(4, 4)`` the view-to-clip matrix the faces were rasterized with.
+        window: ``(x0, y0, image_width, image_height)`` when the buffers are a window of a
+            larger image (the rasterizer's ``window``): pixel ``(i, j)`` is image pixel
+            ``(i + y0, j + x0)``, so the result is the crop of the whole image's.
 
     Returns:
         ``(H, W, 3) float32``, 0 where empty.  Computed in float64 and rounded once, so each
@@ -207,7 +212,7 @@ def view_positions(face_id: NDArray, bary: NDArray, faces: NDArray, positions: A
     out = np.empty((h, w, 3), dtype=np.float32)
     for_blocks(_positions, h, face_id, np.ascontiguousarray(bary, dtype=np.float32),
                np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(positions, np.float64),
-               np.ascontiguousarray(projection, np.float64), out, block=_ROWS)
+               np.ascontiguousarray(projection, np.float64), _frame(window, h, w), out, block=_ROWS)
     return out
 
 
@@ -239,8 +244,9 @@ def _shading_normal(f, i, j, bary, faces, normals, two_sided, gx, gy, gz, px, py
 
 
 @njit(**_NJIT)
-def _normals(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, out_n, out_p):  # pragma: no cover
+def _normals(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, frame, out_n, out_p):  # pragma: no cover
     h, w = face_id.shape
+    x0, y0, width, height = frame[0], frame[1], frame[2], frame[3]
     for i in range(r0, r1):
         for j in range(w):
             f = face_id[i, j]
@@ -250,7 +256,7 @@ def _normals(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, 
                     out_p[i, j, k] = 0.0
                 continue
             gx, gy, gz = _face_normal(f, faces, positions)
-            px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, w, h, gx, gy, gz)
+            px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, x0, y0, width, height, gx, gy, gz)
             nx, ny, nz = _shading_normal(f, i, j, bary, faces, normals, two_sided, gx, gy, gz, px, py, pz)
             out_n[i, j, 0] = nx
             out_n[i, j, 1] = ny
@@ -261,7 +267,8 @@ def _normals(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, 
 
 
 def shading_normals(face_id: NDArray, bary: NDArray, faces: NDArray, normals: ArrayLike, positions: ArrayLike,
-                    projection: ArrayLike, *, two_sided: bool = True) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+                    projection: ArrayLike, *, two_sided: bool = True,
+                    window: tuple[int, int, int, int] | None = None) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Interpolated, renormalized normals and exact view-space positions, in one pass.
 
     Args:
@@ -271,6 +278,7 @@ def shading_normals(face_id: NDArray, bary: NDArray, faces: NDArray, normals: Ar
         positions: ``(V, 3)`` view-space vertex positions (the eye at the origin).
         projection: ``(4, 4)`` the view-to-clip matrix the faces were rasterized with.
         two_sided: flip the normal of a visible back face toward the eye.
+        window: as :func:`view_positions`.
 
     Returns:
         ``(normal, position)``, each ``(H, W, 3) float32``, 0 where empty.  Normals are unit
@@ -283,7 +291,7 @@ def shading_normals(face_id: NDArray, bary: NDArray, faces: NDArray, normals: Ar
     for_blocks(_normals, h, face_id, np.ascontiguousarray(bary, dtype=np.float32),
                np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(normals, np.float64),
                np.ascontiguousarray(positions, np.float64), np.ascontiguousarray(projection, np.float64),
-               bool(two_sided), out_n, out_p, block=_ROWS)
+               bool(two_sided), _frame(window, h, w), out_n, out_p, block=_ROWS)
     return out_n, out_p
 
 
@@ -294,12 +302,13 @@ _TINY32 = np.float32(np.finfo(np.float32).tiny)
 
 @njit(**_NJIT)
 def _surface(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, face_material, table, tiny,
-             want, out_n, out_p, out_d, out_m, out_a, out_s, out_e, out_b):  # pragma: no cover - compiled
+             want, frame, out_n, out_p, out_d, out_m, out_a, out_s, out_e, out_b):  # pragma: no cover - compiled
     """Every common G-buffer channel of rows ``r0 .. r1 - 1`` in one sweep (see :func:`surface_buffers`).
 
     ``want``: ``(9,) uint8`` normal, position, depth, mask, then the four material channels.
     """
     h, w = face_id.shape
+    x0, y0, width, height = frame[0], frame[1], frame[2], frame[3]
     geometry = want[0] != 0 or want[1] != 0 or want[2] != 0
     for i in range(r0, r1):
         for j in range(w):
@@ -324,7 +333,7 @@ def _surface(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, 
                 continue
             if geometry:
                 gx, gy, gz = _face_normal(f, faces, positions)
-                px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, w, h, gx, gy, gz)
+                px, py, pz = _surface_point(f, i, j, bary, faces, positions, proj, x0, y0, width, height, gx, gy, gz)
                 if want[0]:
                     nx, ny, nz = _shading_normal(f, i, j, bary, faces, normals, two_sided, gx, gy, gz, px, py, pz)
                     out_n[i, j, 0] = nx
@@ -354,11 +363,13 @@ def _surface(r0, r1, face_id, bary, faces, normals, positions, proj, two_sided, 
 
 def surface_buffers(face_id: NDArray, bary: NDArray, faces: NDArray, normals: ArrayLike, positions: ArrayLike,
                     projection: ArrayLike, face_material: ArrayLike, table: ArrayLike, want: set[str], *,
-                    two_sided: bool = True) -> dict[str, NDArray[np.float32]]:
+                    two_sided: bool = True, window: tuple[int, int, int, int] | None = None
+                    ) -> dict[str, NDArray[np.float32]]:
     """The G-buffer's geometry, coverage and material channels, in one sweep over the pixels.
 
     Args:
-        face_id, bary, faces, normals, positions, projection, two_sided: as :func:`shading_normals`.
+        face_id, bary, faces, normals, positions, projection, two_sided, window: as
+            :func:`shading_normals`.
         face_material: ``(F,)`` each face's material row in ``table``.
         table: ``(M, 10) float64`` per material: albedo, specular, shininess, ambient
             (:data:`MATERIAL_CHANNELS`).
@@ -381,8 +392,15 @@ def surface_buffers(face_id: NDArray, bary: NDArray, faces: NDArray, normals: Ar
                np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(normals, np.float64),
                np.ascontiguousarray(positions, np.float64), np.ascontiguousarray(projection, np.float64),
                bool(two_sided), np.ascontiguousarray(face_material, dtype=np.int64),
-               np.ascontiguousarray(table, dtype=np.float64).reshape(-1, 10), _TINY32, flags, *outs, block=_ROWS)
+               np.ascontiguousarray(table, dtype=np.float64).reshape(-1, 10), _TINY32, flags, _frame(window, h, w),
+               *outs, block=_ROWS)
     return {name: out for name, out, on in zip(names, outs, flags) if on}
+
+
+def _frame(window: tuple[int, int, int, int] | None, h: int, w: int) -> NDArray[np.int64]:
+    """``(x0, y0, image_width, image_height)`` as the kernels take it: the buffers' own size
+    without a window."""
+    return np.array((0, 0, w, h) if window is None else window, dtype=np.int64)
 
 
 def threads() -> int:
