@@ -431,10 +431,12 @@ class Pass:
         return 0 if frame is None else int(frame[0] * frame[1] * self.working_bytes_per_pixel)
 
     @classmethod
-    def apron(cls, params: Any) -> int | None:
+    def apron(cls, params: Any, frame: tuple[int, int]) -> int | None:
         """The neighbourhood, in pixels, this pass reads to compute one output pixel, for
         rendering in screen tiles (:mod:`rendergraph.tiling`); ``None`` (the default) when it
         cannot be bounded, which keeps any graph that runs it per tile from being tiled.
+        ``frame`` is ``(H, W)`` of the whole frame in samples (the camera's full resolution),
+        for a reach given as a fraction of the image (``gtao``'s ``max_radius``).
 
         Return ``r`` when the output at every pixel depends only on the inputs within ``r``
         pixels of it (a square: ``|dx|, |dy| <= r``) and on the pixel's own image

@@ -165,9 +165,13 @@ def find_region(plan: Plan, instances: Mapping[str, Any], wanted: Iterable[PortR
     if len(factors) > 1:
         return f"the resolves resolve by different factors ({sorted(factors)})"
     factor = int(factors.pop())
+    frames = instances[src.id].output_frames({})
+    frame = next((frames[p] for p in sorted(src.demanded) if frames.get(p) is not None), None)
+    if frame is None:
+        return f"the frame of '{src.id}' is not known before the run"
     aprons: dict[str, int] = {}
     for n in region:
-        a = n.pass_cls.apron(n.params)
+        a = n.pass_cls.apron(n.params, tuple(frame))
         if a is None:
             return (f"node '{n.id}' ({n.pass_cls.name}) runs between '{src.id}' and the resolve, and its pass "
                     "declares no apron (it may read any pixel of the frame)")
@@ -198,10 +202,6 @@ def find_region(plan: Plan, instances: Mapping[str, Any], wanted: Iterable[PortR
         need[n.id] = max((need[c] + aprons[c] for c in consumers.get(n.id, ()) if c in ids), default=0)
     reach = max(need[n.id] + aprons[n.id] for n in region if any(r.node == src.id for r in n.inputs.values()))
     apron = -(-reach // factor) * factor
-    frames = instances[src.id].output_frames({})
-    frame = next((frames[p] for p in sorted(src.demanded) if frames.get(p) is not None), None)
-    if frame is None:
-        return f"the frame of '{src.id}' is not known before the run"
     if frame[0] % factor or frame[1] % factor:
         return f"the frame {frame[1]}x{frame[0]} of '{src.id}' is not a multiple of the resolve's factor {factor}"
     return TileRegion(src.id, src.pass_cls.windows_frame, tuple(n.id for n in region),

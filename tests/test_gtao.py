@@ -201,6 +201,41 @@ def test_kernel_matches_reference_on_hand_built_buffers(ortho, errstate):
         assert out.min() < 0.95 and (out[3:5, 3:5] == 1).all()
 
 
+@pytest.mark.parametrize("fn", [gtao, gtao_reference])
+@pytest.mark.parametrize("window", [(0, 0, 48, 40), (13, 9, 21, 17), (0, 22, 30, 18), (47, 39, 1, 1)])
+def test_a_window_is_the_crop_of_the_whole_image_away_from_its_inner_edges(fn, window, errstate):
+    # Rule: with image=(x0, y0, W, H), a pixel farther than max_offset_px(max_radius_px) from
+    # every window edge that lies inside the image is computed as in the whole image (noise,
+    # projection and the off-screen test are the image's); the clamp bites here (3.5 px
+    # against ~10 projected at radius 1.5), so samples reach max_offset_px.
+    s = builtin_scene("teapot").with_resolution(48, 40)
+    g = gbuf(s)
+    kw = dict(slices=2, steps=4, radius=1.5, noise_size=4, seed=3, max_radius_px=3.5)
+    whole = fn(g["position"], g["normal"], s.camera.projection_matrix(), depth=g["depth"], **kw)
+    assert not np.array_equal(whole, fn(g["position"], g["normal"], s.camera.projection_matrix(), depth=g["depth"],
+                                        **{**kw, "max_radius_px": np.inf}))
+    x0, y0, w, h = window
+    crop = {k: v[y0:y0 + h, x0:x0 + w] for k, v in g.items()}
+    part = fn(crop["position"], crop["normal"], s.camera.projection_matrix(), depth=crop["depth"],
+              image=(x0, y0, 48, 40), **kw)
+    r = G.max_offset_px(3.5)
+    top, left = (r if y0 > 0 else 0), (r if x0 > 0 else 0)
+    bottom, right = h - (r if y0 + h < 40 else 0), w - (r if x0 + w < 48 else 0)
+    assert part.shape == (h, w, 1) and np.isfinite(part).all()
+    np.testing.assert_array_equal(part[top:bottom, left:right],
+                                  whole[y0 + top:y0 + bottom, x0 + left:x0 + right])
+
+
+def test_window_and_clamp_errors(errstate):
+    s = builtin_scene("teapot").with_resolution(8, 6)
+    g = gbuf(s)
+    proj = s.camera.projection_matrix()
+    for kw in (dict(max_radius_px=0.0), dict(max_radius_px=-1.0), dict(max_radius_px=np.nan),
+               dict(image=(1, 0, 8, 6)), dict(image=(0, 0, 7, 6)), dict(image=(-1, 0, 8, 6))):
+        with pytest.raises(ValueError):
+            gtao(g["position"], g["normal"], proj, **kw)
+
+
 # -- closed forms -----------------------------------------------------------------------------------
 
 

@@ -50,7 +50,7 @@ class BlurPass(Pass):
         normal_power: float = param(8.0, range=(0.0, 256.0), doc="edge, bilateral: exponent on max(n_p . n_q, 0)")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # The taps reach size // 2 pixels each way (render.blur.box_taps); taps past the
         # buffer's border count as empty, which the apron keeps away from the tile.
         return 0 if params.mode == "none" else params.size // 2

@@ -72,7 +72,7 @@ class GBufferPass(Pass):
         two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Per pixel: a windowed camera rasterizes and gathers each pixel at its place in the image.
         return 0
 

@@ -15,6 +15,7 @@ from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
 from ..render.gtao import (
     DEFAULT_FALLOFF,
+    DEFAULT_MAX_RADIUS,
     DEFAULT_NOISE_SIZE,
     DEFAULT_RADIUS,
     DEFAULT_SLICES,
@@ -22,6 +23,7 @@ from ..render.gtao import (
     DEFAULT_THICKNESS,
     MAX_NOISE_SIZE,
     gtao,
+    max_offset_px,
 )
 from ..scene.model import Scene
 
@@ -90,9 +92,21 @@ class GTAOPass(Pass):
         noise_size: int = param(DEFAULT_NOISE_SIZE, range=(1, MAX_NOISE_SIZE),
                                 doc="side of the tiled noise pattern, pixels; give blur the same size")
         seed: int = param(0, range=(0, None), doc="seed of the slice rotation and step jitter")
+        max_radius: float = param(DEFAULT_MAX_RADIUS, range=(0.0, 1.0), open_range=True,
+                                  doc="largest projected radius, a fraction of the image height (the same footprint "
+                                      "at any supersampling); nearer surfaces search less far; bounds the screen "
+                                      "tiles' apron")
+
+    @classmethod
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Samples reach the clamped radius plus the first step's offset (render.gtao.max_offset_px);
+        # noise, projection and the off-screen test are the whole image's (image= below).
+        return max_offset_px(params.max_radius * frame[0])
 
     def run(self, scene: Scene, position, normal, depth) -> dict[str, Any]:
         p = self.params
-        return {"ao": gtao(position, normal, scene.camera.projection_matrix(), slices=p.slices, steps=p.steps,
+        cam = scene.camera
+        return {"ao": gtao(position, normal, cam.projection_matrix(), slices=p.slices, steps=p.steps,
                            radius=p.radius, falloff=p.falloff, thickness=p.thickness, noise_size=p.noise_size,
-                           seed=p.seed, depth=depth)}
+                           seed=p.seed, depth=depth, max_radius_px=p.max_radius * cam.height,
+                           image=(*cam.frame[:2], cam.width, cam.height))}

@@ -66,7 +66,7 @@ class HalftonePass(Pass):
             check_band_params(self, "halftone")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Per pixel: the dot screen is placed by the pixel's image coordinates (the camera's
         # window origin), so a tile's dots are the whole image's.
         return 0

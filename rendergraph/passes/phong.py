@@ -58,7 +58,7 @@ class PhongPass(Pass):
                                                        doc="linear RGB where mask is 0")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Per pixel: shading reads the pixel's own G-buffer texels.
         return 0
 

@@ -39,7 +39,7 @@ class ResolvePass(Pass):
         filter: str = param("box", choices=("box", "tent"), doc="reconstruction filter")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # In input samples: the box reads its own block; the tent half a block beyond it on
         # each side (render.resolve.filter_weights), edge-clamped only at the image border.
         return 0 if params.filter == "box" or params.factor == 1 else params.factor // 2

@@ -45,7 +45,7 @@ class ShadowPass(Pass):
         receiver_plane: bool = param(True, doc="compare texels with the receiver's tangent plane along their ray")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Per pixel: each pixel looks up the shadow map at its own surface point.
         return 0
 

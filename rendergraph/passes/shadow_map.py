@@ -69,7 +69,7 @@ class ShadowMapPass(Pass):
                           doc="faces not drawn into the map, seen from the light")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Not a frame buffer: fitted to the camera's whole view (its pose, projection and full
         # resolution), never to its window, so every tile gets the same map.
         return 0

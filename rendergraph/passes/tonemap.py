@@ -34,7 +34,7 @@ class TonemapPass(Pass):
         operator: str = param("clip", choices=("clip", "reinhard"), doc="highlight handling")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Per pixel.
         return 0
 

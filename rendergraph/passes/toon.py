@@ -65,7 +65,7 @@ class ToonPass(Pass):
             check_band_params(self, "toon")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Per pixel: banded shading reads the pixel's own G-buffer texels.
         return 0
 

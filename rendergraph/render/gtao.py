@@ -57,6 +57,8 @@ tables and tangent planes, and use only ``+ - * /``, ``sqrt`` and a polynomial `
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
@@ -79,6 +81,10 @@ DEFAULT_STEPS = 6
 DEFAULT_FALLOFF = 0.0
 DEFAULT_THICKNESS = 3.0
 DEFAULT_NOISE_SIZE = 4
+#: Default clamp of the projected radius, a fraction of the image height (the ``gtao`` pass's
+#: ``max_radius``): above the largest the shipped scenes project at the default radius (0.079
+#: on the teapot and bunny, 0.102 on the seed's teapot, 512 x 512), so it does not change them.
+DEFAULT_MAX_RADIUS = 0.125
 
 # cos(88.85 deg): closer to grazing than this, a neighbour's tangent plane is not intersected.
 _GRAZING = 0.02
@@ -117,6 +123,26 @@ def _check(position: NDArray, normal: NDArray, projection: NDArray, slices: int,
     if np.array_equal(last, [0.0, 0.0, 0.0, 1.0]):
         return True
     raise ValueError(f"gtao: projection must be an OpenGL perspective or orthographic matrix, last row {last.tolist()}")
+
+
+def _image(image: tuple[int, int, int, int] | None, w: int, h: int,
+           max_radius_px: float) -> tuple[int, int, int, int]:
+    """Validate ``image`` and ``max_radius_px``; ``(x0, y0, width, height)`` of the whole image."""
+    if not (max_radius_px > 0):  # inf is allowed (no clamp); nan is not
+        raise ValueError(f"gtao: max_radius_px must be > 0, got {max_radius_px}")
+    if image is None:
+        return 0, 0, w, h
+    x0, y0, iw, ih = (int(v) for v in image)
+    if not (x0 >= 0 and y0 >= 0 and x0 + w <= iw and y0 + h <= ih):
+        raise ValueError(f"gtao: a {w}x{h} window at ({x0}, {y0}) is not inside the {iw}x{ih} image {tuple(image)}")
+    return x0, y0, iw, ih
+
+
+def max_offset_px(max_radius_px: float) -> int:
+    """How far, in whole pixels along each axis, a sample reads from its pixel when the
+    projected radius is clamped to ``max_radius_px``: the pixel containing a point
+    ``max_radius_px + MIN_OFFSET_PX`` from the pixel centre."""
+    return int(math.floor(0.5 + max_radius_px + MIN_OFFSET_PX)) + 1
 
 
 def _rank(values: NDArray[np.float64]) -> NDArray[np.int64]:
@@ -263,7 +289,8 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
                    slices: int = DEFAULT_SLICES, steps: int = DEFAULT_STEPS, radius: float = DEFAULT_RADIUS,
                    falloff: float = DEFAULT_FALLOFF, thickness: float = DEFAULT_THICKNESS,
                    noise_size: int = DEFAULT_NOISE_SIZE, seed: int = 0,
-                   depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+                   depth: NDArray[np.float32] | None = None, max_radius_px: float = math.inf,
+                   image: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
     """Ground-truth ambient occlusion, whole-buffer numpy (float64) formulation.
 
     Args:
@@ -286,6 +313,14 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
         seed: noise seed; the output is a function of the inputs and the seed.
         depth: optional ``(H, W, 1)`` linear depth; empty pixels are where it is not finite
             and positive.  Without it, empty pixels are where the normal is zero.
+        max_radius_px: the projected radius ``r_px`` is clamped to this many pixels, ``> 0``
+            (``inf``: no clamp): samples then reach at most ``max_radius_px + 1.3`` pixels
+            from the pixel, which bounds what a screen tile must render around it.
+        image: ``(x0, y0, width, height)``: the buffers are the window of a ``width x height``
+            image whose top-left pixel is ``(x0, y0)`` (a screen tile; ``None``: the whole
+            image).  Noise, projection and the off-screen test are the whole image's, so
+            each pixel farther than ``max_radius_px + 2`` from a window edge inside the image
+            comes out as in the whole image; samples beyond the window count as off screen.
 
     Returns:
         ``(H, W, 1) float32`` ambient accessibility in ``[0, 1]``, 1 = unoccluded; 1 on
@@ -293,10 +328,11 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
     """
     ortho = _check(position, normal, projection, slices, steps, radius, falloff, thickness, noise_size, depth)
     h, w = position.shape[:2]
+    x0, y0, iw, ih = _image(image, w, h, max_radius_px)
     out = np.ones((h, w), dtype=np.float64)
     planes = tangent_planes(position, normal, covered_pixels(normal, depth))
     directions, spacing = slice_tables(slices, steps, noise_size, seed)
-    jac = screen_jacobian(projection, w, h)
+    jac = screen_jacobian(projection, iw, ih)
     inv_fall, thick_k = _falloff_terms(radius, falloff, thickness)
     pos64 = np.asarray(position).astype(np.float64)
     usable = (planes[..., 0] != 0) | (planes[..., 1] != 0) | (planes[..., 2] != 0)
@@ -314,7 +350,7 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
         inv_pl = 1.0 / pl
         vx, vy, vz = -px * inv_pl, -py * inv_pl, -pz * inv_pl
         inv_w = 1.0 / np.where(ok, -pz, 1.0)
-    ti, tj = ii % noise_size, jj % noise_size
+    ti, tj = (ii + y0) % noise_size, (jj + x0) % noise_size
     num, den = np.zeros(len(ii)), np.zeros(len(ii))
     for k in range(slices):
         c, s = directions[ti, tj, k, 0], directions[ti, tj, k, 1]
@@ -331,7 +367,7 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
         al = np.where(live, al, 1.0)
         inv_glen, inv_al = 1.0 / glen, 1.0 / al
         ux, uy = gx * inv_glen, gy * inv_glen
-        r_px = radius * glen
+        r_px = np.minimum(radius * glen, max_radius_px)
         ax, ay, az = ax * inv_al, ay * inv_al, az * inv_al
         na = nx * ax + ny * ay + nz * az
         qx, qy, qz = nx - na * ax, ny - na * ay, nz - na * az
@@ -350,11 +386,13 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
             a_v = s_px * inv_glen
             for side in (0, 1):
                 sg = 1.0 if side == 0 else -1.0
-                col = (jj + 0.5) + sg * s_px * ux
-                row = (ii + 0.5) + sg * s_px * uy
-                valid = live & (col >= 0) & (col < w) & (row >= 0) & (row < h)
-                cq = np.floor(np.where(valid, col, 0.0)).astype(np.int64)
-                rq = np.floor(np.where(valid, row, 0.0)).astype(np.int64)
+                col = ((jj + x0) + 0.5) + sg * s_px * ux
+                row = ((ii + y0) + 0.5) + sg * s_px * uy
+                valid = live & (col >= 0) & (col < iw) & (row >= 0) & (row < ih)
+                cq = np.floor(np.where(valid, col, 0.0)).astype(np.int64) - x0
+                rq = np.floor(np.where(valid, row, 0.0)).astype(np.int64) - y0
+                valid &= (cq >= 0) & (cq < w) & (rq >= 0) & (rq < h)  # beyond the window: as off screen
+                cq, rq = np.where(valid, cq, 0), np.where(valid, rq, 0)
                 mx, my, mz, moff = planes[rq, cq, 0], planes[rq, cq, 1], planes[rq, cq, 2], planes[rq, cq, 3]
                 valid &= ~((cq == jj) & (rq == ii)) & ((mx != 0) | (my != 0) | (mz != 0))
                 sx = px + sg * a_v * c
@@ -418,13 +456,14 @@ def gtao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _gtao_kernel(r0, r1, position, planes, rows, jac, directions, spacing, radius, inv_fall, thick_k, ortho,
-                 out):  # pragma: no cover - compiled
+                 max_r_px, x0, y0, iw, ih, out):  # pragma: no cover - compiled
     """The per-pixel loop of :func:`gtao_reference`, same operations in the same order.
 
     ``position`` ``(H, W, 3)`` view space; ``planes`` ``(H, W, 4) float64`` from
     :func:`tangent_planes`; ``rows`` ``(H,) int64`` the order rows are handed to threads in;
     ``jac`` ``(2, 2)`` :func:`screen_jacobian`; ``directions``/``spacing`` from
-    :func:`slice_tables`; ``out`` ``(H, W, 1) float32``, written everywhere.
+    :func:`slice_tables`; ``max_r_px`` the clamp of the projected radius; ``(x0, y0)`` where
+    the buffers lie in the ``iw x ih`` image; ``out`` ``(H, W, 1) float32``, written everywhere.
     """
     h, w = position.shape[0], position.shape[1]
     ns = directions.shape[0]
@@ -452,7 +491,7 @@ def _gtao_kernel(r0, r1, position, planes, rows, jac, directions, spacing, radiu
                 inv_pl = 1.0 / pl
                 vx, vy, vz = -px * inv_pl, -py * inv_pl, -pz * inv_pl
                 inv_w = 1.0 / -pz
-            ti, tj = i % ns, j % ns
+            ti, tj = (i + y0) % ns, (j + x0) % ns
             num, den = 0.0, 0.0
             for k in range(n_slices):
                 c, s = directions[ti, tj, k, 0], directions[ti, tj, k, 1]
@@ -467,7 +506,7 @@ def _gtao_kernel(r0, r1, position, planes, rows, jac, directions, spacing, radiu
                     continue
                 inv_glen, inv_al = 1.0 / glen, 1.0 / al
                 ux, uy = gx * inv_glen, gy * inv_glen
-                r_px = radius * glen
+                r_px = min(radius * glen, max_r_px)
                 ax, ay, az = ax * inv_al, ay * inv_al, az * inv_al
                 na = nx * ax + ny * ay + nz * az
                 qx, qy, qz = nx - na * ax, ny - na * ay, nz - na * az
@@ -485,11 +524,13 @@ def _gtao_kernel(r0, r1, position, planes, rows, jac, directions, spacing, radiu
                     a_v = s_px * inv_glen
                     for side in range(2):
                         sg = 1.0 if side == 0 else -1.0
-                        col = (j + 0.5) + sg * s_px * ux
-                        row = (i + 0.5) + sg * s_px * uy
-                        if not (col >= 0.0 and col < w and row >= 0.0 and row < h):
+                        col = ((j + x0) + 0.5) + sg * s_px * ux
+                        row = ((i + y0) + 0.5) + sg * s_px * uy
+                        if not (col >= 0.0 and col < iw and row >= 0.0 and row < ih):
                             continue  # off screen: unknown, does not raise the horizon
-                        cq, rq = int(col), int(row)  # truncation is floor here: both are >= 0
+                        cq, rq = int(col) - x0, int(row) - y0  # truncation is floor here: both are >= 0
+                        if not (cq >= 0 and cq < w and rq >= 0 and rq < h):
+                            continue  # beyond the window (only within the apron of a tile): as off screen
                         mx, my, mz, moff = planes[rq, cq, 0], planes[rq, cq, 1], planes[rq, cq, 2], planes[rq, cq, 3]
                         if (cq == j and rq == i) or (mx == 0.0 and my == 0.0 and mz == 0.0):
                             continue  # the pixel itself, or background infinitely far behind
@@ -559,7 +600,8 @@ def gtao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
          slices: int = DEFAULT_SLICES, steps: int = DEFAULT_STEPS, radius: float = DEFAULT_RADIUS,
          falloff: float = DEFAULT_FALLOFF, thickness: float = DEFAULT_THICKNESS, noise_size: int = DEFAULT_NOISE_SIZE,
          seed: int = 0,
-         depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+         depth: NDArray[np.float32] | None = None, max_radius_px: float = math.inf,
+         image: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
     """Same contract as :func:`gtao_reference`; one pass over the rows (numba, blocks of rows on threads).
 
     Cost: ``H * W * slices * 2 * steps`` buffer reads and tangent-plane intersections, plus
@@ -567,6 +609,7 @@ def gtao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
     """
     ortho = _check(position, normal, projection, slices, steps, radius, falloff, thickness, noise_size, depth)
     h, w = position.shape[:2]
+    x0, y0, iw, ih = _image(image, w, h, max_radius_px)
     position = np.ascontiguousarray(position)
     planes = np.empty((h, w, 4))
     for_blocks(_tangent_planes_kernel, h, position, np.ascontiguousarray(normal),
@@ -574,6 +617,7 @@ def gtao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
     directions, spacing = slice_tables(slices, steps, noise_size, seed)
     inv_fall, thick_k = _falloff_terms(radius, falloff, thickness)
     out = np.empty((h, w, 1), dtype=np.float32)
-    for_blocks(_gtao_kernel, h, position, planes, _row_order(h), screen_jacobian(projection, w, h), directions,
-               spacing, float(radius), float(inv_fall), float(thick_k), ortho, out, block=4)
+    for_blocks(_gtao_kernel, h, position, planes, _row_order(h), screen_jacobian(projection, iw, ih), directions,
+               spacing, float(radius), float(inv_fall), float(thick_k), ortho, float(max_radius_px), x0, y0, iw, ih,
+               out, block=4)
     return out
