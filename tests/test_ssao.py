@@ -13,6 +13,7 @@ from rendergraph import Executor, Graph
 from rendergraph.errors import ParameterError
 from rendergraph.render.gbuffer import render_gbuffer
 from rendergraph.render.ssao import (
+    reach_px,
     ssao,
     ssao_kernel,
     ssao_noise,
@@ -149,6 +150,82 @@ def test_kernel_matches_reference_on_teapot(lookup, range_check, errstate):
     np.testing.assert_array_equal(out, ref)
     cov = np.isfinite(g["depth"][..., 0])
     assert out[cov].min() < 0.9 and (out[~cov] == 1).all()  # something is occluded; background is open
+
+
+@pytest.mark.parametrize("lookup", ["plane", "pixel"])
+def test_kernel_matches_reference_with_a_clamp_and_a_window(lookup, errstate):
+    # The clamp (shrunk kernel, skipped far samples) and the window offsets round alike in both.
+    s = builtin_scene("teapot").with_resolution(48, 40)
+    g = render_gbuffer(s, outputs=("position", "normal", "depth"))
+    proj = s.camera.projection_matrix()
+    kw = dict(samples=12, radius=1.5, noise_size=3, seed=5, lookup=lookup, max_radius_px=3.5)
+    crop = {k: v[9:30, 13:40] for k, v in g.items()}
+    for bufs, image in ((g, None), (crop, (13, 9, 48, 40))):
+        args = (bufs["position"], bufs["normal"], proj)
+        np.testing.assert_array_equal(ssao(*args, depth=bufs["depth"], image=image, **kw),
+                                      ssao_reference(*args, depth=bufs["depth"], image=image, **kw))
+
+
+@pytest.mark.parametrize("fn", [ssao, ssao_reference])
+@pytest.mark.parametrize("window", [(0, 0, 48, 40), (13, 9, 21, 17), (0, 22, 30, 18), (47, 39, 1, 1)])
+def test_a_window_is_the_crop_of_the_whole_image_away_from_its_inner_edges(fn, window, errstate):
+    # Rule: with image=(x0, y0, W, H), a pixel farther than reach_px(max_radius_px) from every
+    # window edge inside the image is computed as in the whole image; the clamp bites here
+    # (3.5 px against ~10 projected at radius 1.5).
+    s = builtin_scene("teapot").with_resolution(48, 40)
+    g = gbuf(s)
+    proj = s.camera.projection_matrix()
+    kw = dict(samples=12, radius=1.5, noise_size=4, seed=3, max_radius_px=3.5)
+    whole = fn(g["position"], g["normal"], proj, depth=g["depth"], **kw)
+    unclamped = fn(g["position"], g["normal"], proj, depth=g["depth"], **{**kw, "max_radius_px": np.inf})
+    assert not np.array_equal(whole, unclamped)
+    x0, y0, w, h = window
+    crop = {k: v[y0:y0 + h, x0:x0 + w] for k, v in g.items()}
+    part = fn(crop["position"], crop["normal"], proj, depth=crop["depth"], image=(x0, y0, 48, 40), **kw)
+    r = reach_px(3.5)
+    top, left = (r if y0 > 0 else 0), (r if x0 > 0 else 0)
+    bottom, right = h - (r if y0 + h < 40 else 0), w - (r if x0 + w < 48 else 0)
+    assert part.shape == (h, w, 1) and np.isfinite(part).all()
+    np.testing.assert_array_equal(part[top:bottom, left:right], whole[y0 + top:y0 + bottom, x0 + left:x0 + right])
+
+
+@pytest.mark.parametrize("fn", [ssao, ssao_reference])
+def test_samples_nearer_the_camera_stay_within_the_reach(fn, errstate):
+    # A pixel facing the camera at depth 2 under a 90-degree camera (40.5 px per unit at w = 1),
+    # clamped to 32 px: its kernel shrinks to radius ~1.58 and reaches depth ~0.4, where a
+    # sample projects up to ~4 times farther than at depth 2.  Every pixel beyond reach_px(32)
+    # = 33 holds a surface in front of all samples; the pixels nearer are empty.  The one of
+    # 256 samples that lands there must be skipped (without the skip the AO is 255/256, and a
+    # tile's apron would not be reach_px): the pixel stays open.
+    from rendergraph.render.transforms import perspective
+    n, c = 81, 40
+    proj = perspective(90.0, 1.0, 0.1, 10.0)
+    pos = np.zeros((n, n, 3), np.float32)
+    nrm = np.zeros((n, n, 3), np.float32)
+    depth = np.full((n, n, 1), np.inf, np.float32)
+    ii, jj = np.mgrid[0:n, 0:n]
+    far = np.maximum(abs(ii - c), abs(jj - c)) > reach_px(32.0)
+    pos[far, 2], nrm[far, 2], depth[far, 0] = -0.11, 1.0, 0.11
+    pos[c, c], nrm[c, c], depth[c, c, 0] = (0.0, 0.0, -2.0), (0.0, 0.0, 1.0), 2.0
+    kw = dict(samples=256, radius=3.0, range_check=False, lookup="pixel", noise_size=1)
+    assert fn(pos, nrm, proj, depth=depth, max_radius_px=32.0, **kw)[c, c, 0] == 1.0
+
+
+def test_the_clamp_shrinks_the_kernel_rather_than_dropping_occlusion(errstate):
+    # The crease of a groove seen close up: clamped to a third of its projected radius, the
+    # kernel shrinks to a third of the radius, which on a wedge (self-similar) occludes alike.
+    s = groove_scene(65)
+    g, c = crease_buffers(s)
+    proj = s.camera.projection_matrix()
+    base = dict(samples=64, radius=0.9, noise_size=1, range_check=False)
+    r_px = 0.9 * proj[1, 1] * 0.5 * 65 / -float(g["position"][c, 32, 2])
+    clamped = ssao(g["position"], g["normal"], proj, depth=g["depth"], max_radius_px=r_px / 3, **base)
+    small = ssao(g["position"], g["normal"], proj, depth=g["depth"], **{**base, "radius": 0.3})
+    assert abs(float(clamped[c, 32, 0]) - float(small[c, 32, 0])) < 0.02
+    for kw in (dict(max_radius_px=0.0), dict(max_radius_px=np.nan), dict(image=(1, 0, 65, 65)),
+               dict(image=(0, 0, 64, 65))):
+        with pytest.raises(ValueError):
+            ssao(g["position"], g["normal"], proj, depth=g["depth"], **kw)
 
 
 # -- closed forms -------------------------------------------------------------------------

@@ -169,28 +169,40 @@ def test_tiled_shadows_and_a_blur_are_the_untiled_image():
     np.testing.assert_array_equal(tiled["tm.image"], whole["tm.image"])
 
 
+def _deferred_with(ao_pass: str, **kw) -> Graph:
+    """graphs/deferred.json (GTAO) with another AO pass in node 'ao' (same inputs), resolved."""
+    d = _with_resolve("graphs/deferred.json", "lit.color", **kw).to_json()
+    next(n for n in d["nodes"] if n["id"] == "ao")["pass"] = ao_pass
+    return Graph.from_json(d, source="graphs/deferred.json")
+
+
+def _ao_reach(ao_pass: str, clamp: float) -> int:
+    return int(np.floor(0.5 + clamp + 1.3)) + 1 if ao_pass == "gtao" else int(np.ceil(clamp)) + 1
+
+
+@pytest.mark.parametrize("ao_pass", ["gtao", "ssao"])
 @pytest.mark.parametrize("max_radius", [None, 0.03])
-def test_tiled_deferred_look_is_the_untiled_image(max_radius):
-    # The default look: GTAO (clamped screen radius, noise at image coordinates) + edge blur +
-    # a camera-fitted shadow map + phong.  61 x 43 display pixels in tiles of 16: edge tiles of
-    # 13 and 11.  max_radius 0.03 makes the clamp bite (2.6 samples against ~7 projected).
+def test_tiled_deferred_look_is_the_untiled_image(ao_pass, max_radius):
+    # The default look: GTAO (or SSAO; clamped screen radius, noise at image coordinates) + edge
+    # blur + a camera-fitted shadow map + phong.  61 x 43 display pixels in tiles of 16: edge
+    # tiles of 13 and 11.  max_radius 0.03 makes the clamp bite (2.6 samples against ~7 projected).
     params = {} if max_radius is None else {"ao": {"max_radius": max_radius}}
-    g = _with_resolve("graphs/deferred.json", "lit.color", factor=2, filt="tent", width=61, height=43, params=params)
+    g = _deferred_with(ao_pass, factor=2, filt="tent", width=61, height=43, params=params)
     whole, tiled = _untiled_and_tiled(g, tile=16)
     assert tiled.tiling.tiled and tiled.tiling.tiles == 4 * 3
     clamp = (0.125 if max_radius is None else max_radius) * 86  # samples, of the 86-sample height
-    # gtao's reach + the edge blur's 2 + the tent's 1, rounded up to whole display pixels.
-    assert tiled.tiling.apron == -(-(int(np.floor(0.5 + clamp + 1.3)) + 1 + 2 + 1) // 2) * 2
+    # The AO's reach + the edge blur's 2 + the tent's 1, rounded up to whole display pixels.
+    assert tiled.tiling.apron == -(-(_ao_reach(ao_pass, clamp) + 2 + 1) // 2) * 2
     np.testing.assert_array_equal(tiled["tm.image"], whole["tm.image"])
 
 
-def test_the_gtao_clamp_bites_only_near_the_camera():
+@pytest.mark.parametrize("ao_pass", ["gtao", "ssao"])
+def test_the_ao_clamp_bites_only_near_the_camera(ao_pass):
     # At supersample 2 on 61 x 43 the teapot projects the radius to ~7 samples: the default
     # clamp (0.125 of the height, 10.75 samples) leaves the AO alone, 0.03 changes it.
     outs = {}
     for mr in (0.125, 0.9, 0.03):
-        g = _with_resolve("graphs/deferred.json", "lit.color", factor=2, width=61, height=43,
-                          params={"ao": {"max_radius": mr}})
+        g = _deferred_with(ao_pass, factor=2, width=61, height=43, params={"ao": {"max_radius": mr}})
         outs[mr] = Executor(memory_cache_bytes=0, memory_limit=0).run(g, outputs=["ao.ao"])["ao.ao"]
     np.testing.assert_array_equal(outs[0.125], outs[0.9])
     assert not np.array_equal(outs[0.03], outs[0.9])
@@ -218,23 +230,17 @@ def test_a_run_over_the_budget_is_tiled_as_large_as_fits():
     assert tiled.report()["tiling"]["tiles"] == rec.tiles
 
 
-def _deferred_with_ssao(**kw) -> Graph:
-    d = _with_resolve("graphs/deferred.json", "lit.color", **kw).to_json()
-    next(n for n in d["nodes"] if n["id"] == "ao")["pass"] = "ssao"
-    return Graph.from_json(d, source="graphs/deferred.json")
-
-
 def test_an_untileable_pass_keeps_the_run_whole_and_says_why():
-    # SSAO's screen radius is unbounded near the camera: it declares no apron.
-    g = _deferred_with_ssao(factor=2, width=24, height=16)
+    # Ray-traced AO follows rays through the whole scene, wherever they land on screen: no apron.
+    g = _deferred_with("raytraced_ao", factor=2, width=24, height=16)
     run = Executor(memory_cache_bytes=0, memory_limit=0, tile_size=4).run(g)
     assert not run.tiling.tiled
-    assert "node 'ao' (ssao)" in run.tiling.reason and "declares no apron" in run.tiling.reason
+    assert "node 'ao' (raytraced_ao)" in run.tiling.reason and "declares no apron" in run.tiling.reason
 
 
 def test_an_untileable_run_over_the_budget_is_refused_with_the_reason():
-    g = _deferred_with_ssao(factor=2, width=24, height=16)
-    with pytest.raises(MemoryEstimateError, match=r"not tiled: node 'ao' \(ssao\)"):
+    g = _deferred_with("raytraced_ao", factor=2, width=24, height=16)
+    with pytest.raises(MemoryEstimateError, match=r"not tiled: node 'ao' \(raytraced_ao\)"):
         Executor(memory_cache_bytes=0, memory_limit=1).run(g)
 
 

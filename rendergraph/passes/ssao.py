@@ -10,7 +10,7 @@ from typing import Any, TYPE_CHECKING, ClassVar
 from ..buffers import AO, DEPTH, NORMAL_VIEW, POSITION_VIEW, SCENE
 from ..passdef import Input, Output, Pass, param
 from ..registry import register_pass
-from ..render.ssao import DEFAULT_BIAS, DEFAULT_RADIUS, LOOKUPS, ssao
+from ..render.ssao import DEFAULT_BIAS, DEFAULT_MAX_RADIUS, DEFAULT_RADIUS, LOOKUPS, reach_px, ssao
 
 if TYPE_CHECKING:
     from ..scene.model import Scene
@@ -47,9 +47,21 @@ class SSAOPass(Pass):
         range_check: bool = param(True, doc="fade out occluders farther than radius in depth")
         lookup: str = param("plane", choices=LOOKUPS,
                             doc="scene depth at a sample: neighbour's tangent plane (exact on planes) or pixel centre")
+        max_radius: float = param(DEFAULT_MAX_RADIUS, range=(0.0, 1.0), open_range=True,
+                                  doc="largest projected radius, a fraction of the image height (the same footprint "
+                                      "at any supersampling); nearer surfaces get a smaller kernel; bounds the "
+                                      "screen tiles' apron")
+
+    @classmethod
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
+        # Samples read at most reach_px pixels away (farther ones are skipped); noise, projection
+        # and the off-screen test are the whole image's (image= below).
+        return reach_px(params.max_radius * frame[0])
 
     def run(self, scene: Scene, position, normal, depth) -> dict[str, Any]:
         p = self.params
-        return {"ao": ssao(position, normal, scene.camera.projection_matrix(), samples=p.samples, radius=p.radius,
+        cam = scene.camera
+        return {"ao": ssao(position, normal, cam.projection_matrix(), samples=p.samples, radius=p.radius,
                            bias=p.bias, noise_size=p.noise_size, seed=p.seed, range_check=p.range_check,
-                           lookup=p.lookup, depth=depth)}
+                           lookup=p.lookup, depth=depth, max_radius_px=p.max_radius * cam.height,
+                           image=(*cam.frame[:2], cam.width, cam.height))}

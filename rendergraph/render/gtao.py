@@ -65,8 +65,9 @@ from numpy.typing import NDArray
 
 from .parallel import for_blocks
 # The radius default has the same meaning and value as ``ssao``'s and ``raytraced_ao``'s
-# (rays of this length); the coverage rule is the G-buffer's, shared by every AO method.
-from .ssao import DEFAULT_RADIUS, covered_pixels
+# (rays of this length), the clamp of its projection as ``ssao``'s; the coverage rule is the
+# G-buffer's, shared by every AO method.
+from .ssao import DEFAULT_MAX_RADIUS, DEFAULT_RADIUS, covered_pixels
 
 #: The first sample sits this many pixels out, past the pixel itself (XeGTAO's
 #: ``pixelTooCloseThreshold``).
@@ -81,10 +82,6 @@ DEFAULT_STEPS = 6
 DEFAULT_FALLOFF = 0.0
 DEFAULT_THICKNESS = 3.0
 DEFAULT_NOISE_SIZE = 4
-#: Default clamp of the projected radius, a fraction of the image height (the ``gtao`` pass's
-#: ``max_radius``): above the largest the shipped scenes project at the default radius (0.079
-#: on the teapot and bunny, 0.102 on the seed's teapot, 512 x 512), so it does not change them.
-DEFAULT_MAX_RADIUS = 0.125
 
 # cos(88.85 deg): closer to grazing than this, a neighbour's tangent plane is not intersected.
 _GRAZING = 0.02

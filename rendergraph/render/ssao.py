@@ -25,6 +25,8 @@ formulation the numba kernel behind :func:`ssao` is tested against.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -40,6 +42,11 @@ if TYPE_CHECKING:
 DEFAULT_RADIUS = 0.5
 #: Default depth tolerance in view units (LearnOpenGL's value, ~1/20 of the radius).
 DEFAULT_BIAS = 0.025
+#: Default clamp of the projected radius, a fraction of the image height (the ``ssao`` and
+#: ``gtao`` passes' ``max_radius``): above what the shipped scenes project at the default
+#: radius (0.079 of the height on the teapot and bunny, 0.102 on the seed's teapot, at 512 x
+#: 512), so their AO is unchanged by it; it bounds what a screen tile renders around itself.
+DEFAULT_MAX_RADIUS = 0.125
 
 #: Ways of reading the scene's depth at a sample's pixel (see :func:`ssao_reference`).
 LOOKUPS = ("plane", "pixel")
@@ -125,6 +132,32 @@ def covered_pixels(normal: NDArray[np.floating], depth: NDArray[np.floating] | N
         d = depth[..., 0]
         return np.isfinite(d) & (d > 0)
     return np.any(normal != 0, axis=-1)
+
+
+def reach_px(max_radius_px: float) -> int:
+    """The farthest, in whole pixels along each axis, a sample's pixel may be from the pixel
+    when the projected radius is clamped to ``max_radius_px`` (samples beyond are skipped)."""
+    return int(math.ceil(max_radius_px)) + 1
+
+
+def _image(image: tuple[int, int, int, int] | None, w: int, h: int,
+           max_radius_px: float) -> tuple[int, int, int, int, int]:
+    """Validate ``image`` and ``max_radius_px``; ``(x0, y0, width, height, reach)``, ``reach``
+    the pixel bound of :func:`reach_px` (``-1``: none)."""
+    if not (max_radius_px > 0):  # inf is allowed (no clamp); nan is not
+        raise ValueError(f"ssao: max_radius_px must be > 0, got {max_radius_px}")
+    reach = reach_px(max_radius_px) if math.isfinite(max_radius_px) else -1
+    if image is None:
+        return 0, 0, w, h, reach
+    x0, y0, iw, ih = (int(v) for v in image)
+    if not (x0 >= 0 and y0 >= 0 and x0 + w <= iw and y0 + h <= ih):
+        raise ValueError(f"ssao: a {w}x{h} window at ({x0}, {y0}) is not inside the {iw}x{ih} image {tuple(image)}")
+    return x0, y0, iw, ih, reach
+
+
+def _pixel_scale(pm: NDArray[np.float64], iw: int, ih: int) -> float:
+    """Pixels per view unit at ``w = 1`` along the image's more magnified axis."""
+    return max(abs(pm[0, 0]) * (0.5 * iw), abs(pm[1, 1]) * (0.5 * ih))
 
 
 def _check(position: NDArray, normal: NDArray, projection: NDArray, samples: int, radius: float, bias: float,
@@ -242,7 +275,8 @@ def _plane_z(unit, offset, fallback, r, c, sx, sy, sz, ortho):  # pragma: no cov
 def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], projection: NDArray[np.float64], *,
                    samples: int = 16, radius: float = DEFAULT_RADIUS, bias: float = DEFAULT_BIAS,
                    noise_size: int = 4, seed: int = 0, range_check: bool = True, lookup: str = "plane",
-                   depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+                   depth: NDArray[np.float32] | None = None, max_radius_px: float = math.inf,
+                   image: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
     """Screen-space ambient occlusion, whole-buffer numpy (float64) formulation.
 
     Args:
@@ -264,12 +298,24 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
             ~1 degree of grazing, and behind the eye, it falls back to ``"pixel"``).
         depth: optional ``(H, W, 1)`` linear depth; empty pixels are where it is ``+inf``.
             Without it, empty pixels are where the normal is zero.
+        max_radius_px: clamp of the projected radius, ``> 0`` (``inf``: none).  Where
+            ``radius`` projects (at the pixel's depth, along the more magnified image axis)
+            to more than this many pixels, the kernel is shrunk to the radius that projects
+            to it, and a sample whose pixel is still more than :func:`reach_px` pixels away
+            along either axis (it came nearer the camera) counts as off screen.  This bounds
+            what a screen tile must render around it.
+        image: ``(x0, y0, width, height)``: the buffers are the window of a ``width x height``
+            image whose top-left pixel is ``(x0, y0)`` (``None``: the whole image).  Noise,
+            projection and the off-screen test are the whole image's, so each pixel farther
+            than :func:`reach_px` from a window edge inside the image comes out as in the
+            whole image; samples beyond the window count as off screen.
 
     Returns:
         ``(H, W, 1) float32`` AO in ``[0, 1]``, 1 = unoccluded; 1 on empty pixels.
     """
     ortho = _check(position, normal, projection, samples, radius, bias, noise_size, lookup)
     h, w = position.shape[:2]
+    x0, y0, iw, ih, reach = _image(image, w, h, max_radius_px)
     kernel = ssao_kernel(samples, seed)
     noise = ssao_noise(noise_size, seed)
     cov = covered_pixels(normal, depth)
@@ -278,16 +324,21 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
     if len(ii) == 0:
         return out[..., None].astype(np.float32)
     p = position[ii, jj].astype(np.float64)
-    frame = tbn_frame(normal[ii, jj], noise[ii % noise_size, jj % noise_size])
+    frame = tbn_frame(normal[ii, jj], noise[(ii + y0) % noise_size, (jj + x0) % noise_size])
     t, b, n = frame[:, 0], frame[:, 1], frame[:, 2]
     pm = np.asarray(projection, dtype=np.float64)
+    # The kernel's radius, shrunk where it projects to more than max_radius_px.
+    scale = _pixel_scale(pm, iw, ih)
+    wz = np.ones(len(ii)) if ortho else np.maximum(-p[:, 2], 0.0)  # 0: a point at the eye (bad input)
+    bites = (reach >= 0) & (radius * scale > max_radius_px * wz)
+    rad = np.where(bites, max_radius_px * wz / scale, radius)
     unit, offset = tangent_planes(position, normal) if lookup == "plane" else (None, None)
     occlusion = np.zeros(len(ii))
     for s in kernel:
         # The same operation order as the kernel, so the two agree to the last bit.
-        sx = p[:, 0] + (t[:, 0] * s[0] + b[:, 0] * s[1] + n[:, 0] * s[2]) * radius
-        sy = p[:, 1] + (t[:, 1] * s[0] + b[:, 1] * s[1] + n[:, 1] * s[2]) * radius
-        sz = p[:, 2] + (t[:, 2] * s[0] + b[:, 2] * s[1] + n[:, 2] * s[2]) * radius
+        sx = p[:, 0] + (t[:, 0] * s[0] + b[:, 0] * s[1] + n[:, 0] * s[2]) * rad
+        sy = p[:, 1] + (t[:, 1] * s[0] + b[:, 1] * s[1] + n[:, 1] * s[2]) * rad
+        sz = p[:, 2] + (t[:, 2] * s[0] + b[:, 2] * s[1] + n[:, 2] * s[2]) * rad
         cx = pm[0, 0] * sx + pm[0, 1] * sy + pm[0, 2] * sz + pm[0, 3]
         cy = pm[1, 0] * sx + pm[1, 1] * sy + pm[1, 2] * sz + pm[1, 3]
         cw = pm[3, 0] * sx + pm[3, 1] * sy + pm[3, 2] * sz + pm[3, 3]
@@ -295,11 +346,15 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
         safe_w = np.where(front, cw, 1.0)
         with np.errstate(over="ignore", invalid="ignore"):
             inv_w = 1.0 / safe_w
-            col = (cx * inv_w + 1.0) * (0.5 * w)
-            row = (1.0 - cy * inv_w) * (0.5 * h)
-        inside = front & (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        c = np.where(inside, np.floor(np.where(inside, col, 0.0)), 0).astype(np.int64)
-        r = np.where(inside, np.floor(np.where(inside, row, 0.0)), 0).astype(np.int64)
+            col = (cx * inv_w + 1.0) * (0.5 * iw)
+            row = (1.0 - cy * inv_w) * (0.5 * ih)
+        inside = front & (col >= 0) & (col < iw) & (row >= 0) & (row < ih)
+        c = np.where(inside, np.floor(np.where(inside, col, 0.0)), 0).astype(np.int64) - x0
+        r = np.where(inside, np.floor(np.where(inside, row, 0.0)), 0).astype(np.int64) - y0
+        if reach >= 0:
+            inside &= (np.abs(c - jj) <= reach) & (np.abs(r - ii) <= reach)
+        inside &= (c >= 0) & (c < w) & (r >= 0) & (r < h)  # beyond the window: as off screen
+        c, r = np.where(inside, c, 0), np.where(inside, r, 0)
         hit = inside & cov[r, c]
         scene_z = position[r, c, 2].astype(np.float64)
         if lookup == "plane":
@@ -308,8 +363,8 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
         weight = np.ones(len(ii))
         if range_check:
             dist = np.abs(p[:, 2] - scene_z)
-            far = dist > radius
-            x = np.where(far, radius / np.where(far, dist, 1.0), 1.0)
+            far = dist > rad
+            x = np.where(far, rad / np.where(far, dist, 1.0), 1.0)
             weight = x * x * (3.0 - 2.0 * x)
         occlusion += np.where(occluded, weight, 0.0)
     out[ii, jj] = 1.0 - occlusion / samples
@@ -318,11 +373,11 @@ def ssao_reference(position: NDArray[np.float32], normal: NDArray[np.float32], p
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _ssao_kernel(r0, r1, position, normal, unit, offset, covered, pm, kernel, noise, radius, bias, range_check,
-                 plane, ortho, out):  # pragma: no cover
+                 plane, ortho, max_r_px, scale, reach, x0, y0, iw, ih, out):  # pragma: no cover
     h, w = position.shape[0], position.shape[1]
     ns = noise.shape[0]
     n_samples = kernel.shape[0]
-    half_w, half_h = 0.5 * w, 0.5 * h
+    half_w, half_h = 0.5 * iw, 0.5 * ih
     # The projection's rows as locals: the compiler cannot prove `out` does not alias `pm`.
     p00, p01, p02, p03 = pm[0, 0], pm[0, 1], pm[0, 2], pm[0, 3]
     p10, p11, p12, p13 = pm[1, 0], pm[1, 1], pm[1, 2], pm[1, 3]
@@ -336,7 +391,8 @@ def _ssao_kernel(r0, r1, position, normal, unit, offset, covered, pm, kernel, no
             nx, ny, nz = np.float64(normal[i, j, 0]), np.float64(normal[i, j, 1]), np.float64(normal[i, j, 2])
             nl = np.sqrt(nx * nx + ny * ny + nz * nz)
             nx, ny, nz = nx / nl, ny / nl, nz / nl
-            rx, ry, rz = noise[i % ns, j % ns, 0], noise[i % ns, j % ns, 1], noise[i % ns, j % ns, 2]
+            ni, nj = (i + y0) % ns, (j + x0) % ns
+            rx, ry, rz = noise[ni, nj, 0], noise[ni, nj, 1], noise[ni, nj, 2]
             d = rx * nx + ry * ny + rz * nz
             tx, ty, tz = rx - nx * d, ry - ny * d, rz - nz * d
             tl = np.sqrt(tx * tx + ty * ty + tz * tz)
@@ -348,12 +404,14 @@ def _ssao_kernel(r0, r1, position, normal, unit, offset, covered, pm, kernel, no
                 tl = np.sqrt(tx * tx + ty * ty + tz * tz)
             tx, ty, tz = tx / tl, ty / tl, tz / tl
             bx, by, bz = ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
+            wz = 1.0 if ortho else max(-pz, 0.0)
+            rad = max_r_px * wz / scale if reach >= 0 and radius * scale > max_r_px * wz else radius
             occlusion = 0.0
             for k in range(n_samples):
                 s0, s1, s2 = kernel[k, 0], kernel[k, 1], kernel[k, 2]
-                sx = px + (tx * s0 + bx * s1 + nx * s2) * radius
-                sy = py + (ty * s0 + by * s1 + ny * s2) * radius
-                sz = pz + (tz * s0 + bz * s1 + nz * s2) * radius
+                sx = px + (tx * s0 + bx * s1 + nx * s2) * rad
+                sy = py + (ty * s0 + by * s1 + ny * s2) * rad
+                sz = pz + (tz * s0 + bz * s1 + nz * s2) * rad
                 cx = p00 * sx + p01 * sy + p02 * sz + p03
                 cy = p10 * sx + p11 * sy + p12 * sz + p13
                 cw = p30 * sx + p31 * sy + p32 * sz + p33
@@ -362,9 +420,13 @@ def _ssao_kernel(r0, r1, position, normal, unit, offset, covered, pm, kernel, no
                 inv_w = 1.0 / cw  # one division for both coordinates
                 col = (cx * inv_w + 1.0) * half_w
                 row = (1.0 - cy * inv_w) * half_h
-                if not (col >= 0.0 and col < w and row >= 0.0 and row < h):
+                if not (col >= 0.0 and col < iw and row >= 0.0 and row < ih):
                     continue  # off screen: unknown, counted as unoccluded
-                c, r = int(np.floor(col)), int(np.floor(row))
+                c, r = int(np.floor(col)) - x0, int(np.floor(row)) - y0
+                if reach >= 0 and (abs(c - j) > reach or abs(r - i) > reach):
+                    continue  # past the clamp (the sample came nearer the camera): as off screen
+                if not (c >= 0 and c < w and r >= 0 and r < h):
+                    continue  # beyond the window (only within the apron of a tile): as off screen
                 if not covered[r, c]:
                     continue  # background is infinitely far behind every sample
                 if plane:
@@ -374,7 +436,7 @@ def _ssao_kernel(r0, r1, position, normal, unit, offset, covered, pm, kernel, no
                 if scene_z - sz > bias:
                     if range_check:
                         dist = abs(pz - scene_z)
-                        x = radius / dist if dist > radius else 1.0
+                        x = rad / dist if dist > rad else 1.0
                         occlusion += x * x * (3.0 - 2.0 * x)
                     else:
                         occlusion += 1.0
@@ -384,12 +446,14 @@ def _ssao_kernel(r0, r1, position, normal, unit, offset, covered, pm, kernel, no
 def ssao(position: NDArray[np.float32], normal: NDArray[np.float32], projection: NDArray[np.float64], *,
          samples: int = 16, radius: float = DEFAULT_RADIUS, bias: float = DEFAULT_BIAS, noise_size: int = 4,
          seed: int = 0, range_check: bool = True, lookup: str = "plane",
-         depth: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+         depth: NDArray[np.float32] | None = None, max_radius_px: float = math.inf,
+         image: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
     """Same contract as :func:`ssao_reference`; one parallel pass over the rows (numba).
 
     Cost: ``H * W * samples`` projections and buffer reads.
     """
     ortho = _check(position, normal, projection, samples, radius, bias, noise_size, lookup)
+    x0, y0, iw, ih, reach = _image(image, position.shape[1], position.shape[0], max_radius_px)
     kernel = ssao_kernel(samples, seed)
     noise = ssao_noise(noise_size, seed)
     cov = np.ascontiguousarray(covered_pixels(normal, depth))
@@ -402,5 +466,7 @@ def ssao(position: NDArray[np.float32], normal: NDArray[np.float32], projection:
         unit, offset = np.zeros((1, 1, 3)), np.zeros((1, 1))
     for_blocks(_ssao_kernel, position.shape[0], np.ascontiguousarray(position), np.ascontiguousarray(normal), unit,
                offset, cov, np.ascontiguousarray(projection, dtype=np.float64), kernel, noise, float(radius),
-               float(bias), bool(range_check), lookup == "plane", ortho, out, block=4)
+               float(bias), bool(range_check), lookup == "plane", ortho, float(max_radius_px),
+               float(_pixel_scale(np.asarray(projection, dtype=np.float64), iw, ih)), reach, x0, y0, iw, ih, out,
+               block=4)
     return out
