@@ -313,9 +313,10 @@ COVERAGE = BufferSpec("float32", 1, "any", "any")
 #: and what is derived from them), ``materials`` (materials, textures and which object has
 #: which), ``lights`` (every field of every light), ``light_poses`` (every light's kind,
 #: position, direction, cone and ``casts_shadows``, not its colour), ``camera`` (pose,
-#: projection, resolution); ``light:NAME`` and ``light_pose:NAME`` are one light's.
+#: projection, resolution), ``window`` (the camera's rendered pixels, a screen tile);
+#: ``light:NAME`` and ``light_pose:NAME`` are one light's.
 SCENE = ResourceSpec("scene", "rendergraph.scene.model:Scene", doc="camera, lights, materials and meshes",
-                     parts=("geometry", "materials", "lights", "light_poses", "camera"),
+                     parts=("geometry", "materials", "lights", "light_poses", "camera", "window"),
                      qualified=("light", "light_pose"), gives_frame=True)
 SHADOW_MAP = ResourceSpec("shadow_map", "rendergraph.render.shadow_map:ShadowMap",
                           doc="light-space linear depth (R, R) and the light's view and projection", bytes_per_pixel=4.0)

@@ -70,7 +70,7 @@ from .context import RunContext
 from .dump import make_dump
 from .estimate import MemoryEstimate, check_memory, estimate_plan, exceeds
 from .tiling import TilingRecord, assemble, find_region, tiles_for
-from .buffers import ResourceSpec
+from .buffers import BufferSpec, ResourceSpec
 from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
 from .heap import reuse_freed_memory
@@ -159,6 +159,9 @@ class Executor:
         self.memory_limit = memory_limit
         self.tile_size = tile_size
         self._tiles = True  # False in the executor that renders one tile: tiles are not tiled again
+        # In the executor that renders the tiles: the last value of each non-buffer output
+        # (a shadow map), by where it is and its key, so tiles that key it alike share one.
+        self._kept: dict[str, tuple[str, Any]] | None = None
         self._plan_cache: tuple[str, Plan] | None = None
 
     def run(
@@ -607,9 +610,13 @@ class Executor:
 
     def _tile_executor(self) -> Executor:
         """The executor that renders one tile: it keeps nothing between tiles (no output cache,
-        no disk cache: a tile's buffers are never wanted again) and never tiles again."""
+        no disk cache: a tile's buffers are never wanted again) and never tiles again.  It keeps
+        the last value of each output that is not a frame buffer: one whose key is the same in
+        every tile (a shadow map fitted to the whole view, which reads the ``camera`` part but
+        not the ``window``) is rendered once."""
         child = Executor(memory_cache_bytes=0, reuse_memory=False, memory_limit=self.memory_limit)
         child._tiles = False
+        child._kept = {}
         return child
 
     def _tile_runner(self, graph: Graph, record: TilingRecord, overrides: list[Any], scene: Any
@@ -659,6 +666,10 @@ class Executor:
     def _lookup(self, key: str, spec: Any, where: str) -> Any | None:
         # Both caches are asked for a value of this spec: neither hands a consumer anything
         # else (the disk cache also checks the entry was written for this very key).
+        if self._kept is not None:
+            hit = self._kept.get(where)
+            if hit is not None and hit[0] == key:
+                return hit[1]
         v = self.memory.get(key, spec)
         if v is None and self.disk is not None:
             v = self.disk.get(key, spec, where=where)
@@ -671,6 +682,8 @@ class Executor:
         return key in self.memory or (self.disk is not None and key in self.disk)
 
     def _store(self, key: str, value: Any, spec: Any, where: str = "") -> None:
+        if self._kept is not None and not isinstance(spec, BufferSpec):
+            self._kept[where] = (key, value)  # one per output: a value keyed per tile is replaced
         self.memory.put(key, value, spec)
         if self.disk is not None:
             self.disk.put(key, value, spec, where=where)  # never raises: a cache problem is a warning

@@ -150,8 +150,8 @@ def test_a_material_colour_re_runs_the_gbuffer_not_the_shadow_map(tmp_path, defe
 def test_the_report_lists_the_parts_each_key_covered(tmp_path, deferred) -> None:
     result = Executor().run(deferred, scene=write_scene(tmp_path, "a"), overrides=SMALL)
     parts = {n["node"]: n.get("scene_parts") for n in result.report()["nodes"]}
-    assert parts["gb"] == ["camera", "geometry", "materials"]
-    assert parts["sun_map"] == ["camera", "geometry", "light_poses"]  # fitted to the view by default
+    assert parts["gb"] == ["camera", "geometry", "materials", "window"]  # rasterizes its window's pixels
+    assert parts["sun_map"] == ["camera", "geometry", "light_poses"]  # fitted to the whole view by default
     assert parts["lit"] == ["camera", "lights"]
     assert parts["sun"] == ["camera"]
     assert parts["tm"] is None and parts["scene"] is None
@@ -425,7 +425,7 @@ def test_an_undeclared_scene_input_reads_and_is_keyed_on_everything(tmp_path) ->
     ex = Executor()
     first = ex.run(g, scene=write_scene(tmp_path, "a"))
     assert {n.node: n.scene_parts for n in first.nodes}["all"] == ["camera", "geometry", "light_poses", "lights",
-                                                                   "materials"]
+                                                                   "materials", "window"]
     assert "all" in ran(ex.run(g, scene=write_scene(tmp_path, "b", no_shadows)))
     assert "all" not in ran(ex.run(g, scene=write_scene(tmp_path, "b", no_shadows)))
 

@@ -87,8 +87,8 @@ def test_a_window_outside_the_image_is_refused():
                                                          "scene.window=[0,0,17,1]"])
 
 
-def test_the_window_is_part_of_the_camera_key():
-    # Rule: tiles never share a cache key with each other or with the whole frame.
+def test_tiles_never_share_a_key_with_each_other_or_the_whole_frame():
+    # Rule: through the window part, which the G-buffer reads.
     g = Graph.load("graphs/phong.json")
     ex = Executor(memory_cache_bytes=0)
     base = ["scene.width=32", "scene.height=32"]
@@ -206,6 +206,31 @@ def test_the_ao_clamp_bites_only_near_the_camera(ao_pass):
         outs[mr] = Executor(memory_cache_bytes=0, memory_limit=0).run(g, outputs=["ao.ao"])["ao.ao"]
     np.testing.assert_array_equal(outs[0.125], outs[0.9])
     assert not np.array_equal(outs[0.03], outs[0.9])
+
+
+def test_a_camera_fitted_shadow_map_is_rendered_once_for_all_tiles(monkeypatch):
+    # Its key covers the camera part, which leaves out the window: every tile keys it alike,
+    # and the executor rendering the tiles keeps it between them.
+    from rendergraph.passes.shadow_map import ShadowMapPass
+
+    calls = []
+    run = ShadowMapPass.run
+    monkeypatch.setattr(ShadowMapPass, "run", lambda self, scene: calls.append(scene.camera.window) or run(self, scene))
+    g = _with_resolve("graphs/deferred.json", "lit.color", factor=2, filt="tent", width=40, height=30)
+    tiled = Executor(memory_cache_bytes=0, memory_limit=0, tile_size=8).run(g)
+    assert tiled.tiling.tiles == 5 * 4 and calls == [None]  # once, and it saw the whole view
+    reasons = {n.node: n.reason for n in tiled.nodes}
+    assert "per screen tile" in reasons["sun_map"]
+
+
+def test_the_window_is_its_own_scene_part():
+    # Passes placing pixels by image coordinates declare it; the others see the whole view.
+    scene = builtin_scene("builtin:teapot").with_resolution(47, 31)
+    part = scene.with_window((5, 7, 20, 11))
+    assert part.part_key("camera") == scene.part_key("camera")
+    assert part.part_key("window") != scene.part_key("window") and part.content_key() != scene.content_key()
+    assert part.part_view(frozenset({"camera"}), "t").camera.window is None
+    assert part.part_view(frozenset({"camera", "window"}), "t").camera.window == (5, 7, 20, 11)
 
 
 def _with_resolve_run_unshadowed(width: int, height: int) -> np.ndarray:

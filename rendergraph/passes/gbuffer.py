@@ -47,7 +47,7 @@ class GBufferPass(Pass):
     #: Memory estimate (benchmarks/memory_estimate.py): the rasterizer's float64 depth, int32 triangle and float32 barycentric buffers (24 B) and the gathers' temporaries; measured up to 45 (depth alone).
     working_bytes_per_pixel: ClassVar[float] = 48.0
 
-    scene = Input(SCENE, reads=("geometry", "materials", "camera"))
+    scene = Input(SCENE, reads=("geometry", "materials", "camera", "window"))
     position = Output(POSITION_VIEW, doc="view-space position; 0 where empty")
     normal = Output(NORMAL_VIEW, doc="view-space unit normal; 0 where empty")
     depth = Output(DEPTH, doc="linear view depth (-z_view); +inf where empty")

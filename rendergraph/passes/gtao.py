@@ -69,7 +69,7 @@ class GTAOPass(Pass):
     #: Memory estimate (benchmarks/memory_estimate.py): float64 view positions and per-slice horizons; measured up to 32.
     working_bytes_per_pixel: ClassVar[float] = 40.0
 
-    scene = Input(SCENE, reads=("camera",), doc="the camera's projection")
+    scene = Input(SCENE, reads=("camera", "window"), doc="the camera's projection and window")
     position = Input(POSITION_VIEW, doc="view-space positions")
     normal = Input(NORMAL_VIEW, doc="view-space unit normals")
     depth = Input(DEPTH, optional=True, default="empty where the normal is 0", doc="marks empty pixels (+inf)")

@@ -36,7 +36,7 @@ class HalftonePass(Pass):
     calibration of the radius table.
     """
 
-    scene = Input(SCENE, reads=("lights", "camera"), doc="lights and camera")
+    scene = Input(SCENE, reads=("lights", "camera", "window"), doc="lights, camera and its window")
     position = Input(POSITION_VIEW)
     normal = Input(NORMAL_VIEW)
     albedo = Input(ALBEDO, doc="ink base colour")

@@ -625,7 +625,7 @@ class Scene:
         # camera, so a scene derived with another camera hashes its meshes no more.
         desc = {
             "format": "rendergraph.scene.key/2",
-            "parts": {p: self.part_key(p) for p in ("geometry", "materials", "lights", "camera")},
+            "parts": {p: self.part_key(p) for p in ("geometry", "materials", "lights", "camera", "window")},
             "files": [h for _, h in self.source_files],
         }
         return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()
@@ -681,7 +681,7 @@ class Scene:
 
 #: Which parts a change of each Scene field can change.
 _FIELD_PARTS: dict[str, tuple[str, ...]] = {
-    "camera": ("camera",),
+    "camera": ("camera", "window"),
     "lights": ("lights", "light_poses", "light", "light_pose"),
     "materials": ("materials",),
     "objects": ("geometry", "materials"),  # the material assignment is the objects'

@@ -18,9 +18,15 @@ part               covers
 ``lights``         every field of every light, in order
 ``light_poses``    every light's name, kind, position, direction, cone and ``casts_shadows``
                    (not its colour, intensity or falloff), in order
-``camera``         position, target, up, field of view, near, far, resolution and window (the
-                   scene pass's supersampling, camera overrides and tile window are applied
-                   to it; a screen tile never shares a key with another or the whole frame)
+``camera``         position, target, up, field of view, near, far and resolution (the scene
+                   pass's supersampling and camera overrides are applied to it), not the
+                   window: what is fitted to the view (a shadow map) is fitted to the whole
+                   view, and is the same for every screen tile
+``window``         the pixels of the camera's image rendered (``camera.frame``: a screen tile,
+                   or the whole image).  A pass that renders or places pixels by their image
+                   coordinates (the G-buffer, a noise tile, a dot screen) declares it with
+                   ``camera``; a pass that does not sees the camera without its window
+                   (``camera.window`` is ``None``), so it cannot depend on it unkeyed
 ``light:NAME``     every field of the light named NAME, and every light's name and
                    ``casts_shadows`` (which number the shadow channels)
 ``light_pose:NAME`` the pose of the light named NAME, and every light's name and ``casts_shadows``
@@ -58,7 +64,7 @@ __all__ = ["PARTS", "POSE_FIELDS", "SceneView", "LightView", "UndeclaredSceneRea
            "find_light", "shadow_channel", "shadow_light_parts"]
 
 #: The unqualified parts, as :data:`rendergraph.buffers.SCENE` declares them.
-PARTS = ("geometry", "materials", "lights", "light_poses", "camera")
+PARTS = ("geometry", "materials", "lights", "light_poses", "camera", "window")
 #: A light's fields that place it (what a shadow map depends on); the rest is its emission.
 POSE_FIELDS = ("kind", "position", "direction", "inner_angle", "outer_angle", "casts_shadows")
 #: What every light-part view may read of any light: the shadow channels are numbered by it.
@@ -103,7 +109,9 @@ def part_key(scene: Scene, part: str) -> str:
     if part == "light_poses":
         return _digest({"part": "light_poses/1", "lights": [[lt.name, light_pose(lt)] for lt in scene.lights]})
     if part == "camera":
-        return _digest({"part": "camera/1", "camera": scene.camera.describe()})
+        return _digest({"part": "camera/2", "camera": scene.camera.with_window(None).describe()})
+    if part == "window":
+        return _digest({"part": "window/1", "frame": list(scene.camera.frame)})
     if family in ("light", "light_pose") and name:
         mine = [lt for lt in scene.lights if lt.name == name]
         what = [lt.describe() for lt in mine] if family == "light" else [light_pose(lt) for lt in mine]
@@ -228,7 +236,10 @@ class SceneView:
     def camera(self) -> Camera:
         if "camera" not in self._access.parts:
             raise self._deny("camera", "camera")
-        return self._scene.camera
+        cam = self._scene.camera
+        if cam.window is not None and "window" not in self._access.parts:
+            return cam.with_window(None)  # the whole view: the part this pass is keyed on
+        return cam
 
     @property
     def lights(self) -> tuple[Any, ...]:
