@@ -76,6 +76,17 @@ class RenderGraphError(Exception):
             return extra[name]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
+    def __copy__(self) -> Self:
+        # What copy.copy does by default -- rebuild from __reduce__, then restore the state --
+        # spelt out: tblib, which dask.distributed installs, registers a copyreg reducer for
+        # every exception class, and its generic rebuild cannot make an error that is both a
+        # ValueError and an OSError (SceneFileNotFoundError), so with_context would fail there.
+        rebuild, args, *state = self.__reduce__()
+        new = rebuild(*args)
+        if state and state[0]:
+            new.__setstate__(state[0])
+        return new
+
     def with_context(self, *, file: str | None = None, node: str | None = None, port: str | None = None,
                      param: str | None = None, pass_name: str | None = None) -> Self:
         """A copy of this error, of the same class, with the missing location filled in.

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..errors import RenderGraphError
 from ..warn import WarningPrinter
+from .batch import add_batch_options, add_parsers as _add_batch
 from .errors import USER_ERRORS, report_error
 from .render import add_parsers as _add_render_and_looks
 
@@ -110,6 +111,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeat", type=int, default=3, help="timed runs per setting (median)")
     p.add_argument("-o", "--out", default="sweep", metavar="DIR", help="where sweep.csv/.md/.png go")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, per-setting lines or warnings")
+    add_batch_options(p, cache=True)
+    _add_batch(sub)
     p = sub.add_parser("bake-normals", help="bake a normal-map PNG of a scene or mesh from its depth (seed method)")
     p.add_argument("scene", help="scene .json, mesh file, .gltf/.glb or builtin:NAME")
     p.add_argument("-o", "--out", required=True, metavar="OUT.png")
@@ -185,6 +188,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_compare(args)
     if args.command == "sweep":
         return _cmd_sweep(args)
+    if args.command == "batch":
+        from .batch import cmd_batch
+
+        return cmd_batch(args)
     raise AssertionError(args.command)
 
 
@@ -419,14 +426,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     from ..progress import status_line
 
+    from ..batch import raise_for_failures
+    from .batch import open_batch
+
     line = None if args.quiet else status_line()
-    with line if line is not None else contextlib.nullcontext(), _warnings_above(args, line):
+    with open_batch(args) as batch, line if line is not None else contextlib.nullcontext(), \
+            _warnings_above(args, line):
         result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
                        reference_port=args.reference_port, mask=args.mask, overrides=args.overrides,
-                       repeat=args.repeat, status=line, log=None if args.quiet else _to_stderr)
-    sys.stdout.write(result.to_markdown())
-    for path in write_outputs(result, args.out):
-        print(f"wrote {path}", file=sys.stderr)
+                       repeat=args.repeat, status=line, log=None if args.quiet else _to_stderr, batch=batch,
+                       raise_failures=False)
+    if result.rows:
+        sys.stdout.write(result.to_markdown())
+        for path in write_outputs(result, args.out):
+            print(f"wrote {path}", file=sys.stderr)
+    raise_for_failures(result.failures, name="setting")
     return 0
 
 

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ..errors import RenderGraphError
+from .batch import add_batch_options
 
 __all__ = ["add_parsers", "cmd_looks", "cmd_render"]
 
@@ -114,6 +115,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="render again whenever the model, a file it names (MTL, textures, buffers) or the look "
                         "changes (Ctrl-C stops)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, summary or warnings")
+    add_batch_options(p)
 
     p = sub.add_parser("looks", help="list the shipped graphs (builtin:NAME, render --look NAME)",
                        description="The graphs installed with rendergraph, usable from anywhere as builtin:NAME "
@@ -156,29 +158,36 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise RenderGraphError("--orbit turns the camera over a turntable's frames, and there is one frame",
                                hint="add --frames N (e.g. --frames 36 --orbit 360), or turn the single view with "
                                     "--azimuth DEGREES")
+    if (args.workers or args.scheduler) and args.frames == 1:
+        raise RenderGraphError(f"{'--workers' if args.workers else '--scheduler'} runs the frames of a turntable on "
+                               "worker processes, and there is one frame",
+                               hint="add --frames N (e.g. --frames 36 --orbit 360), or drop the option")
+    from .batch import open_batch
+
     ex = Executor(cache_dir=args.cache)
-    if not args.watch:
-        _render_once(args, ex, set())
-        return 0
-    from .errors import report_error
-    from .watch import watch
+    with open_batch(args, executor=ex) as batch:  # a cluster stays up across --watch's runs
+        if not args.watch:
+            _render_once(args, ex, set(), batch)
+            return 0
+        from .errors import report_error
+        from .watch import watch
 
-    def once(files: set[str]) -> None:
-        if getattr(args, "warnings", None) is not None:
-            args.warnings.forget()  # each run says its own warnings again
-        _render_once(args, ex, files)
+        def once(files: set[str]) -> None:
+            if getattr(args, "warnings", None) is not None:
+                args.warnings.forget()  # each run says its own warnings again
+            _render_once(args, ex, files, batch)
 
-    return watch(once, always=[] if args.model.startswith("builtin:") else [args.model],
-                 on_error=lambda exc: report_error(exc, debug=args.debug),
-                 say=None if args.quiet else (lambda text: print(text, file=sys.stderr)))
+        return watch(once, always=[] if args.model.startswith("builtin:") else [args.model],
+                     on_error=lambda exc: report_error(exc, debug=args.debug),
+                     say=None if args.quiet else (lambda text: print(text, file=sys.stderr)))
 
 
-def _render_once(args: argparse.Namespace, ex, files: set[str]) -> None:  # noqa: ANN001 - an Executor
-    """Stage the model, run the look (per frame) on ``ex``, write the files; every file read
-    goes into ``files`` (for ``--watch``)."""
+def _render_once(args: argparse.Namespace, ex, files: set[str], batch) -> None:  # noqa: ANN001 - internal
+    """Stage the model, run the look on ``ex`` (the frames of a turntable as a ``batch``,
+    here or on workers), write the files; every file read goes into ``files`` (for ``--watch``)."""
     import time
 
-    from ..frames import FrameJob, orbit_angles, run_frames, scene_nodes, turntable_jobs, turntable_overrides
+    from ..frames import FrameJob, orbit_angles, scene_nodes, turntable_jobs, turntable_overrides
     from ..scene.stage import DEFAULT_AZIMUTH, stage_model
     from ..scene.framing import DEFAULT_FILL
 
@@ -204,7 +213,7 @@ def _render_once(args: argparse.Namespace, ex, files: set[str]) -> None:  # noqa
     if kind == "still":
         _render_still(args, graph, scene, jobs[0], ex, out, requested)
     else:
-        _render_frames(args, graph, scene, jobs, ex, out, requested, run_frames, turntable_overrides(graph))
+        _render_frames(args, graph, scene, jobs, batch, out, requested, turntable_overrides(graph))
     if not args.quiet:
         tris = scene.geometry().n_faces
         print(f"{args.model}: {tris} triangles, look {args.look}, {scene.camera.width}x{scene.camera.height}, "
@@ -231,38 +240,54 @@ def _render_still(args, graph, scene, job, ex, out: Path, requested) -> None:  #
         print(f"wrote {out}", file=sys.stderr)
 
 
-def _render_frames(args, graph, scene, jobs, ex, out: Path, requested, run_frames,  # noqa: ANN001
+def _render_frames(args, graph, scene, jobs, batch, out: Path, requested,  # noqa: ANN001 - internal
                    shared: list[str]) -> None:
+    """The turntable as one batch (:class:`rendergraph.batch.Batch`): each frame a job, its
+    PNG written here as it arrives, the animation once every frame is in."""
     from ..animation import write_animation
+    from ..batch import BatchProgress, Job, JobOutcome, raise_for_failures
     from ..buffers import BufferSpec
     from ..imageio import write_png
     from ..preview import display_image
+    from ..progress import status_line
 
     digits = max(3, len(str(len(jobs) - 1)))
-    pictures = []
+    pictures: dict[int, object] = {}
     # The shared shadow maps first, so the look's own --set can still say otherwise.
-    for job, result in run_frames(graph, jobs, executor=ex, scene=scene, overrides=[*shared, *args.overrides],
-                                  outputs=requested):
-        ref = result.plan.requested[0]
-        spec = result.plan.node(ref.node).output_specs[ref.port]
+    batch_jobs = [Job(graph, scene=scene, overrides=(*shared, *args.overrides, *job.overrides),
+                      outputs=tuple(requested) if requested else None, label=f"frame {job.index + 1}/{len(jobs)}")
+                  for job in jobs]
+
+    def on_done(outcome: JobOutcome) -> str:
+        where = "" if outcome.worker == "in-process" else f" on {outcome.worker}"
+        if not outcome.ok:
+            return f"{outcome.label}{where}: failed: {outcome.error}"
+        run = outcome.value
+        ref = next(iter(run.outputs))
+        spec = run.specs[ref]
         if not isinstance(spec, BufferSpec):
             raise RenderGraphError(f"output '{ref}' of look '{args.look}' is a {spec.describe()}, not an image",
                                    hint="pick a look whose output is an image (`rendergraph looks`)")
-        image = display_image(result.outputs[str(ref)], spec, exposure=args.exposure)
+        image = display_image(run.outputs[ref], spec, exposure=args.exposure)
         if image.ndim == 2:
             image = image[..., None].repeat(3, axis=2)
         image = image[..., :3]
-        frame = out.with_name(f"{out.stem}_{job.index:0{digits}d}.png")
+        frame = out.with_name(f"{out.stem}_{jobs[outcome.index].index:0{digits}d}.png")
         write_png(frame, image)
-        pictures.append(image)
-        if not args.quiet:
-            counts: dict[str, int] = {}
-            for n in result.nodes:
-                counts[n.status] = counts.get(n.status, 0) + 1
-            said = ", ".join(f"{v} {k}" for k, v in counts.items())
-            print(f"frame {job.index + 1}/{len(jobs)}: {said} in {result.seconds * 1e3:.0f} ms -> {frame}",
-                  file=sys.stderr)
-    write_animation(out, pictures, fps=args.fps)
+        pictures[outcome.index] = image
+        return f"{outcome.label}{where}: {run.summary()} -> {frame}"
+
+    say = None if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+    line = None if args.quiet else status_line()
+    progress = BatchProgress(line, len(batch_jobs), name="frame", log=say)
+    try:
+        outcomes = batch.run(batch_jobs, progress=progress, on_done=on_done)
+    finally:
+        progress.close()
+        if line is not None:
+            line.close()
+    raise_for_failures(outcomes, name="frame")
+    write_animation(out, [pictures[i] for i in range(len(jobs))], fps=args.fps)
     if not args.quiet:
         print(f"wrote {out} ({len(pictures)} frames)", file=sys.stderr)
 

@@ -1,0 +1,261 @@
+"""Batches (``rendergraph.batch``): in-process, and on a real two-worker Dask ``LocalCluster``
+of processes -- a turntable and a sweep compared image by image with the in-process result,
+a worker killed in the middle of a task, a bad job failing alone, several writers on one
+cache.  Images are tiny (24x20) so the module stays within a few tens of seconds.
+"""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import batch_helpers
+from batch_helpers import TINY
+from rendergraph import Executor, Graph
+from rendergraph.batch import Batch, BatchError, BatchProgress, Job, WorkerConfig, plan_warm, raise_for_failures
+from rendergraph.frames import orbit_angles, scene_nodes, turntable_jobs, turntable_overrides
+
+FRAMES = 5
+
+
+@pytest.fixture(scope="module")
+def look():
+    return Graph.load("builtin:deferred")
+
+
+@pytest.fixture(scope="module")
+def staged():
+    from rendergraph.scene.stage import stage_model
+
+    return stage_model("builtin:teapot", size=(24, 20), orbits_deg=orbit_angles(FRAMES, 360.0))
+
+
+def frame_jobs(look, staged, **kw):
+    shared = turntable_overrides(look)
+    return [Job(look, scene=staged, overrides=(*shared, *f.overrides), label=f"frame {f.index + 1}", **kw)
+            for f in turntable_jobs(FRAMES, 360.0, nodes=scene_nodes(look))]
+
+
+@pytest.fixture(scope="module")
+def in_process(look, staged):
+    """The turntable's images rendered here, one executor, no disk cache: what every
+    cluster run must reproduce exactly."""
+    with Batch.open() as batch:
+        outcomes = batch.run(frame_jobs(look, staged))
+    raise_for_failures(outcomes)
+    return [o.value.outputs["tm.image"] for o in outcomes]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    pytest.importorskip("distributed")
+    batch = Batch.open(workers=2, dashboard=False)  # 127.0.0.1 only
+    yield batch
+    batch.close()
+
+
+def on(cluster, cache_dir, **config):
+    """The cluster's workers with executors on ``cache_dir`` (a new cache dir: new executors)."""
+    return Batch(client=cluster.client, config=WorkerConfig(cache_dir=str(cache_dir), **config))
+
+
+# -- in-process ---------------------------------------------------------------------------------
+
+
+def test_in_process_batch_matches_running_each_job_alone(look, staged, in_process):
+    # The batch is one executor over the jobs; each frame must equal a fresh executor's run.
+    for job, image in zip(frame_jobs(look, staged), in_process):
+        alone = Executor().run(job.graph, overrides=list(job.overrides), scene=job.scene)["tm.image"]
+        assert np.array_equal(alone, image)
+
+
+@pytest.mark.parametrize("where", ["in-process", "cluster"])
+def test_a_bad_job_fails_alone_with_its_message(look, staged, where, request, tmp_path):
+    jobs = frame_jobs(look, staged)[:3]
+    jobs.insert(1, Job(look, scene=staged, overrides=("ao.steps=-3",), label="bad steps"))
+    jobs.append(Job(look, scene="no/such/scene.json", label="missing scene"))
+    batch = Batch.open() if where == "in-process" else on(request.getfixturevalue("cluster"), tmp_path)
+    outcomes = batch.run(jobs)
+    assert [o.ok for o in outcomes] == [True, False, True, True, False]
+    bad, missing = outcomes[1], outcomes[4]
+    assert "node 'ao' (gtao): parameter 'steps'" in bad.error and "must be >= 1, got -3" in bad.error
+    assert not bad.internal and bad.error_type == "ParameterError"
+    assert "scene.json" in missing.error and not missing.internal
+    with pytest.raises(BatchError) as info:
+        raise_for_failures(outcomes, name="frame")
+    text = str(info.value)
+    assert text.startswith("2 of 5 frames failed (the others finished):")
+    assert "\n  bad steps: " in text and "\n  missing scene: " in text
+    assert [o.label for o in info.value.failures] == ["bad steps", "missing scene"]
+
+
+def test_warm_plan_shares_the_turntables_shadow_map_and_a_sweeps_gbuffer(look, staged):
+    (warm,) = plan_warm(frame_jobs(look, staged))
+    assert warm.nodes == ("sun_map",) and warm.members == tuple(range(FRAMES))
+    assert warm.job.outputs == ("sun_map.map",)
+    ssao = Graph.load("builtin:ssao")
+    jobs = [Job(ssao, overrides=(*TINY, f"ao.samples={s}")) for s in (4, 8, 16)]
+    (warm,) = plan_warm(jobs)
+    assert warm.nodes == ("gb",) and set(warm.job.outputs) == {"gb.depth", "gb.mask", "gb.normal", "gb.position"}
+    # Two image sizes: two groups, each warming its own G-buffer; a lone job warms nothing.
+    jobs = [Job(ssao, overrides=(f"scene.width={w}", "scene.height=20", f"ao.samples={s}"))
+            for w in (24, 16) for s in (4, 8)]
+    jobs.append(Job(ssao, overrides=("scene.width=8", "scene.height=8")))
+    assert sorted(w.members for w in plan_warm(jobs)) == [(0, 1), (2, 3)]
+    assert plan_warm([jobs[0]]) == []
+
+
+def test_progress_counts_done_running_failed_and_retried():
+    from rendergraph.batch import JobOutcome
+
+    logged = []
+    p = BatchProgress(None, 3, name="frame", log=logged.append)
+    p.started(0, "w1")
+    p.started(1, "w2")
+    assert p._text() == "frame 0/3 done, 2 running"
+    p.started(0, "w2")  # its worker was lost: started again
+    p.finished(JobOutcome(0, "frame 1"), "frame 1: ok")
+    p.finished(JobOutcome(1, "frame 2", error="boom"), "frame 2: failed")
+    p.started(1, "w1")  # a late event of a finished job changes nothing
+    assert p._text() == "frame 2/3 done, 0 running, 1 failed, 1 retried"
+    assert logged == ["frame 1: ok", "frame 2: failed"]
+
+
+# -- on a two-worker LocalCluster ----------------------------------------------------------------
+
+
+def test_turntable_on_two_workers_matches_in_process_and_reruns_compute_nothing(
+        cluster, look, staged, in_process, tmp_path):
+    outcomes = on(cluster, tmp_path).run(frame_jobs(look, staged))
+    raise_for_failures(outcomes)
+    assert [o.index for o in outcomes] == list(range(FRAMES))  # job order, whatever the finishing order
+    assert all(o.worker.startswith("tcp://127.0.0.1:") and o.numba_threads == 1 for o in outcomes)
+    for o, image in zip(outcomes, in_process):
+        assert np.array_equal(o.value.outputs["tm.image"], image), o.label
+    # The scene-fitted shadow map was computed once, by the warm task, before any frame.
+    assert not any("sun_map" in o.value.ran for o in outcomes)
+    # Again, with new executors on both workers (empty memory) and the same disk cache:
+    # every frame is served from it, nothing runs.
+    again = on(cluster, tmp_path, memory_cache_bytes=64 << 20).run(frame_jobs(look, staged))
+    for o, image in zip(again, in_process):
+        assert o.ok and o.value.ran == () and np.array_equal(o.value.outputs["tm.image"], image)
+
+
+def test_sweep_on_two_workers_matches_in_process(cluster, tmp_path):
+    from rendergraph.cli.sweep import sweep
+
+    ssao, ref = Graph.load("builtin:ssao"), Graph.load("builtin:ao_reference")
+    fixed = [*TINY, "ao.seed=3"]
+    vary = ["ao.samples=4,8", "ao.radius=0.3,0.6"]
+    here = sweep(ssao, vary, ref, "ao_blur.ao", reference_port="ao.ao", mask="gb.mask", overrides=fixed, repeat=1)
+    there = sweep(ssao, vary, ref, "ao_blur.ao", reference_port="ao.ao", mask="gb.mask", overrides=fixed, repeat=1,
+                  batch=on(cluster, tmp_path / "sweep"))
+    assert len(there.rows) == 4 and not there.failures
+    for a, b in zip(here.rows, there.rows):
+        assert {k: v for k, v in a.items() if k != "ms"} == {k: v for k, v in b.items() if k != "ms"}
+    # Every setting's image, on the workers and here.
+    jobs = [Job(ssao, overrides=(*fixed, f"ao.samples={s}", f"ao.radius={r}"), outputs=("ao_blur.ao",))
+            for s in (4, 8) for r in (0.3, 0.6)]
+    remote = on(cluster, tmp_path / "jobs").run(jobs)
+    for job, o in zip(jobs, remote):
+        local = Executor().run(job.graph, overrides=list(job.overrides), outputs=list(job.outputs))
+        assert np.array_equal(o.value.outputs["ao_blur.ao"], local["ao_blur.ao"])
+    assert not any("gb" in o.value.ran for o in remote)  # the G-buffer: once, in the warm task
+
+
+def test_a_worker_killed_in_the_middle_of_a_task_is_retried_with_identical_results(
+        cluster, look, staged, in_process, tmp_path):
+    marker = tmp_path / "killed"
+    work = functools.partial(batch_helpers.dying_run, marker=str(marker), victim="frame 3")
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(batch_helpers)
+    try:
+        outcomes = on(cluster, tmp_path / "cache").run(frame_jobs(look, staged, work=work))
+    finally:
+        cloudpickle.unregister_pickle_by_value(batch_helpers)
+    assert marker.exists()  # the worker running frame 3 died mid-run...
+    raise_for_failures(outcomes)  # ...and Dask ran it again elsewhere
+    for o, image in zip(outcomes, in_process):
+        assert np.array_equal(o.value.outputs["tm.image"], image), o.label
+        assert not [m for c, m in o.warnings if c.__name__ == "CacheWarning"]
+    cluster.client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed one
+
+
+# -- several writers on one cache ------------------------------------------------------------------
+
+
+def test_three_writers_on_one_cache_never_read_a_partial_entry(tmp_path):
+    # Three processes render the same frames on one disk cache at the same time, each with no
+    # memory cache, so every round reads entries the others may be writing: none may fail its
+    # checks (a warning is an error in the writers) and every image must be the same.
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(3, mp_context=ctx) as pool:
+        results = list(pool.map(batch_helpers.write_repeatedly, [str(tmp_path)] * 3, [4] * 3, [0, 1, 2]))
+    by_angle: dict[float, set[bytes]] = {}
+    for rounds in results:
+        for angle, image in rounds:
+            by_angle.setdefault(angle, set()).add(image)
+    assert sorted(by_angle) == [0.0, 90.0, 180.0] and all(len(v) == 1 for v in by_angle.values())
+
+
+def test_a_writer_killed_before_its_rename_leaves_nothing_that_is_trusted(tmp_path):
+    cache, ready = tmp_path / "cache", tmp_path / "ready"
+    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import batch_helpers; "
+            f"batch_helpers.hang_before_rename({str(cache)!r}, {str(ready)!r})")
+    child = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.monotonic() + 120
+        while not ready.exists():
+            assert child.poll() is None and time.monotonic() < deadline, "the writer never reached its rename"
+            time.sleep(0.05)
+        child.send_signal(signal.SIGKILL)
+    finally:
+        child.kill()
+        child.wait()
+    target = Path(ready.read_text())
+    assert not target.exists()  # killed before the rename: the entry was never published...
+    assert list(target.parent.glob(f".{target.name}.partial.*"))  # ...though all its bytes were written
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing found corrupt: the partial file is never read
+        result = Executor(cache_dir=cache).run(Graph.load("builtin:deferred"), overrides=list(TINY))
+    assert {n.node: n.status for n in result.nodes}["gb"] == "ran"
+    assert np.array_equal(result["tm.image"], Executor().run(Graph.load("builtin:deferred"),
+                                                              overrides=list(TINY))["tm.image"])
+
+
+def test_open_refuses_both_workers_and_a_scheduler():
+    with pytest.raises(BatchError, match="not both"):
+        Batch.open(workers=2, scheduler="tcp://127.0.0.1:1")
+
+
+def test_open_without_distributed_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(BatchError, match=r'pip install "rendergraph\[dask\]"'):
+        Batch.open(workers=2)
+
+
+def test_errors_keep_their_context_once_dask_is_imported():
+    # dask.distributed installs tblib's exception reducers for every exception class; an error
+    # that is a ValueError and a FileNotFoundError at once must still take its node.
+    pytest.importorskip("distributed")
+    import tblib.pickling_support
+
+    from rendergraph.errors import SceneFileNotFoundError
+
+    tblib.pickling_support.install()
+    err = SceneFileNotFoundError("scene file not found", file="a.json", hint="check the path")
+    moved = err.with_context(node="scene", pass_name="scene")
+    assert type(moved) is SceneFileNotFoundError and moved.hint == "check the path"
+    assert str(moved) == "node 'scene' (scene): a.json: scene file not found; check the path"
