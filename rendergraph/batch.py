@@ -37,9 +37,10 @@ only decides what a task is and what each worker keeps:
   images.  :func:`raise_for_failures` turns the failed outcomes into one
   :class:`BatchError` listing each.
 
-A loaded scene in a job (a staged model) is sent to the cluster once, as a task returning it
-(so the scheduler can recompute it if the worker holding it dies), and fetched from there by
-each worker that needs it; graphs and overrides travel with each task (a few KB).
+A staged model travels as a :class:`SceneRecipe` -- each worker stages it once, from files
+it reads itself -- so tasks have no inputs to tie them to one worker; a loaded scene in a job
+is sent to the cluster once instead, as a task returning it (recomputed if the worker holding
+it dies), which its jobs then depend on; graphs and overrides travel with each task (a few KB).
 Outputs come back to the client, which writes the files (``cli/render.py``, ``cli/batch.py``).
 
 Progress (:class:`BatchProgress`): one status line, ``frame 12/32 done, 2 running, 1 failed |
@@ -53,6 +54,7 @@ about 8.0 s left``, and a line per finished job; the dashboard's address when on
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import shutil
@@ -74,10 +76,12 @@ from .errors import RenderGraphError
 from .executor import Executor
 from .graph import Graph, PortRef
 from .progress import StatusLine, format_seconds
-from .registry import get_pass
+from .memo import MEMO
+from .registry import all_passes, get_pass
 from .warn import RenderGraphWarning
 
-__all__ = ["Batch", "BatchError", "BatchProgress", "BatchWarning", "Job", "JobOutcome", "JobRun", "WorkerConfig",
+__all__ = ["Batch", "BatchError", "BatchProgress", "BatchWarning", "Job", "JobOutcome", "JobRun", "SceneRecipe",
+           "WorkerConfig",
            "WarmTask", "format_outcome", "plan_warm", "raise_for_failures", "run_job", "worker_executor"]
 
 #: What to install for ``workers=`` / ``scheduler=``.
@@ -111,8 +115,8 @@ class Job:
     Attributes:
         graph: the graph to run.
         scene: the scene override (``Executor.run``'s ``scene``): a path, ``builtin:NAME``, a
-            loaded scene (sent to the cluster once, however many jobs use it), or ``None``
-            for the graph's own.
+            :class:`SceneRecipe` (each worker makes the scene once), a loaded scene (sent to
+            the cluster once, however many jobs use it), or ``None`` for the graph's own.
         overrides: ``"node.param=value"`` overrides.
         outputs: the outputs to compute and bring back (default: the graph's).
         label: what progress and errors call the job (default ``job N``).
@@ -226,6 +230,61 @@ def _warm_work(executor: Executor, job: Job, progress: Any = None) -> JobRun:
     return run
 
 
+@dataclass(frozen=True, eq=False)
+class SceneRecipe:
+    """A scene a worker makes for itself, once per process: ``fn(*args, **kwargs)`` (e.g.
+    :func:`rendergraph.scene.stage.stage_model` of a model file every worker can read).
+
+    A job's loaded scene goes to the cluster as data its tasks depend on, and Dask runs a
+    task where its inputs are, so the jobs crowd onto the workers holding it; a recipe
+    travels with each task (a few hundred bytes) and lets them go anywhere.
+
+    Attributes:
+        fn, args, kwargs: the recipe (a module-level function and picklable arguments).
+        value: the scene the client made from it (not sent): its content key is the
+            recipe's key, which each worker checks its own scene against (a model file that
+            changed between the client reading it and a worker reading it is an error, not
+            a frame of another model).
+    """
+
+    fn: Callable[..., Any]
+    args: tuple[Any, ...] = ()
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    value: Any = None
+    key: str = ""
+
+    @classmethod
+    def of(cls, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> SceneRecipe:
+        """The recipe, made once here (``value``) and keyed by that scene's content key."""
+        value = fn(*args, **kwargs)
+        return cls(fn, args, kwargs, value, value.content_key())
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "value": None}  # the workers make their own
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
+    def resolve(self) -> Any:
+        """The scene: the client's own, or this process's, made on first use and kept in the
+        process memo under the recipe's key."""
+        if self.value is not None:
+            return self.value
+        scene = MEMO.get_or_build("batch_scene", self.key, lambda: self.fn(*self.args, **self.kwargs))
+        if self.key and scene.content_key() != self.key:
+            MEMO.discard("batch_scene", self.key)
+            raise BatchError(f"the scene made on this worker differs from the client's ({self.fn.__name__} of "
+                             f"{', '.join(map(str, self.args))}): a file it reads changed during the batch, or "
+                             "the worker reads another copy", hint="run the batch again; give every worker the "
+                             "same files (a shared file system)")
+        return scene
+
+
+def _is_loaded(scene: Any) -> bool:
+    """A scene given as data (not a path, not a recipe)."""
+    return scene is not None and not isinstance(scene, (str, SceneRecipe))
+
+
 # -- the worker side ---------------------------------------------------------------------------
 
 _EXECUTORS: dict[tuple[str | None, int | None], Executor] = {}
@@ -257,6 +316,11 @@ def _default_budget() -> int:
     return min(default, limit // 4) if limit else default
 
 
+def _preload() -> None:
+    """Import the registered passes (and so numba and the render math) in this process."""
+    all_passes()
+
+
 def set_numba_threads(n: int) -> int:
     """Run this thread's numba kernels on ``n`` threads (numba's setting is per calling
     thread), at most the process's ``NUMBA_NUM_THREADS``; returns the number set."""
@@ -272,6 +336,8 @@ def _execute(index: int, job: Job, executor: Executor, progress: Any = None) -> 
     t0 = time.perf_counter()
     outcome = JobOutcome(index, job.label)
     try:
+        if isinstance(job.scene, SceneRecipe):
+            job = dataclasses.replace(job, scene=job.scene.resolve())
         outcome.value = (job.work or run_job)(executor, job, progress)
     except _USER_ERRORS as exc:
         outcome.error, outcome.error_type = str(exc), type(exc).__name__
@@ -337,8 +403,9 @@ def plan_warm(jobs: Sequence[Job], executor: Executor | None = None) -> list[War
     keyed: list[dict[str, str] | None] = []
     for job in jobs:
         try:
+            scene = job.scene.resolve() if isinstance(job.scene, SceneRecipe) else job.scene
             keyed.append(ex.keys(job.graph, outputs=list(job.outputs) if job.outputs is not None else None,
-                                 overrides=list(job.overrides), scene=job.scene))
+                                 overrides=list(job.overrides), scene=scene))
         except _USER_ERRORS:
             keyed.append(None)
     count = Counter(k for keys in keyed if keys for k in set(keys.values()))
@@ -487,6 +554,9 @@ class Batch:
         self.config = config
         self._temp_cache = temp_cache
         self._dashboard = True  # a local cluster without bokeh serves none
+        #: Of the last run on a cluster: ``plan_seconds`` (keying the jobs for the warm plan,
+        #: on the client) and ``warm`` (the warm tasks' outcomes).
+        self.last_stats: dict[str, Any] = {}
 
     @classmethod
     def open(cls, *, workers: int | None = None, scheduler: str | None = None,
@@ -565,6 +635,11 @@ class Batch:
             raise BatchError(f"cannot connect to {where}: {exc}",
                              hint="start one with `dask scheduler` and `dask worker ADDRESS`, or use --workers N "
                                   "for a cluster on this machine" if scheduler else None) from None
+        # Each worker imports rendergraph and its passes now (about 1.5 s), while the client
+        # goes on (staging a model, keying the jobs), rather than in its first task.
+        for address in client.scheduler_info(n_workers=-1)["workers"]:
+            distributed.fire_and_forget(client.submit(_preload, workers=[address], pure=False,
+                                                      key=f"rendergraph-preload-{uuid.uuid4().hex[:8]}"))
         batch = cls(client=client, cluster=cluster, config=config, temp_cache=temp)
         batch._dashboard = dashboard
         return batch
@@ -650,41 +725,55 @@ class Batch:
         topic = f"rendergraph-batch-{batch_id}"
         if progress is not None:
             client.subscribe_topic(topic, lambda event: progress.started(event[1]["job"], event[1]["worker"]))
-        # Each loaded scene goes to the cluster once, as a task that returns it: the workers
-        # that need it fetch it from whichever holds it, and when that one dies the scheduler
-        # runs the task again (data given with scatter() would be lost with it).
-        # A million-triangle model is tens of MB: sent on purpose, once, so Dask's warning about
-        # large graphs (meant for data embedded in every task by mistake) is not raised for it.
+        # A loaded scene goes to the cluster once, as a task that returns it, so the scheduler
+        # can run it again if the worker holding it dies (data given with scatter() would be
+        # lost with it).  Its jobs then depend on it, and Dask places a task with the worker
+        # holding its inputs: give a SceneRecipe instead, and each worker makes the scene
+        # itself, with jobs free to go anywhere.  A million-triangle model is tens of MB, sent
+        # on purpose: Dask's warning about large graphs is not raised for it.
         scenes: dict[int, Any] = {}  # id(loaded scene) -> its future
         with dask.config.set({"distributed.admin.large-graph-warning-threshold": "4GB"}):
             for job in jobs:
-                if job.scene is not None and not isinstance(job.scene, str) and id(job.scene) not in scenes:
+                if _is_loaded(job.scene) and id(job.scene) not in scenes:
                     scenes[id(job.scene)] = client.submit(_hold, job.scene, pure=False, priority=len(jobs) + 2,
                                                           key=f"rendergraph-scene-{batch_id}-{len(scenes)}")
 
-        def submit(index: int, job: Job, key: str, priority: int, *after: Any) -> Any:
-            scene = scenes.get(id(job.scene)) if job.scene is not None and not isinstance(job.scene, str) else None
+        def submit(index: int, job: Job, key: str, priority: int) -> Any:
+            scene = scenes.get(id(job.scene)) if _is_loaded(job.scene) else None
             bare = dataclasses.replace(job, scene=None) if scene is not None else job
-            return client.submit(_task, index, bare, scene, self.config, topic, *after, key=key, pure=False,
+            return client.submit(_task, index, bare, scene, self.config, topic, key=key, pure=False,
                                  priority=priority)
 
-        waits: dict[int, Any] = {}
+        t_plan = time.perf_counter()
+        tasks = plan_warm(jobs) if warm and self.config.cache_dir is not None and len(jobs) > 1 else []
+        self.last_stats = {"plan_seconds": time.perf_counter() - t_plan, "warm": []}
+        # A warm task's jobs are submitted when it is done, not as its dependents: Dask places a
+        # task on a worker holding its inputs, which would put every one of them on the worker
+        # that ran the warm task.  What they share is in the disk cache by then.
+        held_back: dict[str, tuple[int, ...]] = {}
         warm_futures = []
-        if warm and self.config.cache_dir is not None and len(jobs) > 1:
-            for k, task in enumerate(plan_warm(jobs)):
-                f = submit(-1 - k, task.job, f"rendergraph-warm-{batch_id}-{k}", len(jobs) + 1)
-                warm_futures.append(f)
-                for i in task.members:
-                    waits[i] = f
-        futures = {}
-        for i, job in enumerate(jobs):
-            after = (waits[i],) if i in waits else ()
-            f = submit(i, job, f"rendergraph-{batch_id}-{i}", len(jobs) - i, *after)
+        for k, task in enumerate(tasks):
+            f = submit(-1 - k, task.job, f"rendergraph-warm-{batch_id}-{k}", len(jobs) + 1)
+            warm_futures.append(f)
+            held_back[f.key] = task.members
+        waiting = {i for members in held_back.values() for i in members}
+        futures: dict[str, tuple[int, Any]] = {}
+
+        def submit_job(i: int) -> Any:
+            f = submit(i, jobs[i], f"rendergraph-{batch_id}-{i}", len(jobs) - i)
             futures[f.key] = (i, f)
-        del warm_futures, scenes  # the jobs hold them while they wait
+            return f
+
+        queue = as_completed([*warm_futures, *(submit_job(i) for i in range(len(jobs)) if i not in waiting)])
         outcomes: list[JobOutcome | None] = [None] * len(jobs)
         try:
-            for f in as_completed([f for _, f in futures.values()]):
+            for f in queue:
+                if f.key in held_back:
+                    with contextlib.suppress(Exception):  # a lost warm task: its jobs compute for themselves
+                        self.last_stats["warm"].append(f.result())
+                    for i in held_back.pop(f.key):
+                        queue.add(submit_job(i))
+                    continue
                 i, _ = futures.pop(f.key)
                 try:
                     outcome = f.result()
@@ -699,7 +788,7 @@ class Batch:
         finally:
             if progress is not None:
                 client.unsubscribe_topic(topic)
-            for _, f in futures.values():
+            for f in [*warm_futures, *(f for _, f in futures.values())]:
                 f.cancel()
         assert all(o is not None for o in outcomes)
         return outcomes  # type: ignore[return-value]

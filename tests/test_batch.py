@@ -21,7 +21,8 @@ import pytest
 import batch_helpers
 from batch_helpers import TINY
 from rendergraph import Executor, Graph
-from rendergraph.batch import Batch, BatchError, BatchProgress, Job, WorkerConfig, plan_warm, raise_for_failures
+from rendergraph.batch import (Batch, BatchError, BatchProgress, Job, SceneRecipe, WorkerConfig, plan_warm,
+                               raise_for_failures)
 from rendergraph.frames import orbit_angles, scene_nodes, turntable_jobs, turntable_overrides
 
 FRAMES = 5
@@ -98,6 +99,20 @@ def test_a_bad_job_fails_alone_with_its_message(look, staged, where, request, tm
     assert [o.label for o in info.value.failures] == ["bad steps", "missing scene"]
 
 
+def test_a_recipe_whose_scene_differs_from_the_clients_fails_its_jobs(look):
+    from rendergraph.scene.stage import stage_model
+
+    recipe = SceneRecipe(stage_model, ("builtin:teapot",), {"size": (24, 20)}, key="0" * 64)
+    (outcome,) = Batch.open().run([Job(look, scene=recipe, label="frame 1")])
+    assert "the scene made on this worker differs from the client's (stage_model of builtin:teapot)" in outcome.error
+    recipe = SceneRecipe.of(stage_model, "builtin:teapot", size=(24, 20))
+    assert recipe.key == recipe.value.content_key()
+    import pickle
+
+    sent = pickle.loads(pickle.dumps(recipe))  # what a worker receives: the recipe, not the scene
+    assert sent.value is None and sent.resolve().content_key() == recipe.key
+
+
 def test_warm_plan_shares_the_turntables_shadow_map_and_a_sweeps_gbuffer(look, staged):
     (warm,) = plan_warm(frame_jobs(look, staged))
     assert warm.nodes == ("sun_map",) and warm.members == tuple(range(FRAMES))
@@ -133,8 +148,17 @@ def test_progress_counts_done_running_failed_and_retried():
 # -- on a two-worker LocalCluster ----------------------------------------------------------------
 
 
+@pytest.mark.parametrize("scene", ["recipe", "loaded"])
 def test_turntable_on_two_workers_matches_in_process_and_reruns_compute_nothing(
-        cluster, look, staged, in_process, tmp_path):
+        cluster, look, staged, in_process, tmp_path, scene):
+    # "recipe": each worker stages the model itself (what `render --workers` sends); "loaded":
+    # the client's staged scene is sent to the cluster once.
+    if scene == "recipe":
+        from rendergraph.scene.stage import stage_model
+
+        staged = SceneRecipe(stage_model, ("builtin:teapot",), {"size": (24, 20),
+                                                                "orbits_deg": orbit_angles(FRAMES, 360.0)},
+                             staged, staged.content_key())
     outcomes = on(cluster, tmp_path).run(frame_jobs(look, staged))
     raise_for_failures(outcomes)
     assert [o.index for o in outcomes] == list(range(FRAMES))  # job order, whatever the finishing order

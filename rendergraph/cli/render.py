@@ -10,6 +10,7 @@ This module only reads the options and says what it wrote.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 from pathlib import Path
@@ -203,17 +204,25 @@ def _render_once(args: argparse.Namespace, ex, files: set[str], batch) -> None: 
     missing = "error" if args.strict else args.missing_textures
     orbit = 360.0 if args.orbit is None else args.orbit
     angles = orbit_angles(args.frames, orbit) if args.frames > 1 else [0.0]
-    scene = stage_model(args.model, up=args.up, camera=args.camera, ground=args.ground,
-                        fill=DEFAULT_FILL if args.fill is None else args.fill, size=args.size,
-                        azimuth_deg=DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth,
-                        elevation_deg=args.elevation, orbits_deg=angles, missing_textures=missing)
+    staging = dict(up=args.up, camera=args.camera, ground=args.ground,
+                   fill=DEFAULT_FILL if args.fill is None else args.fill, size=args.size,
+                   azimuth_deg=DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth,
+                   elevation_deg=args.elevation, orbits_deg=angles, missing_textures=missing)
+    scene = stage_model(args.model, **staging)
     files.update(path for path, _ in scene.source_files)
     jobs = turntable_jobs(args.frames, orbit, nodes=nodes) if args.frames > 1 else [FrameJob(0)]
     requested = [str(graph.outputs[0])] if graph.outputs else None
     if kind == "still":
         _render_still(args, graph, scene, jobs[0], ex, out, requested)
     else:
-        _render_frames(args, graph, scene, jobs, batch, out, requested, turntable_overrides(graph))
+        if not batch.in_process:  # each worker stages the model itself, from the same file
+            from ..batch import SceneRecipe
+
+            model = args.model if args.model.startswith("builtin:") else os.path.abspath(args.model)
+            frames_scene = SceneRecipe(stage_model, (model,), staging, scene, scene.content_key())
+        else:
+            frames_scene = scene
+        _render_frames(args, graph, frames_scene, jobs, batch, out, requested, turntable_overrides(graph))
     if not args.quiet:
         tris = scene.geometry().n_faces
         print(f"{args.model}: {tris} triangles, look {args.look}, {scene.camera.width}x{scene.camera.height}, "
