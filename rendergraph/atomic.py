@@ -3,6 +3,12 @@
 Data is written to a temporary file in the destination's directory (so the final
 ``os.replace`` is a rename on one file system), flushed and fsynced, then renamed over the
 target.  If anything raises before the rename, the temporary file is removed.
+
+``durable=False`` leaves the fsync out: the rename is just as atomic for every reader while
+the machine runs, but after a power cut the file may be empty or torn.  That is for files a
+reader verifies anyway and can make again -- the disk cache's entries, checked against their
+checksum on every read -- where the fsync is the largest part of the write's cost (about
+17 ms an entry here, 0.2 s a frame of the default look at 512x512).
 """
 
 from __future__ import annotations
@@ -16,12 +22,13 @@ from typing import IO
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike[str], suffix: str | None = None, *, durable: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on clean exit rename it over ``path``.
 
     For libraries that insist on opening the file themselves (OpenEXR, Pillow with a
     format inferred from the suffix).  ``suffix`` defaults to the target's suffix so such
-    libraries still see the right extension.
+    libraries still see the right extension.  ``durable``: fsync before the rename (see the
+    module docstring).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -39,8 +46,9 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     os.chmod(tmp_path, 0o666 & ~umask)
     try:
         yield tmp_path
-        with open(tmp_path, "rb+") as fh:
-            os.fsync(fh.fileno())
+        if durable:
+            with open(tmp_path, "rb+") as fh:
+                os.fsync(fh.fileno())
         os.replace(tmp_path, target)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -49,11 +57,12 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]:
-    """Open a temporary file for writing; rename it over ``path`` when the block succeeds."""
+def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, durable: bool = True) -> Iterator[IO]:
+    """Open a temporary file for writing; rename it over ``path`` when the block succeeds
+    (``durable``: fsync first; see the module docstring)."""
     if "w" not in mode:
         raise ValueError(f"atomic_write needs a write mode, got {mode!r}")
-    with atomic_path(path) as tmp:
+    with atomic_path(path, durable=durable) as tmp:
         with open(tmp, mode) as fh:
             yield fh
             fh.flush()

@@ -170,7 +170,8 @@ class DiskCache:
         buf = io.BytesIO()
         np.savez(buf, __meta__=np.frombuffer(_canonical(meta).encode(), dtype=np.uint8), **arrays)
         payload = buf.getvalue()
-        with atomic_write(self.path(key)) as fh:
+        # Not fsynced: every read verifies the entry, and a torn one is recomputed.
+        with atomic_write(self.path(key), durable=False) as fh:
             fh.write(MAGIC)
             fh.write(hashlib.sha256(payload).digest())
             fh.write(payload)
