@@ -68,11 +68,14 @@ from .cache import DiskCache, MemoryCache, node_key, output_key
 from .compile import Plan, PlannedNode, apply_overrides, compile_graph
 from .context import RunContext
 from .dump import make_dump
+from .estimate import MemoryEstimate, check_memory, estimate_plan
 from .buffers import ResourceSpec
 from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
+from .heap import reuse_freed_memory
 from .passdef import Pass
 from .memo import MEMO
+from .registry import registered_pass
 from .observers import (
     DumpObserver,
     MemoryObserver,
@@ -121,6 +124,12 @@ class Executor:
             0 disables the output cache, and leaves the memo on the bound it had.
         measure_memory: trace Python-side allocations per node (``tracemalloc``) for the
             report's ``peak_bytes``.  Arrays allocated inside numba kernels are not seen.
+        reuse_memory: keep freed frame buffers in the C heap for the next pass and frame
+            (:func:`rendergraph.heap.reuse_freed_memory`, once per process; glibc only).
+        memory_limit: bytes a run may use; a run whose up-front estimate exceeds it is refused
+            before anything runs (:class:`~rendergraph.estimate.MemoryEstimateError`).  ``None``
+            (the default): the ``RENDERGRAPH_MEMORY_LIMIT`` environment variable, else the
+            memory available (:func:`rendergraph.estimate.available_memory`); 0: no check.
 
     Re-running the same graph with one parameter changed recomputes only that node and its
     descendants::
@@ -132,11 +141,15 @@ class Executor:
     """
 
     def __init__(self, *, cache_dir: str | Path | None = None, memory_cache_bytes: int = 2 << 30,
-                 measure_memory: bool = False) -> None:
+                 measure_memory: bool = False, reuse_memory: bool = True,
+                 memory_limit: int | None = None) -> None:
+        if reuse_memory:
+            reuse_freed_memory()
         self.budget = MemoryBudget(memory_cache_bytes)
         self.memory = MemoryCache(budget=self.budget)
         self.disk = DiskCache(cache_dir) if cache_dir is not None else None
         self.measure_memory = measure_memory
+        self.memory_limit = memory_limit
         self._plan_cache: tuple[str, Plan] | None = None
 
     def run(
@@ -187,12 +200,15 @@ class Executor:
         ending = watchers[::-1]
 
         self._share_budget()
+        if self.disk is not None:
+            self.disk.begin_run()
         try:
             for o in watchers:
                 o.on_start(plan)
             wanted = {ref for o in watchers for ref in o.needs()}
             keys = self._plan_keys(plan, instances)
             plan = self._prune_by_data(plan, keys, instances)
+            self._check_memory(plan, instances)  # before anything runs: refuse a frame that cannot fit
             for o in watchers:
                 o.on_plan(plan)
             lookup = self._look_up(plan, keys, wanted, set(force))
@@ -461,7 +477,7 @@ class Executor:
             for hook in node_ended:
                 hook(n, report, mine)
             for ref, value in produced:
-                self._store(keys.out[ref], value, n.output_specs[ref.port])
+                self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'")
             values.update(held)
             self._release(plan, n, values, held, requested)
         return values
@@ -490,6 +506,22 @@ class Executor:
         plan = self._prune_by_data(plan, keys, instances)
         return {n.id: keys.node[n.id] for n in plan.order}
 
+    def estimate(self, graph: Graph, *, outputs: Sequence[PortRef | str] | None = None,
+                 overrides: Iterable[str | tuple[str, str, Any]] = (),
+                 scene: str | os.PathLike[str] | Any | None = None) -> MemoryEstimate:
+        """The up-front estimate of the peak memory :meth:`run` would need (see
+        :mod:`rendergraph.estimate`), computed without running any pass."""
+        plan, instances = self._prepare(graph, outputs, overrides, scene)
+        self._share_budget()
+        keys = self._plan_keys(plan, instances)
+        plan = self._prune_by_data(plan, keys, instances)
+        return estimate_plan(plan, instances, cache_bytes=self.budget.max_bytes)
+
+    def _check_memory(self, plan: Plan, instances: dict[str, Any]) -> None:
+        """The pre-run estimate phase: raise before anything runs when the run cannot fit."""
+        check_memory(estimate_plan(plan, instances, cache_bytes=self.budget.max_bytes), limit=self.memory_limit,
+                     file=plan.graph.source)
+
     # -- pieces ------------------------------------------------------------------------------
 
     def _compile(self, graph: Graph, outputs: Sequence[PortRef | str] | None, context: RunContext) -> Plan:
@@ -502,7 +534,11 @@ class Executor:
                                   context.graph_file, context.graph_scene, context.scene_override],
                                  sort_keys=True, default=str)
         if self._plan_cache is not None and self._plan_cache[0] == fingerprint:
-            return self._plan_cache[1]
+            plan = self._plan_cache[1]
+            # A pass redefined since (a notebook cell run again) must not run from the old
+            # plan, with its old output types: the cached values would match those.
+            if all(registered_pass(n.pass_cls.name) is n.pass_cls for n in plan.order):
+                return plan
         plan = compile_graph(graph, outputs=outputs, context=context)
         if not any(n.pass_cls.dynamic_outputs for n in plan.order):
             self._plan_cache = (fingerprint, plan)
@@ -518,21 +554,23 @@ class Executor:
             raise
 
     def _lookup(self, key: str, spec: Any, where: str) -> Any | None:
-        v = self.memory.get(key)
+        # Both caches are asked for a value of this spec: neither hands a consumer anything
+        # else (the disk cache also checks the entry was written for this very key).
+        v = self.memory.get(key, spec)
         if v is None and self.disk is not None:
             v = self.disk.get(key, spec, where=where)
             if v is not None:
                 _freeze(v)
-                self.memory.put(key, v)
+                self.memory.put(key, v, spec)
         return v
 
     def _has(self, key: str) -> bool:
         return key in self.memory or (self.disk is not None and key in self.disk)
 
-    def _store(self, key: str, value: Any, spec: Any) -> None:
-        self.memory.put(key, value)
+    def _store(self, key: str, value: Any, spec: Any, where: str = "") -> None:
+        self.memory.put(key, value, spec)
         if self.disk is not None:
-            self.disk.put(key, value, spec)
+            self.disk.put(key, value, spec, where=where)  # never raises: a cache problem is a warning
 
     @staticmethod
     def _run_node(n: PlannedNode, inst: Any, values: dict[PortRef, Any],

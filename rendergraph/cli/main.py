@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import RenderGraphError
+from ..fileerrors import check_file_target, is_stdout_error
 from ..warn import WarningPrinter
 from .batch import add_batch_options, add_parsers as _add_batch
 from .errors import USER_ERRORS, report_error
@@ -140,25 +141,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        from ..cache import CacheWarning  # defined before RenderGraphWarning existed
-
-        with WarningPrinter(quiet=getattr(args, "quiet", False), categories=(CacheWarning,)) as printer:
+        with WarningPrinter(quiet=getattr(args, "quiet", False)) as printer:
             args.warnings = printer
-            return _dispatch(args)
-    except USER_ERRORS as exc:
-        return report_error(exc, debug=args.debug)
-    except KeyboardInterrupt:
-        print("rendergraph: interrupted", file=sys.stderr)
-        return 130
+            status = _dispatch(args)
+            sys.stdout.flush()  # a full or closed stdout is reported here, not at interpreter exit
+            return status
     except BrokenPipeError:
         # The reader went away (`rendergraph passes | head`): not an error of ours. Point
         # stdout at /dev/null so the interpreter's final flush does not complain again.
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _silence_stdout()
         return 0
+    except USER_ERRORS as exc:  # OSError among them: a file the command writes, or stdout itself
+        status = report_error(exc, debug=args.debug)
+        if isinstance(exc, OSError) and is_stdout_error(exc):
+            _silence_stdout()  # what is still buffered for it would fail again at exit
+        return status
+    except KeyboardInterrupt:
+        print("rendergraph: interrupted", file=sys.stderr)
+        return 130
     except Exception as exc:  # noqa: BLE001 - last-resort report for bugs
         return report_error(exc, debug=args.debug)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, dropping what is buffered, so nothing fails again at exit."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -219,11 +231,15 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
     every file read goes into ``files`` as it is known (for ``--watch``)."""
     from ..executor import terminal_progress, write_report
     from ..graph import Graph
+    from .compiling import compile_notice
     from .output import exr_companions, save_output
     from .watch import FilesObserver
 
     files.add(args.graph)
     html_report = _report_observer(args.report)
+    for target in (args.out, args.report):
+        if target:
+            check_file_target(target)  # a directory there, or a file in a parent's place: said before the run
     graph = Graph.load(args.graph)
     dump_nodes = [n for n in args.dump_nodes.split(",") if n] if args.dump_nodes else None
     if dump_nodes is not None and args.dump is None and args.dump_file is None:
@@ -231,7 +247,8 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
     requested = args.output or [str(r) for r in graph.outputs]
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
     progress = None if args.quiet else terminal_progress()
-    with _warnings_above(args, progress.line if progress is not None else None):
+    notice = None if progress is None else progress.line.messages  # a terminal only, like the progress
+    with _warnings_above(args, progress.line if progress is not None else None), compile_notice(notice):
         result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
                         overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
                         dump_file=args.dump_file, dump_precision=args.dump_precision, progress=progress,

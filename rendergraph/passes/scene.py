@@ -158,6 +158,11 @@ class ScenePass(Pass):
     def cache_token(self) -> str:
         return self._load().content_key()
 
+    def output_frames(self, frames: Any) -> dict[str, tuple[int, int]]:
+        # The frame of every image rendered from the scene: its camera's (supersampled) size.
+        camera = self._load().camera
+        return {"scene": (camera.height, camera.width)}
+
     def files_read(self) -> list[str]:
         # The scene file first, then its meshes, MTL libraries, textures, glTF buffers.
         return [path for path, _ in self._load().source_files]
