@@ -80,12 +80,14 @@ def test_entry_format(tmp_path):
 
 def test_interrupted_write_leaves_no_entry(tmp_path, monkeypatch):
     dc = DiskCache(tmp_path)
-    import rendergraph.atomic as atomic_mod
+    import rendergraph.cache as cache_mod
 
     def boom(*a, **k):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(atomic_mod.os, "fsync", boom)
+    # The disk fills up with half of the entry written (entries are not fsynced, so the
+    # write itself is where a full disk shows).
+    monkeypatch.setattr(cache_mod, "pause_point", boom)
     with pytest.warns(CacheWarning, match="no space left on the device"):
         assert not dc.put("ef" * 32, np.zeros((1, 1, 1), np.float32), SPEC)  # said, not raised
     assert entries(tmp_path) == [] and list(tmp_path.rglob("*")) != []

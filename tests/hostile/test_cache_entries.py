@@ -245,19 +245,34 @@ def _read_only(corrupt: bool) -> Callable[[Ctx], None]:
 
 
 def _write_fails(code: int) -> Callable[[Ctx], None]:
-    """Every entry write fails with ``code`` as the data is flushed (ENOSPC, EFBIG, EIO ...)."""
+    """Every entry write fails with ``code`` as the data is written (ENOSPC, EFBIG, EIO ...):
+    cache entries are not fsynced, so a full disk or a size limit shows in ``write``."""
     def damage(ctx: Ctx) -> None:
         ctx.target.unlink()  # so the output is recomputed and stored
 
-        real = os.fsync
         root = str(ctx.root)
 
-        def fsync(fd: int) -> None:
-            if os.readlink(f"/proc/self/fd/{fd}").startswith(root):  # the cache's files only
-                raise OSError(code, os.strerror(code))
-            real(fd)
+        class Failing:
+            def __init__(self, fh) -> None:  # noqa: ANN001 - the real file
+                self.fh = fh
 
-        ctx.monkeypatch.setattr(atomic_mod.os, "fsync", fsync)
+            def __enter__(self) -> Failing:
+                return self
+
+            def __exit__(self, *exc: object) -> None:
+                self.fh.close()
+
+            def write(self, data: bytes) -> int:
+                raise OSError(code, os.strerror(code))
+
+            def flush(self) -> None:
+                self.fh.flush()
+
+        def failing_open(path, mode="r", *args, **kwargs):  # noqa: ANN001, ANN202
+            fh = open(path, mode, *args, **kwargs)
+            return Failing(fh) if "w" in mode and str(path).startswith(root) else fh  # the cache's files only
+
+        ctx.monkeypatch.setattr(atomic_mod, "open", failing_open, raising=False)
     return damage
 
 
