@@ -107,6 +107,13 @@ def prime() -> float:
     return time.perf_counter() - t
 
 
+def noop_work(executor: Any, job: Any, progress: Any = None) -> None:
+    """A job that does nothing on its worker: what is left of its wall time is the batch's
+    own cost per task (Dask's scheduling, sending the task and its graph, the result back,
+    the worker's executor lookup and its progress event)."""
+    return None
+
+
 # -- the two batches -----------------------------------------------------------------------------------
 
 
@@ -132,6 +139,26 @@ def grid_jobs(size: int) -> list[Any]:
     g = Graph.load("builtin:gtao")
     return [Job(g, overrides=(f"scene.width={size}", f"scene.height={size}", f"ao.steps={s}", f"ao.radius={r}"),
                 label=f"steps {s} radius {r}") for s in STEPS for r in RADII]
+
+
+def overhead(place: Place, n: int, jobs: list[Any], cache_dir: str) -> dict[str, Any]:
+    """Per-task overhead: ``n`` jobs whose work is nothing (each carrying the turntable's
+    graph and overrides), one round to warm the path, then one timed."""
+    import dataclasses
+
+    from rendergraph.batch import raise_for_failures
+
+    empty = [dataclasses.replace(jobs[i % len(jobs)], scene=None, work=noop_work, label=f"noop {i}")
+             for i in range(n)]
+    batch = place.batch(cache_dir)
+    batch.run(empty[:8], warm=False)
+    t = time.perf_counter()
+    outcomes = batch.run(empty, warm=False)
+    wall = time.perf_counter() - t
+    raise_for_failures(outcomes)
+    inside = sum(o.seconds for o in outcomes)
+    return {"tasks": n, "wall_s": round(wall, 3), "per_task_ms": round(wall / n * 1e3, 2),
+            "inside_tasks_ms": round(inside / n * 1e3, 3)}
 
 
 def run_turntable(batch: Any, jobs: list[Any], warm: bool = True) -> dict[str, Any]:
@@ -219,6 +246,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=32)
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--only", choices=("turntable", "sweep"))
+    ap.add_argument("--noop-tasks", type=int, default=200, help="empty tasks for the per-task overhead")
     args = ap.parse_args()
 
     report: dict[str, Any] = {"machine": machine(), "load_before": os.getloadavg()}
@@ -251,6 +279,9 @@ def main() -> None:
                         if kind == "turntable":
                             d.update(_tasks(res, batch, len(jobs)))
                         detail[kind][place.name] = d
+        # Per-task overhead: the wall time per empty task on each cluster (throughput: with 2
+        # workers two tasks are in flight at once).
+        report["overhead"] = {p.name: overhead(p, args.noop_tasks, jobs, str(root / f"noop-{p.name}")) for p in places}
         two = places[2]
         if not args.only or args.only == "turntable":
             # What the warm task buys: the same cold batch with every worker left to compute

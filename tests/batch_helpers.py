@@ -4,11 +4,9 @@ be importable there, so it lives in a module of its own rather than in a test fi
 from __future__ import annotations
 
 import os
-import signal
 import time
 import warnings
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -19,26 +17,37 @@ from rendergraph.observers import RunObserver
 TINY = ("scene.width=24", "scene.height=20")
 
 
-class _KillAfter(RunObserver):
-    """Kills this process (SIGKILL: no clean-up, as a machine that dies) once ``node`` has
-    run and been stored, in the middle of the run."""
+class _StallAt(RunObserver):
+    """Stops the run when ``node`` starts -- the nodes before it have run and been stored --
+    after saying this process's id in ``marker`` (written whole, then renamed), and waits
+    there to be killed (for at most ``seconds``: a test that never kills it fails)."""
 
-    def __init__(self, node: str) -> None:
-        self.node = node
+    def __init__(self, node: str, marker: str, seconds: float = 120.0) -> None:
+        self.node, self.marker, self.seconds = node, marker, seconds
 
     def on_node_start(self, node) -> None:  # noqa: ANN001 - a PlannedNode
         if node.id == self.node:
-            os.kill(os.getpid(), signal.SIGKILL)
+            tmp = f"{self.marker}.tmp"
+            Path(tmp).write_text(str(os.getpid()))
+            os.replace(tmp, self.marker)
+            time.sleep(self.seconds)
 
 
-def dying_run(executor: Executor, job, progress=None, *, marker: str, victim: str, node: str = "ao"):  # noqa: ANN001
+def stalling_run(executor: Executor, job, progress=None, *, marker: str, victim: str, node: str = "ao"):  # noqa: ANN001
     """``run_job``, except that the first time the job labelled ``victim`` runs anywhere, its
-    worker is killed when the run reaches ``node`` (``marker`` records that it happened)."""
+    run stops at ``node`` and waits for the test to kill its worker (``marker`` holds the
+    worker's process id once it waits)."""
     if job.label == victim and not os.path.exists(marker):
-        Path(marker).write_text(str(os.getpid()))
         executor.run(job.graph, outputs=list(job.outputs or ()) or None, overrides=list(job.overrides),
-                     scene=job.scene, observers=[_KillAfter(node)])
+                     scene=job.scene, observers=[_StallAt(node, marker)])
     return run_job(executor, job, progress)
+
+
+def numba_threads_seen(executor: Executor, job, progress=None):  # noqa: ANN001, ANN201
+    """A job's work that only says how many threads numba kernels would use in this task."""
+    import numba
+
+    return numba.get_num_threads(), int(numba.config.NUMBA_NUM_THREADS)
 
 
 def write_repeatedly(cache_dir: str, rounds: int, seed: int) -> list[tuple[float, bytes]]:
@@ -57,16 +66,3 @@ def write_repeatedly(cache_dir: str, rounds: int, seed: int) -> list[tuple[float
                 g, overrides=[*TINY, f"scene.orbit_deg={angle}"])
             out.append((angle, res["tm.image"].tobytes()))
     return out
-
-
-def hang_before_rename(cache_dir: str, ready: str) -> None:
-    """A writer that stops dead after writing a cache entry's temporary file and before the
-    rename that publishes it (``ready`` is created then), to be killed there."""
-    import rendergraph.atomic as atomic
-
-    def replace(src: str, dst: str) -> None:
-        Path(ready).write_text(str(dst))
-        time.sleep(120)
-
-    atomic.os = SimpleNamespace(**{**vars(os), "replace": replace})  # this module's renames only
-    Executor(cache_dir=cache_dir).run(Graph.load("builtin:deferred"), overrides=list(TINY))

@@ -6,11 +6,14 @@ cache.  Images are tiny (24x20) so the module stays within a few tens of seconds
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import multiprocessing
+import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -196,67 +199,114 @@ def test_sweep_on_two_workers_matches_in_process(cluster, tmp_path):
     assert not any("gb" in o.value.ran for o in remote)  # the G-buffer: once, in the warm task
 
 
-def test_a_worker_killed_in_the_middle_of_a_task_is_retried_with_identical_results(
-        cluster, look, staged, in_process, tmp_path):
-    marker = tmp_path / "killed"
-    work = functools.partial(batch_helpers.dying_run, marker=str(marker), victim="frame 3")
+@contextlib.contextmanager
+def helpers_by_value():
+    """Send ``batch_helpers``' functions to the workers by value (the workers cannot import
+    the tests folder)."""
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(batch_helpers)
     try:
-        outcomes = on(cluster, tmp_path / "cache").run(frame_jobs(look, staged, work=work))
+        yield
     finally:
         cloudpickle.unregister_pickle_by_value(batch_helpers)
-    assert marker.exists()  # the worker running frame 3 died mid-run...
-    raise_for_failures(outcomes)  # ...and Dask ran it again elsewhere
+
+
+def test_a_worker_killed_in_the_middle_of_a_task_is_retried_with_identical_results(
+        cluster, look, staged, in_process, tmp_path):
+    # Frame 3's first run stops at its AO node (the G-buffer already run and stored) and
+    # says its process id; this test SIGKILLs that worker process from outside, as a machine
+    # that dies would, while the task is running.  Dask must run frame 3 again elsewhere.
+    marker = tmp_path / "stalled"
+    pids = cluster.client.run(os.getpid)  # worker address -> process id
+    killed = {}
+
+    def killer() -> None:
+        deadline = time.monotonic() + 120
+        while not marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if marker.exists():
+            pid = int(marker.read_text())
+            killed["pid"] = pid
+            if pid in pids.values() and pid != os.getpid():  # a worker, never this process
+                os.kill(pid, signal.SIGKILL)
+
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    work = functools.partial(batch_helpers.stalling_run, marker=str(marker), victim="frame 3")
+    with helpers_by_value():
+        outcomes = on(cluster, tmp_path / "cache").run(frame_jobs(look, staged, work=work))
+    thread.join(timeout=10)
+    assert killed.get("pid") in pids.values()  # a worker was killed in the middle of frame 3...
+    raise_for_failures(outcomes)  # ...and Dask ran it again on a live worker
+    by_label = {o.label: o for o in outcomes}
+    assert pids.get(by_label["frame 3"].worker) != killed["pid"]
+    assert [o.index for o in outcomes] == list(range(FRAMES))
     for o, image in zip(outcomes, in_process):
         assert np.array_equal(o.value.outputs["tm.image"], image), o.label
         assert not [m for c, m in o.warnings if c.__name__ == "CacheWarning"]
     cluster.client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed one
 
 
+def test_workers_run_numba_on_one_thread_unless_told(cluster, look, tmp_path):
+    # What numba kernels see inside a task: 1 thread by default, more when asked (at most
+    # the worker's NUMBA_NUM_THREADS).
+    job = Job(look, overrides=TINY, work=batch_helpers.numba_threads_seen)
+    with helpers_by_value():
+        (default,) = on(cluster, tmp_path).run([job])
+        (two,) = on(cluster, tmp_path, numba_threads=2).run([job])
+    seen, most = default.value
+    assert seen == 1 and default.numba_threads == 1
+    seen, most = two.value
+    assert seen == min(2, most) == two.numba_threads
+
+
 # -- several writers on one cache ------------------------------------------------------------------
 
 
-def test_three_writers_on_one_cache_never_read_a_partial_entry(tmp_path):
-    # Three processes render the same frames on one disk cache at the same time, each with no
-    # memory cache, so every round reads entries the others may be writing: none may fail its
-    # checks (a warning is an error in the writers) and every image must be the same.
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(3, mp_context=ctx) as pool:
-        results = list(pool.map(batch_helpers.write_repeatedly, [str(tmp_path)] * 3, [4] * 3, [0, 1, 2]))
+def test_writers_on_one_cache_never_trust_a_partial_or_wrong_entry(tmp_path):
+    # A fourth writer stops half-way through writing its first entry (the G-buffer of the
+    # 0-degree view) and stays there while three others render the same frames on the same
+    # cache at once, each round through a fresh executor with no memory cache, so every
+    # round reads entries the others may be writing.  Then the fourth is SIGKILLed.  None of
+    # the three may find an entry failing its checks (a warning is an error in them), every
+    # image must equal an uncached render here, every entry left must verify, and a last run
+    # must be served whole from the cache.
+    from rendergraph.cache import DiskCache
+
+    cache, marker = tmp_path / "cache", tmp_path / "paused"
+    stuck = subprocess.Popen([sys.executable, "-m", "rendergraph", "run", "builtin:deferred", "--cache", str(cache),
+                              *(a for kv in TINY for a in ("--set", kv)), "--set", "scene.orbit_deg=0", "-q"],
+                             env={**os.environ, "RENDERGRAPH_TEST_PAUSE": f"cache-mid-write:{marker}"})
+    try:
+        deadline = time.monotonic() + 120
+        while not marker.exists():
+            assert stuck.poll() is None and time.monotonic() < deadline, "the fourth writer never paused"
+            time.sleep(0.05)
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(3, mp_context=ctx) as pool:
+            results = list(pool.map(batch_helpers.write_repeatedly, [str(cache)] * 3, [4] * 3, [0, 1, 2]))
+    finally:
+        stuck.send_signal(signal.SIGKILL)
+        stuck.wait()
+    assert stuck.returncode == -signal.SIGKILL
+    g = Graph.load("builtin:deferred")
+    reference = {a: Executor().run(g, overrides=[*TINY, f"scene.orbit_deg={a}"])["tm.image"].tobytes()
+                 for a in (0.0, 90.0, 180.0)}
     by_angle: dict[float, set[bytes]] = {}
     for rounds in results:
         for angle, image in rounds:
             by_angle.setdefault(angle, set()).add(image)
-    assert sorted(by_angle) == [0.0, 90.0, 180.0] and all(len(v) == 1 for v in by_angle.values())
-
-
-def test_a_writer_killed_before_its_rename_leaves_nothing_that_is_trusted(tmp_path):
-    cache, ready = tmp_path / "cache", tmp_path / "ready"
-    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import batch_helpers; "
-            f"batch_helpers.hang_before_rename({str(cache)!r}, {str(ready)!r})")
-    child = subprocess.Popen([sys.executable, "-c", code])
-    try:
-        deadline = time.monotonic() + 120
-        while not ready.exists():
-            assert child.poll() is None and time.monotonic() < deadline, "the writer never reached its rename"
-            time.sleep(0.05)
-        child.send_signal(signal.SIGKILL)
-    finally:
-        child.kill()
-        child.wait()
-    target = Path(ready.read_text())
-    assert not target.exists()  # killed before the rename: the entry was never published...
-    assert list(target.parent.glob(f".{target.name}.partial.*"))  # ...though all its bytes were written
+    assert {a: v for a, v in by_angle.items()} == {a: {image} for a, image in reference.items()}
+    assert list(cache.rglob(".*.partial.*"))  # the killed writer's half entry is still there...
+    assert DiskCache(cache).verify() == {}  # ...and is no entry: every entry is whole and right
     import warnings
 
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # nothing found corrupt: the partial file is never read
-        result = Executor(cache_dir=cache).run(Graph.load("builtin:deferred"), overrides=list(TINY))
-    assert {n.node: n.status for n in result.nodes}["gb"] == "ran"
-    assert np.array_equal(result["tm.image"], Executor().run(Graph.load("builtin:deferred"),
-                                                              overrides=list(TINY))["tm.image"])
+        warnings.simplefilter("error")
+        last = Executor(cache_dir=cache).run(g, overrides=[*TINY, "scene.orbit_deg=0"])
+    assert {n.status for n in last.nodes} <= {"cached", "skipped"}
+    assert last["tm.image"].tobytes() == reference[0.0]
 
 
 def test_open_refuses_both_workers_and_a_scheduler():
