@@ -64,8 +64,8 @@ def count_cache_traffic() -> None:
             _TRAFFIC["read"] += os.path.getsize(self.path(key))
         return value
 
-    def counted_put(self, key, value, spec):  # noqa: ANN001, ANN202
-        stored = put(self, key, value, spec)
+    def counted_put(self, key, value, spec, **kw):  # noqa: ANN001, ANN202
+        stored = put(self, key, value, spec, **kw)
         if stored:
             _TRAFFIC["writes"] += 1
             _TRAFFIC["written"] += os.path.getsize(self.path(key))
@@ -278,6 +278,7 @@ def main() -> None:
                         d = {"cache_traffic": traffic, "cache_dir_bytes": _du(cache)}
                         if kind == "turntable":
                             d.update(_tasks(res, batch, len(jobs)))
+                            d["client_png_write_ms"] = _png_write_ms(res["outcomes"], root / "png")
                         detail[kind][place.name] = d
         # Per-task overhead: the wall time per empty task on each cluster (throughput: with 2
         # workers two tasks are in flight at once).
@@ -357,6 +358,18 @@ def _tasks(res: dict[str, Any], batch: Any, n: int) -> dict[str, Any]:
             "overhead_per_task_ms": round(overhead * 1e3, 1),
             "first_task_s": round(max(o.seconds for o in outcomes), 3),
             "median_task_s": round(statistics.median(o.seconds for o in outcomes), 3)}
+
+
+def _png_write_ms(outcomes: list[Any], folder: Path) -> float:
+    """The client's own work per frame in ``render --frames``: writing its PNG (median, ms)."""
+    from rendergraph.imageio import write_png
+
+    times = []
+    for o in outcomes:
+        t = time.perf_counter()
+        write_png(folder / f"frame_{o.index:03d}.png", o.value.outputs["tm.image"])
+        times.append(time.perf_counter() - t)
+    return round(statistics.median(times) * 1e3, 2)
 
 
 def _du(path: str) -> int:

@@ -123,6 +123,9 @@ class Job:
         work: what the task does with its worker's executor, ``work(executor, job,
             progress) -> value``; a module-level function (or a ``functools.partial`` of
             one), since it travels to the workers by reference.  Default :func:`run_job`.
+        store: what the job's runs write to the disk cache (``Executor.run``'s ``store``):
+            ``"all"`` here; on a cluster the workers' :attr:`WorkerConfig.store`
+            (``"requested"``) replaces it.
     """
 
     graph: Graph
@@ -131,6 +134,7 @@ class Job:
     outputs: tuple[str, ...] | None = None
     label: str = ""
     work: Callable[..., Any] | None = None
+    store: str = "all"
 
 
 @dataclass
@@ -204,17 +208,26 @@ class WorkerConfig:
         memory_cache_bytes: the executor's memory budget; ``None``: 2 GiB, or a quarter of
             the Dask worker's memory limit when that is smaller (so the cache never drives a
             worker into Dask's pause and restart thresholds).
+        store: what a job's run writes to the shared disk cache.  ``"requested"`` (the
+            default): its requested outputs only -- what jobs share is requested by their
+            warm task, so it is stored once, and a re-run is served whole from the jobs'
+            outputs -- which keeps the cache traffic of a 512x512 frame of the default look
+            at its image (0.8 MB) instead of every intermediate buffer (26 MB, about 100 ms
+            of a 300 ms frame here, and the shared file system's load on a big cluster).
+            ``"all"``: every output (a re-run with a changed downstream parameter is then
+            served up to that node, at that cost).
     """
 
     cache_dir: str | None = None
     numba_threads: int = 1
     memory_cache_bytes: int | None = None
+    store: str = "requested"
 
 
 def run_job(executor: Executor, job: Job, progress: Any = None) -> JobRun:
     """The default work of a job: run it and keep its requested outputs."""
     result = executor.run(job.graph, outputs=list(job.outputs) if job.outputs is not None else None,
-                          overrides=list(job.overrides), scene=job.scene, progress=progress)
+                          overrides=list(job.overrides), scene=job.scene, progress=progress, store=job.store)
     statuses: dict[str, int] = {}
     for n in result.nodes:
         statuses[n.status] = statuses.get(n.status, 0) + 1
@@ -356,8 +369,8 @@ def _task(index: int, job: Job, scene: Any, config: WorkerConfig, topic: str, *a
     worker = get_worker()
     worker.log_event(topic, {"job": index, "worker": worker.address})
     threads = set_numba_threads(config.numba_threads)
-    if scene is not None:
-        job = dataclasses.replace(job, scene=scene)
+    job = dataclasses.replace(job, store=config.store) if scene is None else \
+        dataclasses.replace(job, scene=scene, store=config.store)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         outcome = _execute(index, job, worker_executor(config))
@@ -562,7 +575,7 @@ class Batch:
     def open(cls, *, workers: int | None = None, scheduler: str | None = None,
              cache_dir: str | os.PathLike[str] | None = None, numba_threads: int = 1,
              executor: Executor | None = None, dashboard: bool = True,
-             memory_cache_bytes: int | None = None) -> Batch:
+             memory_cache_bytes: int | None = None, store: str = "requested") -> Batch:
         """A batch runner.
 
         Args:
@@ -578,6 +591,7 @@ class Batch:
             dashboard: serve the Dask dashboard on 127.0.0.1 (a free port) when bokeh is
                 installed (a local cluster only).
             memory_cache_bytes: each worker's executor budget (default: see :class:`WorkerConfig`).
+            store: what the workers write to the disk cache (:attr:`WorkerConfig.store`).
 
         Raises:
             BatchError: both ``workers`` and ``scheduler``, a bad count, dask.distributed not
@@ -588,6 +602,8 @@ class Batch:
                              "scheduler, not both", hint="drop --workers to use the cluster at --scheduler")
         if numba_threads < 1:
             raise BatchError(f"numba threads per worker must be at least 1, got {numba_threads}")
+        if store not in ("all", "requested"):
+            raise BatchError(f"store must be 'all' or 'requested', got {store!r}")
         if workers is None and scheduler is None:
             if executor is None:
                 executor = Executor(cache_dir=cache_dir)
@@ -609,7 +625,7 @@ class Batch:
                           "(a G-buffer, a shadow map) itself, and a re-run computes everything again; give one "
                           "on a file system every worker sees (--cache DIR)", BatchWarning, stacklevel=2)
         config = WorkerConfig(None if cache_dir is None else os.path.abspath(cache_dir), numba_threads,
-                              memory_cache_bytes)
+                              memory_cache_bytes, store)
         cluster = None
         try:
             if workers is not None:

@@ -166,6 +166,7 @@ class Executor:
         progress: ProgressFn | RunObserver | None = None,
         force: Iterable[str] = (),
         observers: Iterable[RunObserver] = (),
+        store: str = "all",
     ) -> RunResult:
         """Validate, prune, schedule and run ``graph``.
 
@@ -185,7 +186,14 @@ class Executor:
             observers: more :class:`~rendergraph.observers.RunObserver` s; they wrap the
                 built-in ones (start events reach them first, end events last; see
                 :mod:`rendergraph.observers`).
+            store: what goes to the disk cache: ``"all"`` (every output a node computes) or
+                ``"requested"`` (the requested outputs only; the memory cache still keeps
+                all).  A batch's worker stores only what its job asked for -- what jobs share
+                is asked for by a warm task (:mod:`rendergraph.batch`) -- so a 512x512 frame
+                writes its image (0.8 MB) rather than every intermediate buffer (26 MB).
         """
+        if store not in ("all", "requested"):
+            raise ValueError(f"store must be 'all' or 'requested', got {store!r}")
         t0 = time.perf_counter()
         plan, instances = self._prepare(graph, outputs, overrides, scene)
         dumper = make_dump(dump_dir=dump_dir, dump_file=dump_file, nodes=dump_nodes, precision=dump_precision)
@@ -213,7 +221,8 @@ class Executor:
                 o.on_plan(plan)
             lookup = self._look_up(plan, keys, wanted, set(force))
             values = self._run_nodes(plan, instances, keys, lookup, _hooks(watchers, "on_node_start"),
-                                     _hooks(ending, "on_node_end"), _hooks(watchers, "on_node_progress"))
+                                     _hooks(ending, "on_node_end"), _hooks(watchers, "on_node_progress"),
+                                     to_disk=None if store == "all" else set(plan.requested))
         except BaseException as exc:
             for o in ending:
                 o.on_abort(exc)
@@ -442,10 +451,12 @@ class Executor:
 
     def _run_nodes(self, plan: Plan, instances: dict[str, Any], keys: _Keys, lookup: _Lookup,
                    node_started: list[Callable[..., None]], node_ended: list[Callable[..., None]],
-                   node_progress: list[Callable[..., None]] = ()) -> dict[PortRef, Any]:
+                   node_progress: list[Callable[..., None]] = (),
+                   to_disk: set[PortRef] | None = None) -> dict[PortRef, Any]:
         """In schedule order: run (or serve) each node, tell the observers (and, while a pass
-        runs, what it reports of its progress), store its outputs, release what its last
-        consumer has used.  Returns the requested outputs."""
+        runs, what it reports of its progress), store its outputs (on disk: those in
+        ``to_disk``, or all), release what its last consumer has used.  Returns the
+        requested outputs."""
         values: dict[PortRef, Any] = {}
         requested = set(plan.requested)
         for n in plan.order:
@@ -477,7 +488,8 @@ class Executor:
             for hook in node_ended:
                 hook(n, report, mine)
             for ref, value in produced:
-                self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'")
+                self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'",
+                            disk=to_disk is None or ref in to_disk)
             values.update(held)
             self._release(plan, n, values, held, requested)
         return values
@@ -567,9 +579,9 @@ class Executor:
     def _has(self, key: str) -> bool:
         return key in self.memory or (self.disk is not None and key in self.disk)
 
-    def _store(self, key: str, value: Any, spec: Any, where: str = "") -> None:
+    def _store(self, key: str, value: Any, spec: Any, where: str = "", *, disk: bool = True) -> None:
         self.memory.put(key, value, spec)
-        if self.disk is not None:
+        if disk and self.disk is not None:
             self.disk.put(key, value, spec, where=where)  # never raises: a cache problem is a warning
 
     @staticmethod

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import importlib.util
 import multiprocessing
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -62,7 +64,7 @@ def in_process(look, staged):
 @pytest.fixture(scope="module")
 def cluster():
     pytest.importorskip("distributed")
-    batch = Batch.open(workers=2, dashboard=False)  # 127.0.0.1 only
+    batch = Batch.open(workers=2)  # 127.0.0.1 only, the dashboard too
     yield batch
     batch.close()
 
@@ -170,6 +172,9 @@ def test_turntable_on_two_workers_matches_in_process_and_reruns_compute_nothing(
         assert np.array_equal(o.value.outputs["tm.image"], image), o.label
     # The scene-fitted shadow map was computed once, by the warm task, before any frame.
     assert not any("sun_map" in o.value.ran for o in outcomes)
+    # The workers stored what was asked for (WorkerConfig.store="requested"): each frame's
+    # image and the warm task's map, no intermediate buffer.
+    assert len([p for p in tmp_path.rglob("*.rgc") if not p.name.startswith(".")]) == FRAMES + 1
     # Again, with new executors on both workers (empty memory) and the same disk cache:
     # every frame is served from it, nothing runs.
     again = on(cluster, tmp_path, memory_cache_bytes=64 << 20).run(frame_jobs(look, staged))
@@ -214,7 +219,7 @@ def helpers_by_value():
 
 def test_a_worker_killed_in_the_middle_of_a_task_is_retried_with_identical_results(
         cluster, look, staged, in_process, tmp_path):
-    # Frame 3's first run stops at its AO node (the G-buffer already run and stored) and
+    # Frame 3's first run stops at its AO node (the G-buffer already run) and
     # says its process id; this test SIGKILLs that worker process from outside, as a machine
     # that dies would, while the task is running.  Dask must run frame 3 again elsewhere.
     marker = tmp_path / "stalled"
@@ -307,6 +312,20 @@ def test_writers_on_one_cache_never_trust_a_partial_or_wrong_entry(tmp_path):
         last = Executor(cache_dir=cache).run(g, overrides=[*TINY, "scene.orbit_deg=0"])
     assert {n.status for n in last.nodes} <= {"cached", "skipped"}
     assert last["tm.image"].tobytes() == reference[0.0]
+
+
+def test_the_dashboard_link_is_a_live_page_when_bokeh_serves_one(cluster):
+    # Dask's dashboard needs bokeh (the dask extra brings it); without it the link is None
+    # rather than an address that answers 404.
+    import urllib.request
+
+    link = cluster.dashboard_link
+    if importlib.util.find_spec("bokeh") is None:
+        assert link is None
+        pytest.skip("bokeh is not installed: no dashboard (pip install \".[dask]\")")
+    assert link is not None and re.fullmatch(r"http://127\.0\.0\.1:\d+/status", link), link
+    with urllib.request.urlopen(link, timeout=60) as page:
+        assert page.status == 200 and b"Dask" in page.read()
 
 
 def test_open_refuses_both_workers_and_a_scheduler():

@@ -34,6 +34,21 @@ def test_disk_cache_survives_a_new_executor(tmp_path):
     assert len(entries(tmp_path)) == 3
 
 
+def test_store_requested_writes_only_the_requested_outputs_to_disk(tmp_path):
+    # What a batch worker does: the intermediate outputs stay in memory, the requested one
+    # goes to disk, and a new executor on that disk runs nothing.
+    g = chain_graph(2)
+    ex = Executor(cache_dir=tmp_path)
+    ex.run(g, store="requested")
+    assert len(entries(tmp_path)) == 1
+    CALLS.clear()
+    assert ex.run(g, outputs=["add1.out"]).status("add1") == "cached" and CALLS == {}  # memory kept it
+    r = Executor(cache_dir=tmp_path).run(g)
+    assert CALLS == {} and r.status("add2") == "cached"
+    with pytest.raises(ValueError, match="store must be 'all' or 'requested', got 'some'"):
+        ex.run(g, store="some")
+
+
 @pytest.mark.parametrize("damage", ["truncate", "flip", "empty", "garbage", "wrong_type"])
 def test_damaged_entry_is_reported_discarded_and_recomputed(tmp_path, damage):
     g = chain_graph(1)

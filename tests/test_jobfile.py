@@ -3,7 +3,9 @@ with messages that name the job and the key, and a batch whose bad job fails alo
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -126,6 +128,10 @@ def test_batch_cli_on_two_workers(tmp_path, capsys):
     assert main(["batch", str(p), "--workers", "2"]) == 0
     err = capsys.readouterr().err
     assert "rendergraph: running on 2 workers on a local cluster (1 numba thread each)" in err
+    if importlib.util.find_spec("bokeh") is not None:  # the dashboard is up: the first line links it
+        assert re.search(r"\(1 numba thread each\); dashboard http://127\.0\.0\.1:\d+/status\n", err), err
+    else:  # the scheduler serves no dashboard without bokeh: no link to a page that is not there
+        assert "dashboard" not in err
     assert sorted(q.name for q in (tmp_path / "out").iterdir()) == ["ao_2.png", "ao_4.png", "ao_8.png"]
     assert err.count(" on tcp://127.0.0.1:") == 3
 

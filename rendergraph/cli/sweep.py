@@ -189,7 +189,7 @@ def time_setting(executor: Executor, job: Job, progress: Any = None, *, varied: 
     import networkx as nx
 
     first = executor.run(job.graph, outputs=list(job.outputs or ()), overrides=list(job.overrides),
-                         progress=progress() if callable(progress) else progress)
+                         progress=progress() if callable(progress) else progress, store=job.store)
     runs = 1 + repeat
     if advance is not None:
         advance(1 / runs)
@@ -201,7 +201,7 @@ def time_setting(executor: Executor, job: Job, progress: Any = None, *, varied: 
     per_node: dict[str, list[float]] = {}
     for k in range(repeat):
         r = executor.run(job.graph, outputs=list(job.outputs or ()), overrides=list(job.overrides), force=dependent,
-                         progress=progress() if callable(progress) else progress)
+                         progress=progress() if callable(progress) else progress, store=job.store)
         if advance is not None:
             advance((2 + k) / runs)
         times.append(sum(n.seconds for n in r.nodes if n.status == "ran"))
