@@ -9,13 +9,20 @@ Two batches of the issue's size:
   512x512 against the ray-traced reference (64 rays, to keep the reference from dominating),
   one timed run per setting (``repeat=1``).
 
-Each runs in three places -- **in-process** (one executor, numba's threads on every core),
-**1 worker** and **2 workers** (``LocalCluster`` processes, one numba thread each) -- with a
-new, empty disk cache every time, and the workers' executors and process memo emptied
+* **grid**: the sweep's 16 settings as plain jobs (what a ``JOBS.json`` with ``vary`` runs):
+  the sweep less its reference, which is one job and so its serial part.
+
+Each runs in three places -- **in-process** (one executor, numba's threads on every core, no
+disk cache: ``render --frames`` without ``--cache``; the turntable also **in-process with the
+cache**, which stores every output), **1 worker** and **2 workers** (``LocalCluster``
+processes, one numba thread each, a shared cache storing the jobs' requested outputs) -- with
+a new, empty disk cache every time, and the workers' executors and process memo emptied
 (``reset``), so each run is cold but for the compiled kernels: the clusters are started and
 every worker primed (numba's kernels loaded) before timing, and that start-up is reported
 apart.  The rounds are interleaved (in-process, 1 worker, 2 workers, then again) so the
 ratios come from one sitting of a shared machine; the load average is printed with them.
+**Per-task overhead** is measured on empty tasks (``noop_work``: each still carries its
+graph and overrides), in a row on each cluster.
 
 Then, on 2 workers: the same batch **without warm tasks** (what the shared nodes cost when
 every worker computes them itself), and **re-runs against the warm cache** -- with the
@@ -24,7 +31,8 @@ traffic is counted on the workers (bytes each ``DiskCache.get``/``put`` moved), 
 ``overhead`` is the wall time per task that is not spent inside a task's work or the
 client's own planning.
 
-Prints JSON.  ``python benchmarks/batch.py [--rounds 2] [--frames 32] [--size 512] [--only turntable|sweep]``
+Prints JSON.  ``python benchmarks/batch.py [--rounds 2] [--frames 32] [--size 512] [--only turntable|sweep|grid]
+[--noop-tasks 200]``
 """
 
 from __future__ import annotations
@@ -191,13 +199,16 @@ def run_sweep(batch: Any, size: int) -> dict[str, Any]:
 
 
 class Place:
-    """One place a batch runs: in-process, or a local cluster of ``workers``."""
+    """One place a batch runs: in-process (with or without the disk cache), or a local
+    cluster of ``workers``."""
 
-    def __init__(self, workers: int | None) -> None:
+    def __init__(self, workers: int | None, *, cache: bool = True) -> None:
         from rendergraph.batch import Batch
 
         self.workers = workers
-        self.name = "in_process" if workers is None else f"{workers}_worker{'s' if workers > 1 else ''}"
+        self.cache = cache
+        self.name = ("in_process" + ("_cache" if cache else "")) if workers is None else \
+            f"{workers}_worker{'s' if workers > 1 else ''}"
         t = time.perf_counter()
         self.cluster = Batch.open(workers=workers, dashboard=False) if workers else None
         self.start_s = time.perf_counter() - t
@@ -217,7 +228,7 @@ class Place:
 
         if self.cluster is None:
             reset()
-            return Batch(executor=Executor(cache_dir=cache_dir))
+            return Batch(executor=Executor(cache_dir=cache_dir if self.cache else None))
         self.cluster.client.run(reset)
         return Batch(client=self.cluster.client, config=WorkerConfig(cache_dir=cache_dir))
 
@@ -245,31 +256,35 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--frames", type=int, default=32)
     ap.add_argument("--size", type=int, default=512)
-    ap.add_argument("--only", choices=("turntable", "sweep"))
+    ap.add_argument("--only", choices=("turntable", "sweep", "grid"))
     ap.add_argument("--noop-tasks", type=int, default=200, help="empty tasks for the per-task overhead")
     args = ap.parse_args()
 
     report: dict[str, Any] = {"machine": machine(), "load_before": os.getloadavg()}
-    places = [Place(None), Place(1), Place(2)]
+    places = [Place(None, cache=False), Place(None), Place(1), Place(2)]
     report["startup"] = {p.name: {"cluster_start_s": round(p.start_s, 2), "prime_s": round(p.prime_s, 2),
                                   "prime_wall_s": round(p.prime_wall_s, 2)} for p in places}
     jobs, _scene = turntable(args.frames, args.size)
     root = Path(tempfile.mkdtemp(prefix="rendergraph-bench-batch-"))
-    walls: dict[str, dict[str, list[float]]] = {"turntable": {}, "sweep": {}}
-    detail: dict[str, Any] = {"turntable": {}, "sweep": {}}
+    walls: dict[str, dict[str, list[float]]] = {"turntable": {}, "sweep": {}, "grid": {}}
+    detail: dict[str, Any] = {"turntable": {}, "sweep": {}, "grid": {}}
     loads = []
     try:
         for r in range(args.rounds):
             for place in places:
-                for kind in ("turntable", "sweep"):
+                for kind in ("turntable", "sweep", "grid"):
                     if args.only and kind != args.only:
                         continue
+                    if kind != "turntable" and place.name == "in_process_cache":
+                        continue  # the sweep and the grid: their in-process run has the cache
                     cache = str(root / f"{kind}-{place.name}-{r}")
                     batch = place.batch(cache)
                     place.traffic()
                     loads.append(os.getloadavg()[0])
                     if kind == "turntable":
                         res = run_turntable(batch, jobs)
+                    elif kind == "grid":
+                        res = run_turntable(batch, grid_jobs(args.size))
                     else:
                         res = run_sweep(batch, args.size)
                     walls[kind].setdefault(place.name, []).append(res["wall_s"])
@@ -283,7 +298,7 @@ def main() -> None:
         # Per-task overhead: the wall time per empty task on each cluster (throughput: with 2
         # workers two tasks are in flight at once).
         report["overhead"] = {p.name: overhead(p, args.noop_tasks, jobs, str(root / f"noop-{p.name}")) for p in places}
-        two = places[2]
+        two = places[3]
         if not args.only or args.only == "turntable":
             # What the warm task buys: the same cold batch with every worker left to compute
             # the shared shadow map itself.
@@ -312,22 +327,30 @@ def main() -> None:
                                              "note": "a sweep times each setting again (forced past the cache) "
                                                      "by design: only the reference and the G-buffer are served"}
             detail["sweep"]["warm_rerun"]["over_cold"] = round(detail["sweep"]["warm_rerun"]["disk_only_s"] / cold, 3)
-            # The sweep's 16 settings as plain jobs (a JOBS.json grid, nothing timed): cold,
-            # then again on the warm cache with the workers' memory emptied.
-            grid = grid_jobs(args.size)
-            cache = str(root / "grid")
-            cold_grid = run_turntable(two.batch(cache), grid)["wall_s"]
-            warm_grid = run_turntable(two.batch(cache), grid)
+            # The sweep's serial part: its one reference job, on one worker's thread.
+            from rendergraph import Graph
+            from rendergraph.batch import Job
+
+            ref = Graph.load("builtin:ao_reference")
+            ref.set_param("ao", "samples", 64)
+            (o,) = places[2].batch(str(root / "reference")).run(
+                [Job(ref, overrides=(f"scene.width={args.size}", f"scene.height={args.size}"), outputs=("ao.ao",))])
+            detail["sweep"]["reference_job_on_1_worker_s"] = round(o.seconds, 3)
+        if not args.only or args.only == "grid":
+            # The sweep's 16 settings as plain jobs (a JOBS.json grid, nothing timed), again on
+            # the warm cache of the last cold 2-worker run with the workers' memory emptied.
+            cache = str(root / f"grid-{two.name}-{args.rounds - 1}")
+            warm_grid = run_turntable(two.batch(cache), grid_jobs(args.size))
             assert all(o.value.ran == () for o in warm_grid["outcomes"])
-            detail["sweep"]["grid_as_jobs"] = {"cold_s": round(cold_grid, 3), "warm_disk_only_s":
-                                               round(warm_grid["wall_s"], 3),
-                                               "warm_over_cold": round(warm_grid["wall_s"] / cold_grid, 4)}
+            cold = statistics.median(walls["grid"][two.name])
+            detail["grid"]["warm_rerun"] = {"disk_only_s": round(warm_grid["wall_s"], 3),
+                                            "disk_only_over_cold": round(warm_grid["wall_s"] / cold, 4)}
     finally:
         for p in places:
             p.close()
         shutil.rmtree(root, ignore_errors=True)
     report["load_during"] = {"min": round(min(loads), 2), "max": round(max(loads), 2)}
-    for kind in ("turntable", "sweep"):
+    for kind in ("turntable", "sweep", "grid"):
         w = walls[kind]
         if not w:
             continue
@@ -337,6 +360,8 @@ def main() -> None:
                         "speedup_1_to_2_workers": round(med["1_worker"] / med["2_workers"], 3),
                         "in_process_over_2_workers": round(med["in_process"] / med["2_workers"], 3),
                         "per_round_ratios_1_to_2": [round(a / b, 3) for a, b in zip(w["1_worker"], w["2_workers"])]}
+        if "in_process_cache" in med:
+            report[kind]["in_process_cache_over_2_workers"] = round(med["in_process_cache"] / med["2_workers"], 3)
     print(json.dumps(report, indent=2, default=str))
 
 

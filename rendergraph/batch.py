@@ -71,7 +71,7 @@ from pathlib import Path
 from typing import Any
 
 from .buffers import ResourceSpec, TypeSpec
-from .cache import output_key
+from .cache import DiskCache, output_key
 from .errors import RenderGraphError
 from .executor import Executor
 from .graph import Graph, PortRef
@@ -402,7 +402,8 @@ class WarmTask:
     nodes: tuple[str, ...]
 
 
-def plan_warm(jobs: Sequence[Job], executor: Executor | None = None) -> list[WarmTask]:
+def plan_warm(jobs: Sequence[Job], executor: Executor | None = None, *,
+              cache_dir: str | os.PathLike[str] | None = None) -> list[WarmTask]:
     """The warm tasks of a batch: for each set of jobs that share storable outputs, one.
 
     Every job is keyed without running a pass (sources do read their files).  A node is
@@ -410,7 +411,9 @@ def plan_warm(jobs: Sequence[Job], executor: Executor | None = None) -> list[War
     shared outputs that a node of its own reads (or that it requested), less those the disk
     cache cannot hold (a loaded scene: each worker loads it once, through its memo).  Jobs
     with the same frontier form a group, and one warm task computes that frontier.  A job
-    that cannot be keyed (bad input) waits for nothing and fails in its own task.
+    that cannot be keyed (bad input) waits for nothing and fails in its own task.  With
+    ``cache_dir``, a group whose jobs' requested outputs are all in that disk cache already
+    (a re-run) gets no warm task: its jobs read their outputs and need nothing shared.
     """
     ex = executor if executor is not None else Executor(memory_cache_bytes=0)
     keyed: list[dict[str, str] | None] = []
@@ -446,10 +449,20 @@ def plan_warm(jobs: Sequence[Job], executor: Executor | None = None) -> list[War
         group = frozenset(output_key(keys[r.node], r.port) for r in ordered)
         groups.setdefault(group, []).append(i)
         refs.setdefault(group, ([str(r) for r in ordered], sorted({r.node for r in ordered})))
+    disk = DiskCache(cache_dir) if cache_dir is not None else None
+
+    def done(i: int) -> bool:
+        job, keys = jobs[i], keyed[i]
+        assert keys is not None
+        wanted = [PortRef.parse(o) for o in job.outputs] if job.outputs is not None else list(job.graph.outputs)
+        return disk is not None and all(r.node in keys and output_key(keys[r.node], r.port) in disk for r in wanted)
+
     tasks = []
     for group, members in groups.items():
         if len(members) < 2:
             continue  # shared with a job of another group only: that job's own run stores it
+        if all(done(i) for i in members):
+            continue  # a re-run: every member is served from the cache without what it shares
         first = jobs[members[0]]
         outputs, nodes = refs[group]
         tasks.append(WarmTask(dataclasses.replace(first, outputs=tuple(outputs), work=_warm_work,
@@ -761,7 +774,8 @@ class Batch:
                                  priority=priority)
 
         t_plan = time.perf_counter()
-        tasks = plan_warm(jobs) if warm and self.config.cache_dir is not None and len(jobs) > 1 else []
+        tasks = plan_warm(jobs, cache_dir=self.config.cache_dir) \
+            if warm and self.config.cache_dir is not None and len(jobs) > 1 else []
         self.last_stats = {"plan_seconds": time.perf_counter() - t_plan, "warm": []}
         # A warm task's jobs are submitted when it is done, not as its dependents: Dask places a
         # task on a worker holding its inputs, which would put every one of them on the worker

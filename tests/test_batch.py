@@ -177,9 +177,12 @@ def test_turntable_on_two_workers_matches_in_process_and_reruns_compute_nothing(
     assert len([p for p in tmp_path.rglob("*.rgc") if not p.name.startswith(".")]) == FRAMES + 1
     # Again, with new executors on both workers (empty memory) and the same disk cache:
     # every frame is served from it, nothing runs.
-    again = on(cluster, tmp_path, memory_cache_bytes=64 << 20).run(frame_jobs(look, staged))
+    rerun = on(cluster, tmp_path, memory_cache_bytes=64 << 20)
+    again = rerun.run(frame_jobs(look, staged))
     for o, image in zip(again, in_process):
-        assert o.ok and o.value.ran == () and np.array_equal(o.value.outputs["tm.image"], image)
+        assert o.ok and o.value.ran == () and set(o.value.statuses) <= {"cached", "skipped"}
+        assert np.array_equal(o.value.outputs["tm.image"], image)
+    assert rerun.last_stats["warm"] == []  # every frame was in the cache: no warm task either
 
 
 def test_sweep_on_two_workers_matches_in_process(cluster, tmp_path):
