@@ -212,6 +212,7 @@ class Place:
         t = time.perf_counter()
         self.cluster = Batch.open(workers=workers, dashboard=False) if workers else None
         self.start_s = time.perf_counter() - t
+        count_cache_traffic()  # the client's too: a re-run's jobs are read from the cache there
         if self.cluster is not None:
             client = self.cluster.client
             client.run(count_cache_traffic)
@@ -235,7 +236,7 @@ class Place:
     def traffic(self) -> dict[str, int]:
         if self.cluster is None:
             return take_traffic()
-        total: dict[str, int] = {}
+        total: dict[str, int] = take_traffic()
         for t in self.cluster.client.run(take_traffic).values():
             for k, v in t.items():
                 total[k] = total.get(k, 0) + v
@@ -310,14 +311,18 @@ def main() -> None:
             # Re-runs against the warm cache of the last cold 2-worker run.
             cache = str(root / f"turntable-{two.name}-{args.rounds - 1}")
             hot = Place.batch(two, cache)  # reset: empty memory, disk only
-            first = run_turntable(hot, jobs)["wall_s"]
-            again = run_turntable(hot, jobs)["wall_s"]  # memory kept too
-            assert all(o.value.ran == () for o in run_turntable(hot, jobs)["outcomes"])
+            two.traffic()
+            rerun = run_turntable(hot, jobs)
+            traffic = two.traffic()
+            assert all(o.value.ran == () for o in rerun["outcomes"])
+            again = run_turntable(hot, jobs)["wall_s"]
             cold = statistics.median(walls["turntable"][two.name])
+            first = rerun["wall_s"]
             detail["turntable"]["warm_rerun"] = {
-                "disk_only_s": round(first, 3), "memory_and_disk_s": round(again, 3),
-                "disk_only_over_cold": round(first / cold, 4), "memory_over_cold": round(again / cold, 4),
-                "traffic": two.traffic()}
+                "first_s": round(first, 3), "again_s": round(again, 3),
+                "first_over_cold": round(first / cold, 4), "again_over_cold": round(again / cold, 4),
+                "served_by_client": hot.last_stats.get("served"), "plan_s": round(hot.last_stats["plan_seconds"], 4),
+                "traffic": traffic}
         if not args.only or args.only == "sweep":
             cache = str(root / f"sweep-{two.name}-{args.rounds - 1}")
             t = time.perf_counter()

@@ -175,7 +175,8 @@ class JobOutcome:
             ``traceback`` has it.
         traceback: the failure's traceback text (bugs and user errors alike), for ``--debug``.
         seconds: wall time inside the task (on the worker), the work and the executor set-up.
-        worker: the worker's address (``"in-process"`` here).
+        worker: the worker's address (``"in-process"`` here; ``"client"``: a cluster batch's
+            job whose outputs the client found in the shared cache and read itself).
         numba_threads: the numba threads the worker ran the job with (``None`` in-process: as set).
         warnings: ``(category, message)`` of the warnings the job issued on a worker (in-process
             they are issued as they happen).
@@ -404,6 +405,12 @@ class WarmTask:
 
 def plan_warm(jobs: Sequence[Job], executor: Executor | None = None, *,
               cache_dir: str | os.PathLike[str] | None = None) -> list[WarmTask]:
+    """The warm tasks of a batch (:func:`_plan`, less which jobs are served already)."""
+    return _plan(jobs, executor, cache_dir=cache_dir)[0]
+
+
+def _plan(jobs: Sequence[Job], executor: Executor | None = None, *,
+          cache_dir: str | os.PathLike[str] | None = None) -> tuple[list[WarmTask], set[int]]:
     """The warm tasks of a batch: for each set of jobs that share storable outputs, one.
 
     Every job is keyed without running a pass (sources do read their files).  A node is
@@ -414,6 +421,10 @@ def plan_warm(jobs: Sequence[Job], executor: Executor | None = None, *,
     that cannot be keyed (bad input) waits for nothing and fails in its own task.  With
     ``cache_dir``, a group whose jobs' requested outputs are all in that disk cache already
     (a re-run) gets no warm task: its jobs read their outputs and need nothing shared.
+
+    Returns:
+        The warm tasks, and the indices of the jobs whose requested outputs are all in the
+        disk cache at ``cache_dir`` (empty without one).
     """
     ex = executor if executor is not None else Executor(memory_cache_bytes=0)
     keyed: list[dict[str, str] | None] = []
@@ -468,7 +479,7 @@ def plan_warm(jobs: Sequence[Job], executor: Executor | None = None, *,
         tasks.append(WarmTask(dataclasses.replace(first, outputs=tuple(outputs), work=_warm_work,
                                                   label=f"shared {', '.join(nodes)}"),
                               tuple(members), tuple(nodes)))
-    return tasks
+    return tasks, {i for i, keys in enumerate(keyed) if keys and done(i)}
 
 
 def _storable(graph: Graph, ref: PortRef) -> bool:
@@ -580,6 +591,7 @@ class Batch:
         self.config = config
         self._temp_cache = temp_cache
         self._dashboard = True  # a local cluster without bokeh serves none
+        self._reader: Executor | None = None  # the client's, for jobs already in the cache
         #: Of the last run on a cluster: ``plan_seconds`` (keying the jobs for the warm plan,
         #: on the client) and ``warm`` (the warm tasks' outcomes).
         self.last_stats: dict[str, Any] = {}
@@ -774,9 +786,15 @@ class Batch:
                                  priority=priority)
 
         t_plan = time.perf_counter()
-        tasks = plan_warm(jobs, cache_dir=self.config.cache_dir) \
-            if warm and self.config.cache_dir is not None and len(jobs) > 1 else []
-        self.last_stats = {"plan_seconds": time.perf_counter() - t_plan, "warm": []}
+        tasks, served = _plan(jobs, cache_dir=self.config.cache_dir) if self.config.cache_dir is not None \
+            else ([], set())
+        if not warm or len(jobs) < 2:
+            tasks = []
+        # A job whose outputs are all in the shared cache (a re-run) is read from it here, by
+        # the client, rather than sent to a worker to read: a task costs 5 ms, about as much
+        # as reading a frame's entry.  Work of the job's own (a sweep's timed runs) still goes.
+        served = {i for i in served if jobs[i].work is None}
+        self.last_stats = {"plan_seconds": time.perf_counter() - t_plan, "warm": [], "served": len(served)}
         # A warm task's jobs are submitted when it is done, not as its dependents: Dask places a
         # task on a worker holding its inputs, which would put every one of them on the worker
         # that ran the warm task.  What they share is in the disk cache by then.
@@ -786,7 +804,7 @@ class Batch:
             f = submit(-1 - k, task.job, f"rendergraph-warm-{batch_id}-{k}", len(jobs) + 1)
             warm_futures.append(f)
             held_back[f.key] = task.members
-        waiting = {i for members in held_back.values() for i in members}
+        waiting = {i for members in held_back.values() for i in members} | served
         futures: dict[str, tuple[int, Any]] = {}
 
         def submit_job(i: int) -> Any:
@@ -797,12 +815,19 @@ class Batch:
         queue = as_completed([*warm_futures, *(submit_job(i) for i in range(len(jobs)) if i not in waiting)])
         outcomes: list[JobOutcome | None] = [None] * len(jobs)
         try:
+            for i in sorted(served):  # while the workers run the rest
+                if progress is not None:
+                    progress.started(i, "client")
+                outcome = _execute(i, dataclasses.replace(jobs[i], store=self.config.store), self._client_executor())
+                outcome.worker = "client"
+                outcomes[i] = self._arrived(outcome, progress, on_done, keep_values)
             for f in queue:
                 if f.key in held_back:
                     with contextlib.suppress(Exception):  # a lost warm task: its jobs compute for themselves
                         self.last_stats["warm"].append(f.result())
                     for i in held_back.pop(f.key):
-                        queue.add(submit_job(i))
+                        if i not in served:
+                            queue.add(submit_job(i))
                     continue
                 i, _ = futures.pop(f.key)
                 try:
@@ -822,6 +847,12 @@ class Batch:
                 f.cancel()
         assert all(o is not None for o in outcomes)
         return outcomes  # type: ignore[return-value]
+
+    def _client_executor(self) -> Executor:
+        """The client's executor on the workers' cache, reading what a re-run finds there."""
+        if self._reader is None:
+            self._reader = Executor(cache_dir=self.config.cache_dir, memory_cache_bytes=0)
+        return self._reader
 
     @staticmethod
     def _arrived(outcome: JobOutcome, progress: BatchProgress | None,

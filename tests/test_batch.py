@@ -182,7 +182,9 @@ def test_turntable_on_two_workers_matches_in_process_and_reruns_compute_nothing(
     for o, image in zip(again, in_process):
         assert o.ok and o.value.ran == () and set(o.value.statuses) <= {"cached", "skipped"}
         assert np.array_equal(o.value.outputs["tm.image"], image)
-    assert rerun.last_stats["warm"] == []  # every frame was in the cache: no warm task either
+    # Every frame was in the cache: no warm task, and the client read each frame itself.
+    assert rerun.last_stats["warm"] == [] and rerun.last_stats["served"] == FRAMES
+    assert {o.worker for o in again} == {"client"}
 
 
 def test_sweep_on_two_workers_matches_in_process(cluster, tmp_path):
