@@ -208,7 +208,9 @@ def _render_once(args: argparse.Namespace, ex, files: set[str], batch) -> None: 
                    fill=DEFAULT_FILL if args.fill is None else args.fill, size=args.size,
                    azimuth_deg=DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth,
                    elevation_deg=args.elevation, orbits_deg=angles, missing_textures=missing)
-    scene = stage_model(args.model, **staging)
+    # The run's --cache holds the mesh entries too (a worker staging the recipe below uses
+    # its own default mesh cache: the client's DiskCache is not sent).
+    scene = stage_model(args.model, **staging, mesh_cache=ex.disk)
     files.update(path for path, _ in scene.source_files)
     jobs = turntable_jobs(args.frames, orbit, nodes=nodes) if args.frames > 1 else [FrameJob(0)]
     requested = [str(graph.outputs[0])] if graph.outputs else None
