@@ -489,8 +489,10 @@ class Executor:
             for hook in node_ended:
                 hook(n, report, mine)
             for ref, value in produced:
-                self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'",
-                            disk=to_disk is None or ref in to_disk)
+                if to_disk is None or ref in to_disk:
+                    self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'")
+                else:
+                    self.memory.put(keys.out[ref], value, n.output_specs[ref.port])  # not for the disk
             values.update(held)
             self._release(plan, n, values, held, requested)
         return values
@@ -580,9 +582,9 @@ class Executor:
     def _has(self, key: str) -> bool:
         return key in self.memory or (self.disk is not None and key in self.disk)
 
-    def _store(self, key: str, value: Any, spec: Any, where: str = "", *, disk: bool = True) -> None:
+    def _store(self, key: str, value: Any, spec: Any, where: str = "") -> None:
         self.memory.put(key, value, spec)
-        if disk and self.disk is not None:
+        if self.disk is not None:
             self.disk.put(key, value, spec, where=where)  # never raises: a cache problem is a warning
 
     @staticmethod
