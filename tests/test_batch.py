@@ -333,6 +333,20 @@ def test_the_dashboard_link_is_a_live_page_when_bokeh_serves_one(cluster):
         assert page.status == 200 and b"Dask" in page.read()
 
 
+def test_a_batch_on_a_running_scheduler_leaves_the_cluster_running(cluster, look, tmp_path):
+    # --scheduler ADDRESS: the client connects to a cluster someone else started (here the
+    # module's) and, closed, disconnects without stopping it.
+    address = cluster.client.scheduler.address
+    with Batch.open(scheduler=address, cache_dir=tmp_path) as batch:
+        assert batch.describe() == f"2 workers on the scheduler at {address} (1 numba thread each)"
+        outcomes = batch.run([Job(look, overrides=(*TINY, f"scene.orbit_deg={a}")) for a in (0, 90)])
+    raise_for_failures(outcomes)
+    assert all(o.worker.startswith("tcp://127.0.0.1:") for o in outcomes)
+    assert Executor().run(look, overrides=[*TINY, "scene.orbit_deg=90"])["tm.image"].tobytes() == \
+        outcomes[1].value.outputs["tm.image"].tobytes()
+    assert len(cluster.workers()) == 2  # still up
+
+
 def test_open_refuses_both_workers_and_a_scheduler():
     with pytest.raises(BatchError, match="not both"):
         Batch.open(workers=2, scheduler="tcp://127.0.0.1:1")
