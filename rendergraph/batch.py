@@ -30,6 +30,12 @@ only decides what a task is and what each worker keeps:
   jobs depend on it, so they start once it is in the disk cache and each worker reads it
   from there.  Jobs that share nothing start at once.  ``benchmarks/batch.py`` measures
   both ways.
+* **Workers store what was asked for.**  A job's run writes its requested outputs to the
+  disk cache and keeps the intermediate buffers in memory (:attr:`WorkerConfig.store`);
+  what jobs share is requested by their warm task, so it is stored too.
+* **A re-run reads, it does not run.**  A job whose requested outputs are all in the shared
+  cache is read by the client itself (its outcome's ``worker`` is ``"client"``), with no
+  task and no warm task.
 * **Failures stay with their job.**  A job that raises a :class:`RenderGraphError` (bad
   input) returns it as its outcome's ``error``; the other jobs finish.  A task whose worker
   dies is run again by Dask on another worker, and since its results depend only on its
@@ -766,25 +772,6 @@ class Batch:
         topic = f"rendergraph-batch-{batch_id}"
         if progress is not None:
             client.subscribe_topic(topic, lambda event: progress.started(event[1]["job"], event[1]["worker"]))
-        # A loaded scene goes to the cluster once, as a task that returns it, so the scheduler
-        # can run it again if the worker holding it dies (data given with scatter() would be
-        # lost with it).  Its jobs then depend on it, and Dask places a task with the worker
-        # holding its inputs: give a SceneRecipe instead, and each worker makes the scene
-        # itself, with jobs free to go anywhere.  A million-triangle model is tens of MB, sent
-        # on purpose: Dask's warning about large graphs is not raised for it.
-        scenes: dict[int, Any] = {}  # id(loaded scene) -> its future
-        with dask.config.set({"distributed.admin.large-graph-warning-threshold": "4GB"}):
-            for job in jobs:
-                if _is_loaded(job.scene) and id(job.scene) not in scenes:
-                    scenes[id(job.scene)] = client.submit(_hold, job.scene, pure=False, priority=len(jobs) + 2,
-                                                          key=f"rendergraph-scene-{batch_id}-{len(scenes)}")
-
-        def submit(index: int, job: Job, key: str, priority: int) -> Any:
-            scene = scenes.get(id(job.scene)) if _is_loaded(job.scene) else None
-            bare = dataclasses.replace(job, scene=None) if scene is not None else job
-            return client.submit(_task, index, bare, scene, self.config, topic, key=key, pure=False,
-                                 priority=priority)
-
         t_plan = time.perf_counter()
         tasks, served = _plan(jobs, cache_dir=self.config.cache_dir) if self.config.cache_dir is not None \
             else ([], set())
@@ -795,6 +782,25 @@ class Batch:
         # as reading a frame's entry.  Work of the job's own (a sweep's timed runs) still goes.
         served = {i for i in served if jobs[i].work is None}
         self.last_stats = {"plan_seconds": time.perf_counter() - t_plan, "warm": [], "served": len(served)}
+        # A loaded scene goes to the cluster once, as a task that returns it, so the scheduler
+        # can run it again if the worker holding it dies (data given with scatter() would be
+        # lost with it).  Its jobs then depend on it, and Dask places a task with the worker
+        # holding its inputs: give a SceneRecipe instead, and each worker makes the scene
+        # itself, with jobs free to go anywhere.  A million-triangle model is tens of MB, sent
+        # on purpose: Dask's warning about large graphs is not raised for it.
+        scenes: dict[int, Any] = {}  # id(loaded scene) -> its future
+        with dask.config.set({"distributed.admin.large-graph-warning-threshold": "4GB"}):
+            for i, job in enumerate(jobs):
+                if i not in served and _is_loaded(job.scene) and id(job.scene) not in scenes:
+                    scenes[id(job.scene)] = client.submit(_hold, job.scene, pure=False, priority=len(jobs) + 2,
+                                                          key=f"rendergraph-scene-{batch_id}-{len(scenes)}")
+
+        def submit(index: int, job: Job, key: str, priority: int) -> Any:
+            scene = scenes.get(id(job.scene)) if _is_loaded(job.scene) else None
+            bare = dataclasses.replace(job, scene=None) if scene is not None else job
+            return client.submit(_task, index, bare, scene, self.config, topic, key=key, pure=False,
+                                 priority=priority)
+
         # A warm task's jobs are submitted when it is done, not as its dependents: Dask places a
         # task on a worker holding its inputs, which would put every one of them on the worker
         # that ran the warm task.  What they share is in the disk cache by then.
