@@ -17,6 +17,12 @@ reaching that point creates the marker file and sleeps, so a test can kill the p
 a known moment.  The points are ``atomic-before-rename`` (the data is complete in the
 temporary file, the target not yet replaced) and those :func:`pause_point` is called with
 elsewhere (``cache-mid-write``: half of a cache entry written).
+
+``durable=False`` leaves the fsync out: the rename is just as atomic for every reader while
+the machine runs, but after a power cut the file may be empty or torn.  That is for files a
+reader verifies anyway and can make again -- the disk cache's entries, checked against their
+checksum and key on every read -- where the fsync is the largest part of the write's cost
+(about 17 ms an entry here, 0.2 s a frame of the default look at 512x512).
 """
 
 from __future__ import annotations
@@ -34,12 +40,14 @@ from .fileerrors import check_name, file_error
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike[str], suffix: str | None = None, *,
+                durable: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on clean exit rename it over ``path``.
 
     For libraries that insist on opening the file themselves (OpenEXR, Pillow with a
     format inferred from the suffix).  ``suffix`` defaults to the target's suffix so such
-    libraries still see the right extension.
+    libraries still see the right extension.  ``durable``: fsync before the rename (see the
+    module docstring).
     """
     check_name(path)
     target = Path(path)
@@ -63,8 +71,9 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
         os.umask(umask)
         os.chmod(tmp_path, 0o666 & ~umask)
         yield tmp_path
-        with open(tmp_path, "rb+") as fh:
-            os.fsync(fh.fileno())
+        if durable:
+            with open(tmp_path, "rb+") as fh:
+                os.fsync(fh.fileno())
         pause_point("atomic-before-rename")
         os.replace(tmp_path, target)
     except BaseException as exc:
@@ -90,12 +99,13 @@ def pause_point(point: str) -> None:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "wb", suffix: str | None = None) -> Iterator[IO]:
+def atomic_write(path: str | os.PathLike[str], mode: str = "wb", suffix: str | None = None, *,
+                 durable: bool = True) -> Iterator[IO]:
     """Open a temporary file for writing; rename it over ``path`` when the block succeeds
-    (``suffix``: of the temporary file, as for :func:`atomic_path`)."""
+    (``suffix``: of the temporary file, ``durable``: fsync first, as for :func:`atomic_path`)."""
     if "w" not in mode:
         raise ValueError(f"atomic_write needs a write mode, got {mode!r}")
-    with atomic_path(path, suffix=suffix) as tmp:
+    with atomic_path(path, suffix=suffix, durable=durable) as tmp:
         with open(tmp, mode) as fh:
             yield fh
             fh.flush()

@@ -175,6 +175,7 @@ class Executor:
         progress: ProgressFn | RunObserver | None = None,
         force: Iterable[str] = (),
         observers: Iterable[RunObserver] = (),
+        store: str = "all",
     ) -> RunResult:
         """Validate, prune, schedule and run ``graph``.
 
@@ -194,7 +195,14 @@ class Executor:
             observers: more :class:`~rendergraph.observers.RunObserver` s; they wrap the
                 built-in ones (start events reach them first, end events last; see
                 :mod:`rendergraph.observers`).
+            store: what goes to the disk cache: ``"all"`` (every output a node computes) or
+                ``"requested"`` (the requested outputs only; the memory cache still keeps
+                all).  A batch's worker stores only what its job asked for -- what jobs share
+                is asked for by a warm task (:mod:`rendergraph.batch`) -- so a 512x512 frame
+                writes its image (0.8 MB) rather than every intermediate buffer (26 MB).
         """
+        if store not in ("all", "requested"):
+            raise ValueError(f"store must be 'all' or 'requested', got {store!r}")
         t0 = time.perf_counter()
         overrides = list(overrides)
         plan, instances = self._prepare(graph, outputs, overrides, scene)
@@ -227,7 +235,8 @@ class Executor:
             if tiling.tiled:
                 tiled = _TiledRun(tiling, self._tile_runner(graph, tiling, overrides, scene))
             values = self._run_nodes(plan, instances, keys, lookup, _hooks(watchers, "on_node_start"),
-                                     _hooks(ending, "on_node_end"), _hooks(watchers, "on_node_progress"), tiled)
+                                     _hooks(ending, "on_node_end"), _hooks(watchers, "on_node_progress"), tiled,
+                                     to_disk=None if store == "all" else set(plan.requested))
         except BaseException as exc:
             for o in ending:
                 o.on_abort(exc)
@@ -458,11 +467,12 @@ class Executor:
 
     def _run_nodes(self, plan: Plan, instances: dict[str, Any], keys: _Keys, lookup: _Lookup,
                    node_started: list[Callable[..., None]], node_ended: list[Callable[..., None]],
-                   node_progress: list[Callable[..., None]] = (), tiled: _TiledRun | None = None
-                   ) -> dict[PortRef, Any]:
+                   node_progress: list[Callable[..., None]] = (), tiled: _TiledRun | None = None,
+                   to_disk: set[PortRef] | None = None) -> dict[PortRef, Any]:
         """In schedule order: run (or serve) each node, tell the observers (and, while a pass
-        runs, what it reports of its progress), store its outputs, release what its last
-        consumer has used.  Returns the requested outputs.
+        runs, what it reports of its progress), store its outputs (on disk: those in
+        ``to_disk``, or all), release what its last consumer has used.  Returns the
+        requested outputs.
 
         With ``tiled``, the nodes of its region do not run here: the first resolve that must
         run renders all of them tile by tile and hands out the assembled outputs."""
@@ -520,7 +530,10 @@ class Executor:
             for hook in node_ended:
                 hook(n, report, mine)
             for ref, value in produced:
-                self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'")
+                if to_disk is None or ref in to_disk:
+                    self._store(keys.out[ref], value, n.output_specs[ref.port], f"node '{n.id}' output '{ref.port}'")
+                else:
+                    self.memory.put(keys.out[ref], value, n.output_specs[ref.port])  # not for the disk
             values.update(held)
             self._release(plan, n, values, held, requested)
         return values
