@@ -267,7 +267,9 @@ class DiskCache:
             return False
         head = _canonical(header).encode()
         try:
-            with atomic_write(path, suffix="") as fh:  # a killed writer leaves ".<key>.rgc.partial.*": no entry
+            # A killed writer leaves ".<key>.rgc.partial.*": no entry.  Not fsynced: every read
+            # verifies checksum and key, and a torn entry is recomputed (see rendergraph.atomic).
+            with atomic_write(path, suffix="", durable=False) as fh:
                 fh.write(MAGIC)
                 fh.write(hashlib.sha256(head + payload).digest())
                 fh.write(len(head).to_bytes(4, "big"))
