@@ -27,7 +27,10 @@ by the largest sum of aprons on any path from the source to a resolve (rounded u
 whole number of samples per display pixel, so windows stay aligned with the resolve's
 blocks), and clipped to the image.  The tile's pixels are then exact, and so is the
 assembled frame: tiled and untiled runs give the same bits (``tests/test_tiling.py``).
-Since they do, the assembled outputs are cached under the untiled keys.
+Since they do, the assembled outputs are cached under the untiled keys.  What is not a frame
+buffer (a shadow map fitted to the whole view: it reads the scene's ``camera`` part, which
+leaves out the window) keys alike in every tile, and the executor rendering the tiles keeps
+it from one tile to the next, so it is rendered once per run.
 
 **When the run is not tiled** (:class:`TileRegion` cannot be formed; the reason is kept in the
 run's ``tiling`` record and, when the frame does not fit either, appended to the memory
