@@ -87,8 +87,8 @@ def test_a_window_outside_the_image_is_refused():
                                                          "scene.window=[0,0,17,1]"])
 
 
-def test_the_window_is_part_of_the_camera_key():
-    # Rule: tiles never share a cache key with each other or with the whole frame.
+def test_tiles_never_share_a_key_with_each_other_or_the_whole_frame():
+    # Rule: through the window part, which the G-buffer reads.
     g = Graph.load("graphs/phong.json")
     ex = Executor(memory_cache_bytes=0)
     base = ["scene.width=32", "scene.height=32"]
@@ -169,6 +169,70 @@ def test_tiled_shadows_and_a_blur_are_the_untiled_image():
     np.testing.assert_array_equal(tiled["tm.image"], whole["tm.image"])
 
 
+def _deferred_with(ao_pass: str, **kw) -> Graph:
+    """graphs/deferred.json (GTAO) with another AO pass in node 'ao' (same inputs), resolved."""
+    d = _with_resolve("graphs/deferred.json", "lit.color", **kw).to_json()
+    next(n for n in d["nodes"] if n["id"] == "ao")["pass"] = ao_pass
+    return Graph.from_json(d, source="graphs/deferred.json")
+
+
+def _ao_reach(ao_pass: str, clamp: float) -> int:
+    return int(np.floor(0.5 + clamp + 1.3)) + 1 if ao_pass == "gtao" else int(np.ceil(clamp)) + 1
+
+
+@pytest.mark.parametrize("ao_pass", ["gtao", "ssao"])
+@pytest.mark.parametrize("max_radius", [None, 0.03])
+def test_tiled_deferred_look_is_the_untiled_image(ao_pass, max_radius):
+    # The default look: GTAO (or SSAO; clamped screen radius, noise at image coordinates) + edge
+    # blur + a camera-fitted shadow map + phong.  61 x 43 display pixels in tiles of 16: edge
+    # tiles of 13 and 11.  max_radius 0.03 makes the clamp bite (2.6 samples against ~7 projected).
+    params = {} if max_radius is None else {"ao": {"max_radius": max_radius}}
+    g = _deferred_with(ao_pass, factor=2, filt="tent", width=61, height=43, params=params)
+    whole, tiled = _untiled_and_tiled(g, tile=16)
+    assert tiled.tiling.tiled and tiled.tiling.tiles == 4 * 3
+    clamp = (0.125 if max_radius is None else max_radius) * 86  # samples, of the 86-sample height
+    # The AO's reach + the edge blur's 2 + the tent's 1, rounded up to whole display pixels.
+    assert tiled.tiling.apron == -(-(_ao_reach(ao_pass, clamp) + 2 + 1) // 2) * 2
+    np.testing.assert_array_equal(tiled["tm.image"], whole["tm.image"])
+
+
+@pytest.mark.parametrize("ao_pass", ["gtao", "ssao"])
+def test_the_ao_clamp_bites_only_near_the_camera(ao_pass):
+    # At supersample 2 on 61 x 43 the teapot projects the radius to ~7 samples: the default
+    # clamp (0.125 of the height, 10.75 samples) leaves the AO alone, 0.03 changes it.
+    outs = {}
+    for mr in (0.125, 0.9, 0.03):
+        g = _deferred_with(ao_pass, factor=2, width=61, height=43, params={"ao": {"max_radius": mr}})
+        outs[mr] = Executor(memory_cache_bytes=0, memory_limit=0).run(g, outputs=["ao.ao"])["ao.ao"]
+    np.testing.assert_array_equal(outs[0.125], outs[0.9])
+    assert not np.array_equal(outs[0.03], outs[0.9])
+
+
+def test_a_camera_fitted_shadow_map_is_rendered_once_for_all_tiles(monkeypatch):
+    # Its key covers the camera part, which leaves out the window: every tile keys it alike,
+    # and the executor rendering the tiles keeps it between them.
+    from rendergraph.passes.shadow_map import ShadowMapPass
+
+    calls = []
+    run = ShadowMapPass.run
+    monkeypatch.setattr(ShadowMapPass, "run", lambda self, scene: calls.append(scene.camera.window) or run(self, scene))
+    g = _with_resolve("graphs/deferred.json", "lit.color", factor=2, filt="tent", width=40, height=30)
+    tiled = Executor(memory_cache_bytes=0, memory_limit=0, tile_size=8).run(g)
+    assert tiled.tiling.tiles == 5 * 4 and calls == [None]  # once, and it saw the whole view
+    reasons = {n.node: n.reason for n in tiled.nodes}
+    assert "per screen tile" in reasons["sun_map"]
+
+
+def test_the_window_is_its_own_scene_part():
+    # Passes placing pixels by image coordinates declare it; the others see the whole view.
+    scene = builtin_scene("builtin:teapot").with_resolution(47, 31)
+    part = scene.with_window((5, 7, 20, 11))
+    assert part.part_key("camera") == scene.part_key("camera")
+    assert part.part_key("window") != scene.part_key("window") and part.content_key() != scene.content_key()
+    assert part.part_view(frozenset({"camera"}), "t").camera.window is None
+    assert part.part_view(frozenset({"camera", "window"}), "t").camera.window == (5, 7, 20, 11)
+
+
 def _with_resolve_run_unshadowed(width: int, height: int) -> np.ndarray:
     g = _with_resolve("graphs/phong.json", "lit.color", factor=2, filt="tent", width=width, height=height)
     return Executor(memory_cache_bytes=0, memory_limit=0).run(g)["tm.image"]
@@ -192,16 +256,16 @@ def test_a_run_over_the_budget_is_tiled_as_large_as_fits():
 
 
 def test_an_untileable_pass_keeps_the_run_whole_and_says_why():
-    # GTAO's screen radius is unbounded near the camera: it declares no apron.
-    g = _with_resolve("graphs/deferred.json", "lit.color", factor=2, width=24, height=16)
+    # Ray-traced AO follows rays through the whole scene, wherever they land on screen: no apron.
+    g = _deferred_with("raytraced_ao", factor=2, width=24, height=16)
     run = Executor(memory_cache_bytes=0, memory_limit=0, tile_size=4).run(g)
     assert not run.tiling.tiled
-    assert "node 'ao' (gtao)" in run.tiling.reason and "declares no apron" in run.tiling.reason
+    assert "node 'ao' (raytraced_ao)" in run.tiling.reason and "declares no apron" in run.tiling.reason
 
 
 def test_an_untileable_run_over_the_budget_is_refused_with_the_reason():
-    g = _with_resolve("graphs/deferred.json", "lit.color", factor=2, width=24, height=16)
-    with pytest.raises(MemoryEstimateError, match=r"not tiled: node 'ao' \(gtao\)"):
+    g = _deferred_with("raytraced_ao", factor=2, width=24, height=16)
+    with pytest.raises(MemoryEstimateError, match=r"not tiled: node 'ao' \(raytraced_ao\)"):
         Executor(memory_cache_bytes=0, memory_limit=1).run(g)
 
 

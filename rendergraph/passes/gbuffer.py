@@ -47,7 +47,7 @@ class GBufferPass(Pass):
     #: Memory estimate (benchmarks/memory_estimate.py): the rasterizer's float64 depth, int32 triangle and float32 barycentric buffers (24 B) and the gathers' temporaries; measured up to 45 (depth alone).
     working_bytes_per_pixel: ClassVar[float] = 48.0
 
-    scene = Input(SCENE, reads=("geometry", "materials", "camera"))
+    scene = Input(SCENE, reads=("geometry", "materials", "camera", "window"))
     position = Output(POSITION_VIEW, doc="view-space position; 0 where empty")
     normal = Output(NORMAL_VIEW, doc="view-space unit normal; 0 where empty")
     depth = Output(DEPTH, doc="linear view depth (-z_view); +inf where empty")
@@ -72,7 +72,7 @@ class GBufferPass(Pass):
         two_sided: bool = param(True, doc="flip the normals of visible back faces toward the camera")
 
     @classmethod
-    def apron(cls, params):  # noqa: ANN001, ANN206 - see Pass.apron
+    def apron(cls, params, frame):  # noqa: ANN001, ANN206 - see Pass.apron
         # Per pixel: a windowed camera rasterizes and gathers each pixel at its place in the image.
         return 0
 
