@@ -73,7 +73,7 @@ from .tiling import TilingRecord, assemble, find_region, tiles_for
 from .buffers import BufferSpec, ResourceSpec
 from .errors import GraphError, PassDefinitionError, PassExecutionError, RenderGraphError
 from .graph import Graph, PortRef
-from .heap import reuse_freed_memory
+from .heap import release_freed_memory, reuse_freed_memory
 from .passdef import Pass
 from .memo import MEMO
 from .registry import registered_pass
@@ -641,7 +641,12 @@ class Executor:
         def run_tile(window: tuple[int, int, int, int]) -> dict[PortRef, Any]:
             result = child.run(graph, outputs=outputs, scene=scene,
                                overrides=[*overrides, (region.source, region.param, list(window))])
-            return {r: result.outputs[str(r)] for r in region.outputs}
+            kept = {r: result.outputs[str(r)] for r in region.outputs}
+            del result
+            # The tiles were sized to fit the budget one at a time: what this one freed must
+            # not stay resident beside the next (rendergraph.heap keeps freed heap otherwise).
+            release_freed_memory()
+            return kept
 
         return run_tile
 

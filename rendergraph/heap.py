@@ -14,6 +14,12 @@ by every pass and every frame.  Peak memory is unchanged; a process may hold up 
 The :class:`~rendergraph.executor.Executor` calls it once (``reuse_memory=True``, the
 default); code that calls the render functions directly can call it itself.  Elsewhere than
 on glibc (macOS, musl, Windows) it does nothing.
+
+:func:`release_freed_memory` is the other direction, for when the memory bound matters more
+than the page faults: it hands the freed heap back to the kernel (``malloc_trim``).  The
+executor calls it after every screen tile of a tiled run, which exists only because the frame
+does not fit: without it a process keeps up to ``TRIM_THRESHOLD`` of one tile's freed buffers
+resident beside the next tile's, above the budget the tiles were sized for.
 """
 
 from __future__ import annotations
@@ -47,13 +53,37 @@ def reuse_freed_memory() -> bool:
         return _state
 
 
-def _apply() -> bool:
+def release_freed_memory() -> bool:
+    """Return the freed part of the C heap to the kernel (glibc's ``malloc_trim(0)``).
+
+    Returns:
+        Whether it was called (``False`` where the C library is not glibc).
+    """
+    libc = _glibc()
+    if libc is None:
+        return False
+    libc.malloc_trim.argtypes = [ctypes.c_size_t]
+    libc.malloc_trim.restype = ctypes.c_int
+    libc.malloc_trim(0)
+    return True
+
+
+def _glibc() -> ctypes.CDLL | None:
     if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return None
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    except OSError:
+        return None
+
+
+def _apply() -> bool:
+    libc = _glibc()
+    if libc is None:
         return False
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
         mallopt = libc.mallopt
-    except (OSError, AttributeError):
+    except AttributeError:
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
