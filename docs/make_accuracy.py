@@ -166,7 +166,8 @@ def main() -> None:
     lines += ["## Defaults and why", "",
               "* The default look (`graphs/deferred.json`, `toon.json`, `halftone_ao_shadows.json`) uses `gtao`: "
               "on the plots above its curve lies below SSAO's at every time, and at its defaults (1 slice, 6 "
-              "steps) it reaches about a third of SSAO's error at about two thirds of SSAO-16's time. "
+              "steps) it reaches less than half of SSAO-16's error (its RMSE rows above: 0.040 against 0.096 on "
+              "the teapot, 0.027 against 0.061 on the bunny) in less time than SSAO-16 with the same blur. "
               "`graphs/ssao.json` keeps SSAO for measuring it.",
               "* `gtao.steps = 6`, `slices = 1`: the knee of the GTAO curve; more steps or slices cost linearly "
               "for little gain, because the 4x4 `edge` blur already averages 16 slice rotations.",
