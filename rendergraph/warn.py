@@ -16,8 +16,10 @@ library's module.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import warnings
+from collections.abc import Iterator
 from types import TracebackType
 from typing import Any, TextIO
 
@@ -79,6 +81,19 @@ class WarningPrinter:
                  tb: TracebackType | None) -> None:
         assert self._catch is not None
         self._catch.__exit__(exc_type, exc, tb)  # restores showwarning and the filters
+
+    @contextlib.contextmanager
+    def printing_to(self, stream: TextIO | None) -> Iterator[None]:
+        """Print to ``stream`` while the block runs (a progress line's ``messages``, so warnings
+        appear above the line rather than inside it); ``None`` leaves the stream as it is."""
+        if stream is None:
+            yield
+            return
+        previous, self.stream = self.stream, stream
+        try:
+            yield
+        finally:
+            self.stream = previous
 
     def forget(self) -> None:
         """Forget what was shown, so it shows again (each run of ``--watch`` says its own)."""

@@ -15,10 +15,10 @@ import contextlib
 import dataclasses
 import sys
 import time
-from collections.abc import Iterator
 from typing import Any
 
 from ..errors import RenderGraphError
+from .terminal import warnings_above
 
 __all__ = ["add_batch_options", "add_parsers", "cmd_batch", "open_batch"]
 
@@ -136,7 +136,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     line = None if args.quiet else status_line()
     with open_batch(args) as batch, line if line is not None else contextlib.nullcontext(), \
-            _warnings_above(args, line):
+            warnings_above(args, line):
         progress = BatchProgress(line, len(runnable), name="job", log=say)
         try:
             ran = batch.run([file_jobs[i].job for i in runnable], progress=progress, on_done=on_done,
@@ -175,20 +175,6 @@ def _write(fj: Any, run: Any, linear: dict[str, str], exposure: float) -> list[s
                     where=f"output '{ref}' of job '{fj.job.label}'", linear=companion)
         written.append(str(path))
     return written
-
-
-@contextlib.contextmanager
-def _warnings_above(args: argparse.Namespace, line: Any) -> Iterator[None]:
-    """While the status line is up, warnings print above it (as ``run``'s do)."""
-    printer = getattr(args, "warnings", None)
-    if line is None or printer is None:
-        yield
-        return
-    printer.stream = line.messages
-    try:
-        yield
-    finally:
-        printer.stream = None
 
 
 def _to_stderr(message: str) -> None:

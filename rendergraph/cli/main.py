@@ -11,16 +11,18 @@ import argparse
 import contextlib
 import json
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from ..errors import RenderGraphError
 from ..fileerrors import check_file_target, is_stdout_error
 from ..warn import WarningPrinter
-from .batch import add_batch_options, add_parsers as _add_batch
+from .batch import add_batch_options
+from .batch import add_parsers as _add_batch
 from .errors import USER_ERRORS, report_error
 from .render import add_parsers as _add_render_and_looks
+from .terminal import warnings_above
 
 if TYPE_CHECKING:
     from ..executor import Executor
@@ -248,7 +250,7 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
     extra = exr_companions(graph, requested) if args.out and args.out.lower().endswith(".exr") else []
     progress = None if args.quiet else terminal_progress()
     notice = None if progress is None else progress.line.messages  # a terminal only, like the progress
-    with _warnings_above(args, progress.line if progress is not None else None), compile_notice(notice):
+    with warnings_above(args, progress.line if progress is not None else None), compile_notice(notice):
         result = ex.run(graph, outputs=(requested + [str(r) for r in extra]) if extra else args.output or None,
                         overrides=args.overrides, scene=args.scene, dump_dir=args.dump, dump_nodes=dump_nodes,
                         dump_file=args.dump_file, dump_precision=args.dump_precision, progress=progress,
@@ -279,21 +281,6 @@ def _run_graph(args: argparse.Namespace, ex: Executor, files: set[str]) -> None:
         if result.dumped:
             print(f"dumped to {args.dump_file}" if args.dump_file else
                   f"dumped {len(result.dumped)} file(s) to {args.dump}", file=sys.stderr)
-
-
-@contextlib.contextmanager
-def _warnings_above(args: argparse.Namespace, line: Any) -> Iterator[None]:
-    """While ``line`` (a progress :class:`~rendergraph.progress.StatusLine`, or ``None``) is on
-    the terminal, print warnings above it rather than into it."""
-    printer = getattr(args, "warnings", None)
-    if line is None or printer is None:
-        yield
-        return
-    printer.stream = line.messages
-    try:
-        yield
-    finally:
-        printer.stream = None
 
 
 def _report_observer(path: str | None):  # noqa: ANN202 - HtmlReport | None, imported lazily
@@ -438,17 +425,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from ..graph import Graph
-    from .sweep import sweep, write_outputs
-
-    from ..progress import status_line
-
     from ..batch import raise_for_failures
+    from ..graph import Graph
+    from ..progress import status_line
     from .batch import open_batch
+    from .sweep import sweep, write_outputs
 
     line = None if args.quiet else status_line()
     with open_batch(args) as batch, line if line is not None else contextlib.nullcontext(), \
-            _warnings_above(args, line):
+            warnings_above(args, line):
         result = sweep(Graph.load(args.graph), args.vary, Graph.load(args.reference), args.compare,
                        reference_port=args.reference_port, mask=args.mask, overrides=args.overrides,
                        repeat=args.repeat, status=line, log=None if args.quiet else _to_stderr, batch=batch,
