@@ -18,22 +18,10 @@ import time
 from typing import Any
 
 from ..errors import RenderGraphError
+from .argtypes import count
 from .terminal import warnings_above
 
 __all__ = ["add_batch_options", "add_parsers", "cmd_batch", "open_batch"]
-
-
-def _count(what: str, high: int):  # noqa: ANN202 - an argparse type
-    def parse(text: str) -> int:
-        try:
-            n = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        if not 1 <= n <= high:
-            raise argparse.ArgumentTypeError(f"{n} {what} is outside [1, {high}]")
-        return n
-
-    return parse
 
 
 def add_batch_options(p: argparse.ArgumentParser, *, cache: bool = False) -> None:
@@ -41,14 +29,14 @@ def add_batch_options(p: argparse.ArgumentParser, *, cache: bool = False) -> Non
     command has none of its own)."""
     g = p.add_argument_group("workers (Dask; docs/scale-out.md)")
     where = g.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_count("workers", 1024), metavar="N",
+    where.add_argument("--workers", type=count("workers", 1024), metavar="N",
                        help="run the jobs on N worker processes on this machine (a Dask LocalCluster on 127.0.0.1; "
                             'needs pip install "rendergraph[dask]"); without --workers or --scheduler they run here, '
                             "one after another")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the jobs on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786); "
                             "give --cache on a file system every worker sees")
-    g.add_argument("--numba-threads", type=_count("threads", 256), default=1, metavar="N",
+    g.add_argument("--numba-threads", type=count("threads", 256), default=1, metavar="N",
                    help="numba threads per worker (default 1, so N workers use N cores)")
     if cache:
         g.add_argument("--cache", metavar="DIR",

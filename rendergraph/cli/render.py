@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from ..errors import RenderGraphError
+from .argtypes import count
 from .batch import add_batch_options
 
 __all__ = ["add_parsers", "cmd_looks", "cmd_render"]
@@ -33,16 +34,6 @@ def _size(text: str) -> tuple[int, int]:
     if not (1 <= w <= 16384 and 1 <= h <= 16384):
         raise argparse.ArgumentTypeError(f"{text}: width and height must be in [1, 16384]")
     return w, h
-
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if not 1 <= n <= 10000:
-        raise argparse.ArgumentTypeError(f"{n} is outside [1, 10000]")
-    return n
 
 
 def _degrees(low: float, high: float):  # noqa: ANN202 - an argparse type
@@ -82,7 +73,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--look", default=DEFAULT_LOOK, metavar="NAME",
                    help=f"a shipped graph (`rendergraph looks`) or a graph file (default: {DEFAULT_LOOK})")
     p.add_argument("--size", type=_size, metavar="WxH", help="image size in pixels (default 512x512)")
-    p.add_argument("--frames", type=_positive_int, default=1, metavar="N", help="render N frames (a turntable)")
+    p.add_argument("--frames", type=count("frames", 10000), default=1, metavar="N", help="render N frames (a turntable)")
     p.add_argument("--orbit", type=_degrees(-3600.0, 3600.0), default=None, metavar="DEGREES",
                    help="with --frames: turn the camera this far round the model over the frames (360: a loop)")
     p.add_argument("--azimuth", type=_degrees(-360.0, 360.0), default=None, metavar="DEGREES",
@@ -188,9 +179,15 @@ def _render_once(args: argparse.Namespace, ex, files: set[str], batch) -> None: 
     here or on workers), write the files; every file read goes into ``files`` (for ``--watch``)."""
     import time
 
-    from ..frames import FrameJob, orbit_angles, scene_nodes, turntable_jobs, turntable_overrides
-    from ..scene.stage import DEFAULT_AZIMUTH, stage_model
+    from ..frames import (
+        FrameJob,
+        orbit_angles,
+        scene_nodes,
+        turntable_jobs,
+        turntable_overrides,
+    )
     from ..scene.framing import DEFAULT_FILL
+    from ..scene.stage import DEFAULT_AZIMUTH, stage_model
 
     t0 = time.perf_counter()
     out, kind = _outputs(args, args.model)
